@@ -1,0 +1,13 @@
+# All animals fused from one synchronised set of camera frames.
+
+# stamp = the stamp of the frame set (the reference image stamp, copied from the
+# source images); frame_id = the world frame (REP-103: x forward, y left, z up, metres).
+std_msgs/Header header
+
+# Keypoint order of every animal below.
+string[] keypoint_names
+
+# Cameras whose images contributed to this frame set.
+string[] cameras
+
+AnimalPose3D[] animals

@@ -1,0 +1,1 @@
+"""ROS-free core of the pipeline: numpy in, numpy out, deterministic."""

@@ -1,0 +1,77 @@
+#!/usr/bin/env bash
+# Create or update .venv: pinned dependencies, the muppet3d_msgs interface
+# package built into the venv prefix, and muppet3d_ros installed editable.
+# Each step is skipped when its inputs have not changed since it last ran.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$PWD
+VENV=$ROOT/.venv
+STAMPS=$VENV/.stamps
+
+pick_python() {
+  # Jazzy on Ubuntu 24.04 runs Python 3.12; pyenv's shim only runs it when selected.
+  if command -v pyenv >/dev/null 2>&1 && [ -x "$(pyenv root)/versions/3.12.1/bin/python3.12" ]; then
+    echo "$(pyenv root)/versions/3.12.1/bin/python3.12"
+  elif command -v python3.12 >/dev/null 2>&1 && python3.12 -V >/dev/null 2>&1; then
+    command -v python3.12
+  else
+    command -v python3
+  fi
+}
+
+step_needed() {  # step_needed NAME FILES... : true when the files changed since NAME last ran
+  local name=$1; shift
+  local sum
+  sum=$(cat "$@" | sha256sum | cut -d' ' -f1)
+  [ "$(cat "$STAMPS/$name" 2>/dev/null)" != "$sum" ]
+}
+step_done() {
+  local name=$1; shift
+  cat "$@" | sha256sum | cut -d' ' -f1 > "$STAMPS/$name"
+}
+
+if [ ! -x "$VENV/bin/python" ]; then
+  PY=$(pick_python)
+  echo "[setup] creating .venv with $($PY -V)"
+  "$PY" -m venv "$VENV"
+fi
+mkdir -p "$STAMPS"
+PIP="$VENV/bin/python -m pip --disable-pip-version-check"
+
+if step_needed deps requirements.txt requirements-nodeps.txt constraints.txt; then
+  echo "[setup] installing pinned dependencies (first time: a few minutes, torch is large)"
+  $PIP install -q --upgrade pip
+  $PIP install -q -r requirements.txt -c constraints.txt
+  $PIP install -q --no-deps -r requirements-nodeps.txt -c constraints.txt
+  step_done deps requirements.txt requirements-nodeps.txt constraints.txt
+  rm -f "$STAMPS/msgs"
+fi
+
+MSG_FILES=(msg/CMakeLists.txt msg/package.xml msg/msg/*.msg)
+if step_needed msgs "${MSG_FILES[@]}"; then
+  echo "[setup] building muppet3d_msgs into .venv"
+  PYINC=$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')
+  NPINC=$("$VENV/bin/python" -c 'import numpy; print(numpy.get_include())')
+  # The ROS message wheels export CMake include directories of the machine
+  # that built them (/opt/python/cp3XX-cp3XX/...), and CMake refuses to
+  # generate with paths that do not exist. Point them at this venv's Python
+  # and numpy headers; only the venv's own copies of those files change.
+  { grep -rlE '/opt/python/cp3[0-9]+-cp3[0-9]+' "$VENV/share" --include='*.cmake' || true; } |
+    xargs -r sed -i -E \
+      -e "s#/opt/python/cp3[0-9]+-cp3[0-9]+/lib/python3\.[0-9]+/site-packages/numpy/_core/include#$NPINC#g" \
+      -e "s#/opt/python/cp3[0-9]+-cp3[0-9]+/include/python3\.[0-9]+#$PYINC#g"
+  rm -rf build/muppet3d_msgs && mkdir -p build
+  cmake -S msg -B build/muppet3d_msgs -DCMAKE_BUILD_TYPE=Release -DBUILD_TESTING=OFF \
+    -DCMAKE_INSTALL_PREFIX="$VENV" -DCMAKE_PREFIX_PATH="$VENV" \
+    -DPython3_EXECUTABLE="$VENV/bin/python" >build/muppet3d_msgs.log 2>&1 ||
+    { tail -40 build/muppet3d_msgs.log; exit 1; }
+  cmake --build build/muppet3d_msgs --target install -j "$(nproc)" >>build/muppet3d_msgs.log 2>&1 ||
+    { tail -40 build/muppet3d_msgs.log; exit 1; }
+  step_done msgs "${MSG_FILES[@]}"
+fi
+
+if step_needed pkg setup.py setup.cfg package.xml; then
+  echo "[setup] installing muppet3d_ros (editable)"
+  $PIP install -q --no-deps --no-build-isolation -e .
+  step_done pkg setup.py setup.cfg package.xml
+fi
