@@ -132,7 +132,7 @@ class Rig:
         names = [c.name for c in self.cameras]
         dupes = sorted({n for n in names if names.count(n) > 1})
         if dupes:
-            raise ValueError(f"rig has duplicate camera names {dupes}; every camera needs its own name")
+            raise ValueError(f"rig has duplicate camera names {dupes}; give every camera its own")
         self._index = {n: i for i, n in enumerate(names)}
 
     def __len__(self) -> int:

@@ -60,7 +60,10 @@ class Detections:
     def empty(cls, **meta: object) -> Detections:
         """No detections (a normal frame, not an error)."""
         return cls(
-            np.zeros((0, 4)), np.zeros(0), np.zeros((0, NUM_KEYPOINTS, 3)), **meta  # type: ignore[arg-type]
+            np.zeros((0, 4)),
+            np.zeros(0),
+            np.zeros((0, NUM_KEYPOINTS, 3)),
+            **meta,  # type: ignore[arg-type]
         )
 
     def select(self, mask: np.ndarray) -> Detections:

@@ -1,0 +1,191 @@
+"""What every node shares: start-up and shutdown, QoS parameters, diagnostics, stamps."""
+
+from __future__ import annotations
+
+import collections
+import sys
+import time
+from collections.abc import Callable
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
+
+EXIT_STARTUP_ERROR = 2
+
+RELIABILITY_CHOICES = ("reliable", "best_effort", "sensor_data")
+
+
+class StartupError(RuntimeError):
+    """A configuration problem found at start-up; the message says what to fix."""
+
+
+def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
+    """Initialise rclpy, build the node, spin until SIGINT/SIGTERM, shut down cleanly.
+
+    Returns the process exit code: 0 after a normal or signalled shutdown,
+    :data:`EXIT_STARTUP_ERROR` when the node raised :class:`StartupError`.
+    A node that holds resources (an open bag) releases them in ``close()``,
+    which is called before the node is destroyed.
+    """
+    rclpy.init(args=args if args is not None else sys.argv)
+    try:
+        node = node_factory()
+    except StartupError as exc:
+        print(f"[ERROR] {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return EXIT_STARTUP_ERROR
+    code = 0
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except SystemExit as exc:  # a node that finishes its job (a player at the end of a bag)
+        code = int(exc.code or 0)
+    finally:
+        close = getattr(node, "close", None)
+        if callable(close):
+            close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def qos_from_params(
+    node: Node,
+    name: str,
+    default: str = "reliable",
+    depth: int = 10,
+    transient_local: bool = False,
+) -> QoSProfile:
+    """The QoS for topic ``name``, with its reliability taken from parameter ``<name>_reliability``.
+
+    ``sensor_data`` selects ROS's sensor-data profile (best effort, keep last
+    ``depth``). Mismatched QoS silently drops messages, so the choice is logged.
+    """
+    param = f"{name}_reliability"
+    value = node.declare_parameter(param, default).value
+    if value not in RELIABILITY_CHOICES:
+        raise StartupError(
+            f"parameter {param}={value!r} of node {node.get_fully_qualified_name()} is not one of "
+            f"{RELIABILITY_CHOICES}; set it with -p {param}:=reliable"
+        )
+    if value == "sensor_data":
+        reliability = qos_profile_sensor_data.reliability
+    elif value == "reliable":
+        reliability = ReliabilityPolicy.RELIABLE
+    else:
+        reliability = ReliabilityPolicy.BEST_EFFORT
+    durability = DurabilityPolicy.TRANSIENT_LOCAL if transient_local else DurabilityPolicy.VOLATILE
+    qos = QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=reliability, durability=durability
+    )
+    node.get_logger().info(
+        f"QoS {name}: reliability={reliability.name.lower()} "
+        f"durability={durability.name.lower()} depth={depth}"
+    )
+    return qos
+
+
+def latched_qos(depth: int = 1) -> QoSProfile:
+    """Reliable, transient-local QoS: late subscribers get the last message (calibration)."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+
+
+def stamp_to_ns(stamp: Time) -> int:
+    """A ``builtin_interfaces/Time`` as integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int) -> Time:
+    """Integer nanoseconds as a ``builtin_interfaces/Time``."""
+    sec, nanosec = divmod(int(ns), 1_000_000_000)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+class Diagnostics:
+    """Counters, rates and latencies of one node, published on ``/diagnostics`` once a period.
+
+    Counter names carry their reason (``rejected/nan_box``, ``dropped/stale``) so
+    a drop is never silent. Rates are events per second over the last period;
+    latencies are median and p99 over the last ``window`` samples.
+    """
+
+    def __init__(self, node: Node, period_s: float = 1.0, window: int = 300) -> None:
+        self._node = node
+        self._name = node.get_fully_qualified_name()
+        self.counters: collections.Counter[str] = collections.Counter()
+        self.values: dict[str, str] = {}
+        self._events: collections.Counter[str] = collections.Counter()
+        self._latency: dict[str, collections.deque[float]] = {}
+        self._window = window
+        self._level = DiagnosticStatus.OK
+        self._message = "ok"
+        self._last = time.monotonic()
+        self._pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._timer = node.create_timer(period_s, self.publish)
+
+    def count(self, key: str, n: int = 1) -> None:
+        self.counters[key] += n
+
+    def tick(self, key: str) -> None:
+        """Count an event whose rate is reported (``<key>_hz``) as well as its total."""
+        self._events[key] += 1
+        self.counters[key] += 1
+
+    def latency(self, key: str, seconds: float) -> None:
+        self._latency.setdefault(key, collections.deque(maxlen=self._window)).append(seconds)
+
+    def set(self, key: str, value: object) -> None:
+        self.values[key] = str(value)
+
+    def status(self, level: bytes, message: str) -> None:
+        """Set the health level (``DiagnosticStatus.OK/WARN/ERROR/STALE``) and its reason."""
+        self._level, self._message = level, message
+
+    def snapshot(self) -> dict[str, str]:
+        """All figures as strings, as they are published."""
+        now = time.monotonic()
+        elapsed = max(now - self._last, 1e-9)
+        out = {k: str(v) for k, v in sorted(self.counters.items())}
+        for key, n in sorted(self._events.items()):
+            out[f"{key}_hz"] = f"{n / elapsed:.2f}"
+        for key, samples in sorted(self._latency.items()):
+            if samples:
+                arr = np.asarray(samples) * 1e3
+                out[f"{key}_ms_median"] = f"{np.median(arr):.2f}"
+                out[f"{key}_ms_p99"] = f"{np.percentile(arr, 99):.2f}"
+        out.update(self.values)
+        return out
+
+    def publish(self) -> None:
+        values = self.snapshot()
+        self._events.clear()
+        self._last = time.monotonic()
+        msg = DiagnosticArray()
+        msg.header.stamp = self._node.get_clock().now().to_msg()
+        msg.status = [
+            DiagnosticStatus(
+                level=self._level,
+                name=self._name,
+                message=self._message,
+                hardware_id=self._node.get_name(),
+                values=[KeyValue(key=k, value=v) for k, v in values.items()],
+            )
+        ]
+        self._pub.publish(msg)
