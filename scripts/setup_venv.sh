@@ -35,7 +35,10 @@ if [ ! -x "$VENV/bin/python" ]; then
   echo "[setup] creating .venv with $($PY -V)"
   "$PY" -m venv "$VENV"
 fi
-mkdir -p "$STAMPS"
+mkdir -p "$STAMPS" build
+# The venv holds the package.xml of every ROS package it installed; keep
+# colcon's crawl of this workspace out of it and out of our own build tree.
+touch "$VENV/COLCON_IGNORE" build/COLCON_IGNORE
 PIP="$VENV/bin/python -m pip --disable-pip-version-check"
 
 if step_needed deps requirements.txt requirements-nodeps.txt constraints.txt; then
@@ -60,7 +63,7 @@ if step_needed msgs "${MSG_FILES[@]}"; then
     xargs -r sed -i -E \
       -e "s#/opt/python/cp3[0-9]+-cp3[0-9]+/lib/python3\.[0-9]+/site-packages/numpy/_core/include#$NPINC#g" \
       -e "s#/opt/python/cp3[0-9]+-cp3[0-9]+/include/python3\.[0-9]+#$PYINC#g"
-  rm -rf build/muppet3d_msgs && mkdir -p build
+  rm -rf build/muppet3d_msgs
   cmake -S msg -B build/muppet3d_msgs -DCMAKE_BUILD_TYPE=Release -DBUILD_TESTING=OFF \
     -DCMAKE_INSTALL_PREFIX="$VENV" -DCMAKE_PREFIX_PATH="$VENV" \
     -DPython3_EXECUTABLE="$VENV/bin/python" >build/muppet3d_msgs.log 2>&1 ||

@@ -1,0 +1,34 @@
+# Two commands do all set-up on a fresh machine:
+#   make demo   the whole graph on the bundled sample bag
+#   make test   the test suite
+# Both create or update .venv first (scripts/setup_venv.sh skips what is done).
+
+PY := .venv/bin/python
+OUT ?= out/demo
+
+.PHONY: setup test demo lint bench colcon clean
+
+setup:
+	@bash scripts/setup_venv.sh
+
+test: setup
+	$(PY) -m pytest $(PYTEST_ARGS)
+
+demo: setup
+	.venv/bin/muppet3d demo --out $(OUT)
+
+bench: setup
+	.venv/bin/muppet3d bench --out out/bench
+
+lint: setup
+	.venv/bin/ruff check .
+	.venv/bin/ruff format --check .
+
+# The ROS-lab build, into build/colcon and install/ (see README).
+colcon: setup
+	. .venv/bin/activate && CMAKE_PREFIX_PATH=$$VIRTUAL_ENV colcon build \
+	  --base-paths . msg --build-base build/colcon --install-base install \
+	  --cmake-args -DPython3_EXECUTABLE=$$VIRTUAL_ENV/bin/python -DBUILD_TESTING=OFF
+
+clean:
+	rm -rf build install log out .pytest_cache
