@@ -1,0 +1,549 @@
+"""Load, validate and save camera-rig calibrations.
+
+Three sources are read by :func:`load_calibration`, chosen from the path:
+
+``*.yaml`` / ``*.yml`` -- our own schema, metres throughout::
+
+    world_frame: world            # frame the extrinsics refer to (default "world")
+    cameras:
+      - name: cam0                # unique; also the camera's topic namespace
+        frame_id: cam0_optical_frame   # optional, default <name>_optical_frame
+        width: 1920               # image size, pixels
+        height: 1080
+        K: [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]
+        dist: [k1, k2, p1, p2, k3]     # OpenCV model; 0, 4, 5 or 8 coefficients
+        R: [[...], [...], [...]]  # world-to-camera rotation, or instead
+        # rvec: [rx, ry, rz]      # the same rotation as a Rodrigues vector
+        t: [tx, ty, tz]           # world-to-camera translation, metres
+
+  ``x_cam = R @ x_world + t``. ``config/calibration_example.yaml`` is a complete
+  example.
+
+``*.toml`` -- Anipose ``calibration.toml``: sections ``[cam_N]`` with ``name``,
+  ``size = [w, h]``, ``matrix``, ``distortions``, ``rotation`` (Rodrigues) and
+  ``translation``. Anipose keeps the calibration board's unit, usually
+  millimetres. The scale to metres is, in order: the ``unit_scale`` argument,
+  ``[metadata] unit_scale`` (metres per file unit, written by
+  :func:`save_calibration`), else 0.001 (millimetres) with a logged note.
+
+a directory -- a 3D-POP sequence (or its ``CalibrationInfo`` folder) holding
+  ``{Trial}-Cam{k}-Intrinsics.p`` = pickle ``(K 3x3, dist 1x5)`` and
+  ``{Trial}-Cam{k}-Extrinsics.p`` = pickle ``(rvec, tvec)``, world to camera
+  in millimetres (``unit_scale`` default 0.001). Cameras are named
+  ``cam{k}``; the image size is 3840x2160 unless ``image_size`` says otherwise.
+
+Every camera is validated; problems raise :class:`CalibrationError` naming the
+file, the camera and the field, and saying how to fix it.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import pickle
+import re
+import tomllib
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import yaml
+
+from muppet3d_ros.core.camera import Camera, Rig
+
+log = logging.getLogger(__name__)
+
+#: Largest deviation of ``R.T @ R`` from identity (and of ``det R`` from 1) accepted.
+ROTATION_TOLERANCE = 1e-6
+#: 3D-POP image size (width, height) in pixels.
+POP3D_IMAGE_SIZE = (3840, 2160)
+#: Metres per unit assumed for Anipose files without ``[metadata] unit_scale``.
+ANIPOSE_DEFAULT_UNIT_SCALE = 0.001
+
+
+class CalibrationError(ValueError):
+    """A calibration that cannot be used, with where and how to fix it."""
+
+
+def _err(source: str, camera: str | None, field: str | None, problem: str) -> CalibrationError:
+    where = source
+    if camera is not None:
+        where += f": camera {camera!r}"
+    if field is not None:
+        where += f": field {field!r}"
+    return CalibrationError(f"{where}: {problem}")
+
+
+def _array(value: Any, shape: tuple[int, ...], source: str, cam: str, field: str) -> np.ndarray:
+    """``value`` as a finite float64 array of ``shape`` (a flat one of that size is accepted)."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise _err(source, cam, field, f"is not numeric ({exc}); give a list of numbers") from None
+    if arr.shape != shape:
+        if arr.size == math.prod(shape) and arr.ndim <= 2:
+            arr = arr.reshape(shape)
+        else:
+            raise _err(source, cam, field, f"has shape {arr.shape}; expected {shape}")
+    if not np.isfinite(arr).all():
+        raise _err(
+            source, cam, field, "contains NaN or infinite values; every entry must be finite"
+        )
+    return arr
+
+
+def _positive_int(value: Any, source: str, cam: str, field: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer, float)):
+        raise _err(source, cam, field, f"is {value!r}; expected a positive whole number of pixels")
+    if not (math.isfinite(value) and value == int(value) and value > 0):
+        raise _err(source, cam, field, f"is {value!r}; expected a positive whole number of pixels")
+    return int(value)
+
+
+def make_camera(
+    source: str,
+    name: Any,
+    width: Any,
+    height: Any,
+    K: Any,
+    dist: Any,
+    t: Any,
+    R: Any = None,
+    rvec: Any = None,
+    frame_id: Any = "",
+) -> Camera:
+    """Validate raw calibration fields of one camera and build it.
+
+    Exactly one of ``R`` (3x3) and ``rvec`` (Rodrigues, 3) gives the rotation.
+    ``source`` names where the fields came from, for error messages.
+
+    Raises:
+        CalibrationError: naming ``source``, the camera and the field at fault.
+    """
+    if not isinstance(name, str) or not name:
+        raise _err(source, None, "name", f"is {name!r}; every camera needs a non-empty name")
+    if not isinstance(frame_id, str):
+        raise _err(source, name, "frame_id", f"is {frame_id!r}; expected a string")
+    w = _positive_int(width, source, name, "width")
+    h = _positive_int(height, source, name, "height")
+    K = _array(K, (3, 3), source, name, "K")
+    if K[1, 0] != 0 or K[2, 0] != 0 or K[2, 1] != 0 or K[2, 2] != 1:
+        raise _err(
+            source,
+            name,
+            "K",
+            f"is not upper triangular with K[2][2] = 1 (got {K.tolist()}); "
+            "expected [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]",
+        )
+    if K[0, 1] != 0:
+        raise _err(
+            source,
+            name,
+            "K",
+            f"has skew K[0][1] = {K[0, 1]}; OpenCV's undistortion ignores skew, so it must be 0 "
+            "(recalibrate without a skew term)",
+        )
+    if not (K[0, 0] > 0 and K[1, 1] > 0):
+        raise _err(source, name, "K", f"focal lengths fx={K[0, 0]}, fy={K[1, 1]} must be positive")
+    d = np.asarray(dist if dist is not None else [], dtype=object).ravel()
+    d = _array(d.tolist(), (d.size,), source, name, "dist")
+    if d.size not in (0, 4, 5, 8):
+        raise _err(
+            source,
+            name,
+            "dist",
+            f"has {d.size} coefficients; OpenCV's model takes 4, 5 or 8 "
+            "(k1, k2, p1, p2[, k3[, k4, k5, k6]])",
+        )
+    if (R is None) == (rvec is None):
+        raise _err(source, name, "R", "give exactly one of 'R' (3x3) and 'rvec' (Rodrigues)")
+    if R is not None:
+        R = _array(R, (3, 3), source, name, "R")
+        ortho = float(np.abs(R.T @ R - np.eye(3)).max())
+        det = float(np.linalg.det(R))
+        if ortho > ROTATION_TOLERANCE or abs(det - 1) > ROTATION_TOLERANCE:
+            raise _err(
+                source,
+                name,
+                "R",
+                f"is not a rotation (|R^T R - I| = {ortho:.3g}, det = {det:.9g}); "
+                "it must be orthonormal with determinant +1 to 1e-6 -- re-orthonormalise it "
+                "or give 'rvec' instead",
+            )
+    else:
+        R = cv2.Rodrigues(_array(rvec, (3,), source, name, "rvec"))[0]
+    t = _array(t, (3,), source, name, "t")
+    return Camera(name=name, width=w, height=h, K=K, dist=d, R=R, t=t, frame_id=frame_id)
+
+
+def _make_rig(cameras: list[Camera], world_frame: Any, source: str) -> Rig:
+    if not cameras:
+        raise _err(source, None, "cameras", "no cameras found; a rig needs at least one")
+    if not isinstance(world_frame, str) or not world_frame:
+        raise _err(source, None, "world_frame", f"is {world_frame!r}; expected a frame name")
+    names = [c.name for c in cameras]
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise _err(source, dupes[0], "name", f"duplicate camera names {dupes}; rename them")
+    return Rig(cameras, world_frame)
+
+
+def _require(entry: Mapping[str, Any], key: str, source: str, cam: str | None) -> Any:
+    if key not in entry:
+        raise _err(source, cam, key, f"is missing; add it (present keys: {sorted(entry)})")
+    return entry[key]
+
+
+# --- our YAML ---------------------------------------------------------------------------------
+
+
+def _load_yaml(path: Path, unit_scale: float | None) -> Rig:
+    source = str(path)
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise _err(source, None, None, f"is not valid YAML: {exc}") from None
+    if not isinstance(doc, dict):
+        raise _err(source, None, None, "must be a mapping with 'cameras' (see calibration.py)")
+    entries = _require(doc, "cameras", source, None)
+    if not isinstance(entries, list):
+        raise _err(source, None, "cameras", "must be a list of camera mappings")
+    scale = 1.0 if unit_scale is None else float(unit_scale)
+    cameras = []
+    for i, entry in enumerate(entries):
+        if not isinstance(entry, dict):
+            raise _err(source, f"#{i}", None, "must be a mapping of calibration fields")
+        name = entry.get("name", f"#{i}")
+        fields = {
+            k: _require(entry, k, source, name) for k in ("name", "width", "height", "K", "t")
+        }
+        cam = make_camera(
+            source,
+            dist=entry.get("dist", []),
+            R=entry.get("R"),
+            rvec=entry.get("rvec"),
+            frame_id=entry.get("frame_id", ""),
+            **fields,
+        )
+        cam.t = cam.t * scale
+        cameras.append(cam)
+    return _make_rig(cameras, doc.get("world_frame", "world"), source)
+
+
+def _trimmed_dist(cam: Camera) -> list[float]:
+    """The shortest OpenCV coefficient list equal to the camera's distortion."""
+    d = cam.dist
+    n = 8 if np.any(d[5:]) else 5
+    return [float(v) for v in d[:n]]
+
+
+def _save_yaml(rig: Rig, path: Path) -> None:
+    doc = {
+        "world_frame": rig.world_frame,
+        "cameras": [
+            {
+                "name": c.name,
+                "frame_id": c.frame_id,
+                "width": c.width,
+                "height": c.height,
+                "K": c.K.tolist(),
+                "dist": _trimmed_dist(c),
+                "R": c.R.tolist(),
+                "t": c.t.tolist(),
+            }
+            for c in rig
+        ],
+    }
+    path.write_text(
+        "# Camera rig calibration; schema in muppet3d_ros/core/calibration.py. Metres.\n"
+        + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None)
+    )
+
+
+# --- Anipose TOML -----------------------------------------------------------------------------
+
+
+def _load_toml(path: Path, unit_scale: float | None) -> Rig:
+    source = str(path)
+    try:
+        doc = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise _err(source, None, None, f"is not valid TOML: {exc}") from None
+    meta = doc.get("metadata", {})
+    if unit_scale is None:
+        if isinstance(meta, dict) and "unit_scale" in meta:
+            unit_scale = float(meta["unit_scale"])
+        else:
+            unit_scale = ANIPOSE_DEFAULT_UNIT_SCALE
+            log.info(
+                "%s: no [metadata] unit_scale; assuming translations in millimetres "
+                "(pass unit_scale, metres per unit, if the board used another unit)",
+                source,
+            )
+    if not (math.isfinite(unit_scale) and unit_scale > 0):
+        raise _err(source, None, "unit_scale", f"is {unit_scale!r}; expected metres per unit > 0")
+    sections = sorted(
+        (k for k in doc if re.fullmatch(r"cam_\d+", k)), key=lambda k: int(k.split("_")[1])
+    )
+    cameras = []
+    for key in sections:
+        entry = doc[key]
+        name = entry.get("name", key)
+        if entry.get("fisheye", False):
+            raise _err(source, name, "fisheye", "fisheye cameras are not supported; recalibrate")
+        size = _require(entry, "size", source, name)
+        if not (isinstance(size, list) and len(size) == 2):
+            raise _err(source, name, "size", f"is {size!r}; expected [width, height]")
+        cam = make_camera(
+            source,
+            name=name if isinstance(name, str) else str(name),
+            width=size[0],
+            height=size[1],
+            K=_require(entry, "matrix", source, name),
+            dist=_require(entry, "distortions", source, name),
+            rvec=_require(entry, "rotation", source, name),
+            t=_require(entry, "translation", source, name),
+        )
+        cam.t = cam.t * unit_scale
+        cameras.append(cam)
+    return _make_rig(cameras, "world", source)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[ " + ", ".join(_toml_value(v) for v in value) + " ]"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    # repr round-trips a double exactly and is valid TOML for finite values.
+    return repr(float(value))
+
+
+def _save_toml(rig: Rig, path: Path, unit_scale: float) -> None:
+    lines = []
+    for i, c in enumerate(rig):
+        fields = {
+            "name": c.name,
+            "size": [c.width, c.height],
+            "matrix": c.K.tolist(),
+            "distortions": _trimmed_dist(c),
+            "rotation": c.rvec.tolist(),
+            "translation": (c.t / unit_scale).tolist(),
+        }
+        lines.append(f"[cam_{i}]")
+        lines += [f"{k} = {_toml_value(v)}" for k, v in fields.items()]
+        lines.append("")
+    lines += ["[metadata]", f"unit_scale = {_toml_value(unit_scale)}", ""]
+    path.write_text("\n".join(lines))
+
+
+# --- 3D-POP -----------------------------------------------------------------------------------
+
+
+class _NumpyUnpickler(pickle.Unpickler):
+    """Unpickles plain containers and numpy arrays only, so a calibration file cannot run code."""
+
+    _ALLOWED = frozenset(
+        {
+            ("numpy", "ndarray"),
+            ("numpy", "dtype"),
+            ("numpy.core.multiarray", "_reconstruct"),
+            ("numpy._core.multiarray", "_reconstruct"),
+            ("numpy.core.multiarray", "scalar"),
+            ("numpy._core.multiarray", "scalar"),
+            ("builtins", "tuple"),
+            ("builtins", "list"),
+        }
+    )
+
+    def find_class(self, module: str, name: str) -> Any:
+        if (module, name) not in self._ALLOWED:
+            raise pickle.UnpicklingError(f"refusing to load {module}.{name}")
+        return super().find_class(module, name)
+
+
+def _read_pickle(path: Path, cam: str) -> Any:
+    try:
+        with path.open("rb") as f:
+            return _NumpyUnpickler(f, encoding="latin1").load()
+    except (OSError, pickle.UnpicklingError, EOFError, ValueError) as exc:
+        raise _err(str(path), cam, None, f"cannot be read as a calibration pickle: {exc}") from None
+
+
+def _pair(obj: Any, path: Path, cam: str, what: str) -> tuple[Any, Any]:
+    if isinstance(obj, (tuple, list)) and len(obj) == 2:
+        return obj[0], obj[1]
+    raise _err(str(path), cam, None, f"expected a pickled pair {what}; got {type(obj).__name__}")
+
+
+def _load_pop3d(
+    path: Path, unit_scale: float | None, trial: str | None, image_size: tuple[int, int]
+) -> Rig:
+    folder = path / "CalibrationInfo" if (path / "CalibrationInfo").is_dir() else path
+    found: dict[str, dict[int, Path]] = {}
+    for f in folder.glob("*-Cam*-Intrinsics.p"):
+        m = re.fullmatch(r"(.+)-Cam(\d+)-Intrinsics\.p", f.name)
+        if m:
+            found.setdefault(m.group(1), {})[int(m.group(2))] = f
+    if not found:
+        raise _err(
+            str(folder),
+            None,
+            None,
+            "no '{Trial}-Cam{k}-Intrinsics.p' files; give a .yaml, a .toml or a 3D-POP "
+            "sequence directory",
+        )
+    if trial is None:
+        if len(found) > 1:
+            raise _err(str(folder), None, "trial", f"holds trials {sorted(found)}; pick one")
+        trial = next(iter(found))
+    if trial not in found:
+        raise _err(str(folder), None, "trial", f"no trial {trial!r}; found {sorted(found)}")
+    scale = 0.001 if unit_scale is None else float(unit_scale)
+    cameras = []
+    for k, intr_path in sorted(found[trial].items()):
+        name = f"cam{k}"
+        extr_path = folder / f"{trial}-Cam{k}-Extrinsics.p"
+        if not extr_path.exists():
+            raise _err(str(extr_path), name, None, "is missing; each camera needs both pickles")
+        K, dist = _pair(_read_pickle(intr_path, name), intr_path, name, "(K, dist)")
+        rvec, tvec = _pair(_read_pickle(extr_path, name), extr_path, name, "(rvec, tvec)")
+        cam = make_camera(
+            f"{intr_path} + {extr_path.name}",
+            name=name,
+            width=image_size[0],
+            height=image_size[1],
+            K=K,
+            dist=dist,
+            rvec=rvec,
+            t=tvec,
+        )
+        cam.t = cam.t * scale
+        cameras.append(cam)
+    return _make_rig(cameras, "world", str(folder))
+
+
+# --- public API -------------------------------------------------------------------------------
+
+
+def load_calibration(
+    path: str | Path,
+    unit_scale: float | None = None,
+    *,
+    trial: str | None = None,
+    image_size: tuple[int, int] = POP3D_IMAGE_SIZE,
+) -> Rig:
+    """Load a rig from our YAML, an Anipose TOML or a 3D-POP sequence directory.
+
+    Args:
+        path: ``.yaml``/``.yml``, ``.toml`` or a directory (see the module docstring).
+        unit_scale: metres per translation unit in the file; defaults: YAML 1, Anipose
+            ``[metadata] unit_scale`` or 0.001, 3D-POP 0.001.
+        trial: 3D-POP trial name, needed only when a directory holds several.
+        image_size: 3D-POP image ``(width, height)``; the pickles do not store it.
+
+    Raises:
+        CalibrationError: the file is missing, unreadable or invalid (the message says
+            which file, camera and field, and how to fix it).
+    """
+    path = Path(path)
+    if path.is_dir():
+        return _load_pop3d(path, unit_scale, trial, image_size)
+    if not path.exists():
+        raise _err(str(path), None, None, "does not exist; check the calibration path")
+    suffix = path.suffix.lower()
+    if suffix in (".yaml", ".yml"):
+        return _load_yaml(path, unit_scale)
+    if suffix == ".toml":
+        return _load_toml(path, unit_scale)
+    raise _err(
+        str(path), None, None, "unknown calibration format; use .yaml, .toml or a 3D-POP directory"
+    )
+
+
+def save_calibration(
+    rig: Rig, path: str | Path, unit_scale: float = ANIPOSE_DEFAULT_UNIT_SCALE
+) -> None:
+    """Write ``rig`` as our YAML (metres) or an Anipose TOML, chosen by the suffix.
+
+    ``unit_scale`` (metres per unit) applies to TOML only: translations are written in
+    that unit (millimetres by default, as Anipose) and recorded in ``[metadata]``.
+    Values are written with full precision, so loading gives the same rig back.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix in (".yaml", ".yml"):
+        _save_yaml(rig, path)
+    elif suffix == ".toml":
+        _save_toml(rig, path, unit_scale)
+    else:
+        raise CalibrationError(f"{path}: cannot save as {suffix!r}; use .yaml or .toml")
+
+
+def _get(obj: Any, key: str, default: Any = None) -> Any:
+    if isinstance(obj, Mapping):
+        return obj.get(key, default)
+    return getattr(obj, key, default)
+
+
+def rig_from_camera_infos(
+    infos: Mapping[str, Any] | Sequence[Any],
+    extrinsics: Rig | Mapping[str, Mapping[str, Any]] | None = None,
+    world_frame: str = "world",
+) -> Rig:
+    """Build a rig from CameraInfo-like intrinsics and separate extrinsics.
+
+    Args:
+        infos: per camera, an object or mapping with ``k`` (9, row-major), ``d``,
+            ``width`` and ``height`` (``sensor_msgs/CameraInfo`` or
+            ``muppet3d_msgs/CameraCalibration``). A mapping is keyed by camera name;
+            a sequence takes names from each item's ``name``. ``header.frame_id`` or
+            ``frame_id`` gives the optical frame when present.
+        extrinsics: a :class:`Rig` (its cameras' ``R``, ``t`` by name) or a mapping
+            name -> ``{"R" or "rvec", "t"}`` in metres; ``None`` takes ``r`` (9) and
+            ``t`` from the items themselves (``CameraCalibration``).
+        world_frame: the frame the extrinsics refer to.
+
+    Raises:
+        CalibrationError: a camera lacks extrinsics or has an invalid field.
+    """
+    if isinstance(infos, Mapping):
+        items = list(infos.items())
+    else:
+        items = [(_get(info, "name"), info) for info in infos]
+    cameras = []
+    for name, info in items:
+        source = f"camera info {name!r}"
+        header = _get(info, "header")
+        frame_id = _get(header, "frame_id", "") if header is not None else ""
+        frame_id = frame_id or _get(info, "frame_id", "") or ""
+        if isinstance(extrinsics, Rig):
+            if name not in extrinsics.names:
+                raise _err(source, name, "extrinsics", f"not in the rig {extrinsics.names}")
+            ext: Mapping[str, Any] = {"R": extrinsics[name].R, "t": extrinsics[name].t}
+        elif extrinsics is not None:
+            if name not in extrinsics:
+                raise _err(source, name, "extrinsics", f"missing; have {sorted(extrinsics)}")
+            ext = extrinsics[name]
+        else:
+            ext = {"R": _get(info, "r"), "t": _get(info, "t")}
+        cameras.append(
+            make_camera(
+                source,
+                name=name,
+                width=_get(info, "width"),
+                height=_get(info, "height"),
+                K=_get(info, "k"),
+                dist=_get(info, "d", []),
+                R=_get(ext, "R"),
+                rvec=_get(ext, "rvec"),
+                t=_get(ext, "t"),
+                frame_id=frame_id,
+            )
+        )
+    return _make_rig(cameras, world_frame, "camera infos")
