@@ -1,0 +1,236 @@
+"""Causal 3D smoothing of one animal's keypoints: a batched constant-velocity Kalman filter.
+
+Model (per keypoint and axis, the textbook constant-velocity filter of filterpy's
+``KalmanFilter`` with ``F = [[1, dt], [0, 1]]``, ``H = [1, 0]`` and the
+piecewise-constant white acceleration noise of
+``filterpy.common.Q_discrete_white_noise(dim=2, dt, var)``)::
+
+    x = [p, v]            position (m) and velocity (m/s)
+    Q = s_a^2 [[dt^4/4, dt^3/2], [dt^3/2, dt^2]]     s_a: acceleration std (m/s^2)
+    R = (s_z / c)^2       s_z: measurement std (m), c: triangulation confidence
+
+The three axes of a keypoint share ``F``, ``Q`` and ``R``, so they share the
+covariance: one 2x2 covariance per keypoint, the filter for all K x 3 channels
+runs as a few numpy operations (a 54-state filterpy ``KalmanFilter`` gives the
+same numbers at many times the cost; ``muppet3d bench smoothing`` measures both).
+
+Each keypoint is gated on the Mahalanobis distance of its 3D innovation
+(chi-square, 3 degrees of freedom): a jump no plausible motion explains is
+rejected and the keypoint is predicted instead. A keypoint gated
+``gate_reset_after`` times in a row is re-initialised at the measurement, so the
+filter cannot lock onto a stale position. Keypoints without a measurement coast
+on the prediction for up to ``max_coast_s``; after that they are NaN.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+from scipy.stats import chi2
+
+from .keypoints import NUM_KEYPOINTS
+
+
+class FilterState(IntEnum):
+    """State of one identity's filter."""
+
+    EMPTY = 0  # never measured (or reset): no estimate
+    TRACKING = 1  # at least one keypoint measured in the last step
+    COASTING = 2  # nothing measured in the last step; output is the prediction
+    LOST = 3  # nothing measured for longer than max_coast_s; output is NaN
+
+
+@dataclass
+class SmoothingConfig:
+    """Noise model and limits of :class:`PoseFilter` (SI units).
+
+    Attributes:
+        accel_std: process noise, std of the white acceleration (m/s^2).
+        measurement_std: std of a triangulated keypoint at confidence 1 (m).
+        init_velocity_std: velocity std of a newly initialised keypoint (m/s).
+        min_confidence: confidences are clipped to at least this before scaling
+            the measurement std (so a 0.01 confidence means at most 1/min x std).
+        gate_probability: chi-square probability of the innovation gate; 0
+            disables gating.
+        gate_reset_after: consecutive gated measurements that re-initialise a
+            keypoint at the measurement.
+        max_coast_s: longest prediction without a measurement before a keypoint
+            (and, with no keypoint left, the identity) is lost.
+    """
+
+    accel_std: float = 30.0
+    measurement_std: float = 0.01
+    init_velocity_std: float = 2.0
+    min_confidence: float = 0.1
+    gate_probability: float = 0.9999
+    gate_reset_after: int = 5
+    max_coast_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("accel_std", "measurement_std", "init_velocity_std", "max_coast_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"SmoothingConfig.{name} must be > 0, got {getattr(self, name)}")
+        if not 0 < self.min_confidence <= 1:
+            raise ValueError(
+                f"SmoothingConfig.min_confidence must be in (0, 1], got {self.min_confidence}"
+            )
+        if not 0 <= self.gate_probability < 1:
+            raise ValueError(
+                f"SmoothingConfig.gate_probability must be in [0, 1), got {self.gate_probability}"
+            )
+        if self.gate_reset_after < 1:
+            raise ValueError(
+                f"SmoothingConfig.gate_reset_after must be >= 1, got {self.gate_reset_after}"
+            )
+
+    @property
+    def gate_d2(self) -> float:
+        """Squared Mahalanobis distance beyond which a 3D innovation is rejected."""
+        return float(chi2.ppf(self.gate_probability, 3)) if self.gate_probability > 0 else np.inf
+
+
+@dataclass
+class FilterOutput:
+    """Result of one :meth:`PoseFilter.step`.
+
+    Attributes:
+        keypoints: ``(K, 3)`` filtered positions (m), NaN where unknown or lost.
+        velocity: ``(K, 3)`` filtered velocities (m/s), NaN like ``keypoints``.
+        position_std: ``(K,)`` std of each position along one axis (m), NaN likewise.
+        updated: ``(K,)`` measurement accepted (or started the keypoint) this step.
+        gated: ``(K,)`` measurement rejected by the gate this step.
+        state: the identity's :class:`FilterState` after this step.
+    """
+
+    keypoints: np.ndarray
+    velocity: np.ndarray
+    position_std: np.ndarray
+    updated: np.ndarray
+    gated: np.ndarray
+    state: FilterState
+
+
+class PoseFilter:
+    """Kalman filter of one identity's K keypoints (see the module docstring)."""
+
+    def __init__(self, config: SmoothingConfig | None = None, num_keypoints: int = NUM_KEYPOINTS):
+        self.config = config or SmoothingConfig()
+        self.num_keypoints = num_keypoints
+        self._gate_d2 = self.config.gate_d2
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything (state EMPTY)."""
+        k = self.num_keypoints
+        self.x = np.full((k, 3), np.nan)  # positions
+        self.v = np.full((k, 3), np.nan)  # velocities
+        # Covariance [[P00, P01], [P01, P11]] shared by the three axes of a keypoint.
+        self.P00 = np.full(k, np.nan)
+        self.P01 = np.full(k, np.nan)
+        self.P11 = np.full(k, np.nan)
+        self.known = np.zeros(k, dtype=bool)
+        self.last_measured_ns = np.zeros(k, dtype=np.int64)
+        self.gated_run = np.zeros(k, dtype=np.int64)
+        self.stamp_ns: int | None = None
+        self.state = FilterState.EMPTY
+
+    def step(
+        self,
+        stamp_ns: int,
+        measurement: np.ndarray | None = None,
+        confidence: np.ndarray | None = None,
+    ) -> FilterOutput:
+        """Advance to ``stamp_ns`` and fuse a measurement.
+
+        Args:
+            stamp_ns: time of the measurement (frame-set stamp); dt comes from the
+                previous step's stamp. A stamp earlier than the previous one means
+                the source restarted: the filter resets and starts again.
+            measurement: ``(K, 3)`` triangulated keypoints in metres, NaN rows
+                where missing; ``None`` to predict only.
+            confidence: ``(K,)`` triangulation confidence in [0, 1] scaling the
+                measurement std by ``1 / max(confidence, min_confidence)``; ``None``
+                for confidence 1.
+        """
+        cfg = self.config
+        k = self.num_keypoints
+        if self.stamp_ns is not None and stamp_ns < self.stamp_ns:
+            self.reset()
+        if self.stamp_ns is not None:
+            self._predict((stamp_ns - self.stamp_ns) * 1e-9)
+        self.stamp_ns = int(stamp_ns)
+
+        if measurement is None:
+            z = np.full((k, 3), np.nan)
+        else:
+            z = np.asarray(measurement, dtype=np.float64).reshape(k, 3)
+        has_z = np.isfinite(z).all(axis=1)
+        if confidence is None:
+            c = np.ones(k)
+        else:
+            c = np.nan_to_num(np.asarray(confidence, dtype=np.float64).reshape(k), nan=0.0)
+        r = (cfg.measurement_std / np.clip(c, cfg.min_confidence, 1.0)) ** 2
+
+        # Keypoints not seen for longer than max_coast_s are forgotten.
+        expired = self.known & (stamp_ns - self.last_measured_ns > cfg.max_coast_s * 1e9)
+        self.known &= ~expired
+
+        y = z - self.x
+        S = self.P00 + r
+        d2 = np.einsum("ka,ka->k", y, y) / S
+        fuse = has_z & self.known
+        gated = fuse & ~(d2 <= self._gate_d2)
+        self.gated_run = np.where(gated, self.gated_run + 1, 0)
+        restart = gated & (self.gated_run >= cfg.gate_reset_after)
+        gated &= ~restart
+        fuse &= ~gated & ~restart
+        start = (has_z & ~self.known) | restart
+
+        if fuse.any():
+            K0 = np.where(fuse, self.P00 / S, 0.0)
+            K1 = np.where(fuse, self.P01 / S, 0.0)
+            yf = np.where(fuse[:, None], y, 0.0)
+            self.x = self.x + K0[:, None] * yf
+            self.v = self.v + K1[:, None] * yf
+            P00, P01 = self.P00, self.P01
+            self.P00 = np.where(fuse, (1.0 - K0) * P00, P00)
+            self.P01 = np.where(fuse, (1.0 - K0) * P01, P01)
+            self.P11 = np.where(fuse, self.P11 - K1 * P01, self.P11)
+        if start.any():
+            self.x[start] = z[start]
+            self.v[start] = 0.0
+            self.P00[start] = r[start]
+            self.P01[start] = 0.0
+            self.P11[start] = cfg.init_velocity_std**2
+            self.known |= start
+            self.gated_run[start] = 0
+        updated = fuse | start
+        self.last_measured_ns[updated] = stamp_ns
+
+        if updated.any():
+            self.state = FilterState.TRACKING
+        elif self.known.any():
+            self.state = FilterState.COASTING
+        elif self.state != FilterState.EMPTY:
+            self.state = FilterState.LOST
+        mask = self.known[:, None]
+        return FilterOutput(
+            keypoints=np.where(mask, self.x, np.nan),
+            velocity=np.where(mask, self.v, np.nan),
+            position_std=np.where(self.known, np.sqrt(self.P00), np.nan),
+            updated=updated,
+            gated=gated,
+            state=self.state,
+        )
+
+    def _predict(self, dt: float) -> None:
+        if dt <= 0.0:
+            return
+        q = self.config.accel_std**2
+        self.x = self.x + dt * self.v
+        P00, P01, P11 = self.P00, self.P01, self.P11
+        self.P00 = P00 + 2.0 * dt * P01 + dt * dt * P11 + q * dt**4 / 4.0
+        self.P01 = P01 + dt * P11 + q * dt**3 / 2.0
+        self.P11 = P11 + q * dt * dt

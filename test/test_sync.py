@@ -1,0 +1,165 @@
+"""FrameSynchronizer on scripted stamps and wall-clock arrivals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from muppet3d_ros.core.detections import Detections
+from muppet3d_ros.core.sync import FrameSynchronizer
+
+MS = 1_000_000
+CAMS = ["cam0", "cam1", "cam2", "cam3"]
+
+
+def det(cam: str, stamp_ns: int) -> Detections:
+    return Detections.empty(camera=cam, stamp_ns=stamp_ns)
+
+
+def make(**kw) -> FrameSynchronizer:
+    args = dict(slop_ns=5 * MS, deadline_ns=50 * MS, stale_timeout_ns=500 * MS, min_views=2)
+    args.update(kw)
+    return FrameSynchronizer(CAMS, **args)
+
+
+def test_all_present_emits_on_last_view_with_median_stamp():
+    sync = make()
+    jitter = [0, 2, 1, 3]
+    out = []
+    for i, cam in enumerate(CAMS):
+        out += sync.push(det(cam, 1000 * MS + jitter[i] * MS), now_ns=i)
+        if i < 3:
+            assert out == []
+    assert len(out) == 1
+    fs = out[0]
+    assert fs.complete and list(fs.views) == CAMS
+    # lower median of 1000, 1001, 1002, 1003 ms
+    assert fs.stamp_ns == 1001 * MS
+    assert fs.spread_ns == 3 * MS
+    assert sync.counters["emitted_complete"] == 1
+
+
+def test_stream_of_frames_in_stamp_order_with_shuffled_arrivals():
+    sync = make()
+    rng = np.random.default_rng(0)
+    msgs = [(cam, f * 33 * MS + int(rng.integers(0, 3)) * MS) for f in range(20) for cam in CAMS]
+    # arrivals interleaved within a frame and one frame of lag between cameras
+    order = sorted(range(len(msgs)), key=lambda i: msgs[i][1] + (i % 4) * 20 * MS)
+    out = []
+    for n, i in enumerate(order):
+        out += sync.push(det(*msgs[i]), now_ns=n * MS)
+    stamps = [fs.stamp_ns for fs in out]
+    assert len(out) == 20 and all(fs.complete for fs in out)
+    assert stamps == sorted(stamps)
+    assert sync.counters["dropped_late"] == 0
+
+
+def test_missing_view_waits_for_deadline_then_emits_partial():
+    sync = make()
+    for cam in CAMS[:3]:
+        assert sync.push(det(cam, 0), now_ns=0) == []
+    assert sync.poll(now_ns=49 * MS) == []
+    out = sync.poll(now_ns=50 * MS)
+    assert len(out) == 1 and out[0].missing == ["cam3"] and sync.counters["emitted_partial"] == 1
+    # the late view of that frame is dropped and counted, not emitted
+    assert sync.push(det("cam3", 1 * MS), now_ns=60 * MS) == []
+    assert sync.counters["dropped_late"] == 1
+    assert any("late cam3" in e for e in sync.pop_events())
+
+
+def test_newer_message_decides_a_missing_view_without_waiting():
+    sync = make()
+    for cam in CAMS[:3]:
+        sync.push(det(cam, 0), now_ns=0)
+    # cam3 dropped frame 0 but sends frame 1: frame 0 is emitted at once
+    out = sync.push(det("cam3", 33 * MS), now_ns=1 * MS)
+    assert len(out) == 1 and out[0].missing == ["cam3"] and out[0].stamp_ns == 0
+
+
+def test_dead_camera_goes_stale_then_others_flow_then_rejoins():
+    sync = make()
+    t = 0
+    frame = 33 * MS
+    # frame 0: all cameras
+    for cam in CAMS:
+        sync.push(det(cam, 0), now_ns=t)
+    # cam3 dies: frames wait for the deadline until cam3 is stale
+    emitted_at = []
+    for f in range(1, 30):
+        t = f * frame
+        for cam in CAMS[:3]:
+            for fs in sync.push(det(cam, f * frame), now_ns=t):
+                emitted_at.append((fs.stamp_ns, t))
+        for fs in sync.poll(now_ns=t + 10 * MS):
+            emitted_at.append((fs.stamp_ns, t + 10 * MS))
+    assert sync.counters["went_stale"] == 1
+    assert "cam3" not in sync.live_cameras(t)
+    # after stale (500 ms after cam3's last message) sets are emitted on arrival
+    late = [(s, w) for s, w in emitted_at if w > 600 * MS]
+    assert late and all(w - s <= 10 * MS for s, w in late) and all(w == s for s, w in late[-3:])
+    # rejoin
+    t = 30 * frame
+    out = []
+    for cam in reversed(CAMS):
+        out += sync.push(det(cam, 30 * frame), now_ns=t)
+    assert sync.counters["rejoined"] == 1
+    assert len(out) == 1 and out[0].complete
+    assert sync.staleness_s(t)["cam3"] == 0.0
+
+
+def test_below_min_views_is_dropped_and_counted():
+    sync = make(min_views=3)
+    sync.push(det("cam0", 0), now_ns=0)
+    sync.push(det("cam1", 0), now_ns=0)
+    assert sync.poll(now_ns=100 * MS) == []
+    assert sync.counters["dropped_incomplete"] == 2
+
+
+def test_bounded_buffer_drops_oldest():
+    sync = make(max_buffer=5)
+    # cam1's clock is 10 s ahead: it never matches and would grow without bound
+    for f in range(20):
+        sync.push(det("cam1", 10_000 * MS + f * 33 * MS), now_ns=f)
+    assert sync.buffered()["cam1"] == 5
+    assert sync.counters["dropped_overflow"] == 15
+
+
+def test_unknown_camera_counted():
+    sync = make()
+    assert sync.push(det("camX", 0), now_ns=0) == []
+    assert sync.counters["dropped_unknown_camera"] == 1
+    assert "camX" in sync.pop_events()[0]
+
+
+def test_bag_loop_resets():
+    sync = make()
+    for f in range(5):
+        for cam in CAMS:
+            sync.push(det(cam, 5000 * MS + f * 33 * MS), now_ns=f * 33 * MS)
+    # one message still buffered when the loop comes
+    sync.push(det("cam0", 5000 * MS + 5 * 33 * MS), now_ns=200 * MS)
+    out = []
+    # the bag starts again from its first stamp, 5 s earlier
+    for cam in CAMS:
+        out += sync.push(det(cam, 0), now_ns=300 * MS)
+    assert sync.counters["resets"] == 1 and sync.counters["dropped_reset"] == 1
+    assert len(out) == 1 and out[0].stamp_ns == 0
+    assert any("jumped back" in e for e in sync.pop_events())
+
+
+def test_two_messages_in_one_window_keep_the_first():
+    sync = make()
+    sync.push(det("cam0", 0), now_ns=0)
+    sync.push(det("cam0", 2 * MS), now_ns=0)
+    out = []
+    for cam in CAMS[1:]:
+        out += sync.push(det(cam, 0), now_ns=0)
+    assert len(out) == 1 and out[0].views["cam0"].stamp_ns == 0
+    assert sync.counters["dropped_duplicate"] == 1
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="min_views"):
+        make(min_views=5)
+    with pytest.raises(ValueError, match="unique"):
+        FrameSynchronizer(["a", "a"], 1, 1, 1)
