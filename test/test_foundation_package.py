@@ -1,0 +1,135 @@
+"""The package is laid out and installs the way a ROS 2 lab expects."""
+
+from __future__ import annotations
+
+import ast
+import os
+import shutil
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+NODES = ["pose_node", "tracker_node", "fusion_node", "bag_player", "bag_recorder"]
+
+
+def console_scripts() -> dict[str, str]:
+    tree = ast.parse((ROOT / "setup.py").read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Dict):
+            for key, value in zip(node.keys, node.values, strict=True):
+                if isinstance(key, ast.Constant) and key.value == "console_scripts":
+                    entries = [ast.unparse(e).strip("f'\"") for e in value.elts]  # type: ignore[attr-defined]
+                    return {e.split("=")[0].strip(): e.split("=")[1].strip() for e in entries}
+    raise AssertionError("setup.py declares no console_scripts")
+
+
+def test_layout_and_manifests() -> None:
+    for path in [
+        "package.xml",
+        "setup.py",
+        "setup.cfg",
+        "resource/muppet3d_ros",
+        "msg/package.xml",
+        "msg/CMakeLists.txt",
+        "README.md",
+        "Makefile",
+        ".ci/run",
+        "config",
+        "launch",
+        "bags",
+    ]:
+        assert (ROOT / path).exists(), path
+    pkg = ET.parse(ROOT / "package.xml").getroot()
+    assert pkg.get("format") == "3"
+    assert pkg.findtext("name") == "muppet3d_ros"
+    deps = {e.text for e in pkg.iter("exec_depend")}
+    assert {
+        "rclpy",
+        "muppet3d_msgs",
+        "sensor_msgs",
+        "visualization_msgs",
+        "diagnostic_msgs",
+    } <= deps
+    assert "install_scripts=$base/lib/muppet3d_ros" in (ROOT / "setup.cfg").read_text()
+    msgs = ET.parse(ROOT / "msg" / "package.xml").getroot()
+    assert msgs.findtext("name") == "muppet3d_msgs"
+    cmake = (ROOT / "msg" / "CMakeLists.txt").read_text()
+    for msg in (ROOT / "msg" / "msg").glob("*.msg"):
+        assert f'"msg/{msg.name}"' in cmake, f"{msg.name} is not generated"
+
+
+def test_every_node_entry_point_resolves() -> None:
+    scripts = console_scripts()
+    assert set(NODES) | {"muppet3d"} <= set(scripts)
+    for name, target in scripts.items():
+        module, func = target.split(":")
+        code = f"import {module} as m; assert callable(m.{func})"
+        run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+        assert run.returncode == 0, f"{name} -> {target}: {run.stderr[-800:]}"
+
+
+def test_launch_file_compiles_and_names_existing_executables() -> None:
+    source = (ROOT / "launch" / "muppet3d.launch.py").read_text()
+    tree = ast.parse(source)
+    compile(source, "muppet3d.launch.py", "exec")
+    named = {
+        kw.value.value
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Call)
+        for kw in node.keywords
+        if kw.arg == "executable" and isinstance(kw.value, ast.Constant)
+    }
+    assert {"pose_node", "tracker_node", "fusion_node"} <= named
+    assert named <= set(console_scripts())
+    for yaml_name in ("graph.yaml", "pose.yaml", "tracker.yaml", "fusion.yaml"):
+        if f'"{yaml_name}"' in source:
+            assert (ROOT / "config" / yaml_name).exists(), yaml_name
+
+
+@pytest.mark.skipif(
+    shutil.which("colcon", path=str(Path(sys.executable).parent)) is None,
+    reason="colcon is installed by make setup",
+)
+def test_colcon_builds_both_packages_and_installs_every_node(tmp_path: Path) -> None:
+    venv = Path(sys.executable).parent.parent
+    env = {
+        **os.environ,
+        "CMAKE_PREFIX_PATH": str(venv),
+        "PATH": f"{venv / 'bin'}:{os.environ['PATH']}",
+    }
+    cmd = [
+        str(venv / "bin" / "colcon"),
+        "--log-base",
+        str(tmp_path / "log"),
+        "build",
+        "--base-paths",
+        str(ROOT),
+        str(ROOT / "msg"),
+        "--build-base",
+        str(tmp_path / "build"),
+        "--install-base",
+        str(tmp_path / "install"),
+        "--cmake-args",
+        f"-DPython3_EXECUTABLE={sys.executable}",
+        "-DBUILD_TESTING=OFF",
+    ]
+    run = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    lib = tmp_path / "install" / "muppet3d_ros" / "lib" / "muppet3d_ros"
+    for exe in [*NODES, "muppet3d"]:
+        assert (lib / exe).is_file() and os.access(lib / exe, os.X_OK), exe
+    share = tmp_path / "install" / "muppet3d_msgs" / "share" / "muppet3d_msgs" / "msg"
+    assert (share / "AnimalPose3DArray.msg").exists()
+    assert (
+        tmp_path
+        / "install"
+        / "muppet3d_ros"
+        / "share"
+        / "muppet3d_ros"
+        / "launch"
+        / "muppet3d.launch.py"
+    ).exists()
