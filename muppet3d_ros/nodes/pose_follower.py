@@ -1,0 +1,86 @@
+"""Example downstream consumer: follow one identity's head, as a VR stimulus node would.
+
+Subscribes ``/muppet3d/poses`` and the latched ``/muppet3d/identities``;
+publishes the followed bird's head pose on ``~/head_pose``
+(``geometry_msgs/PoseStamped``, world frame, stamp of the source images) and
+logs the end-to-end latency from image stamp to reception.
+
+    ros2 run muppet3d_ros pose_follower --ros-args -p follow_id:=3
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from muppet3d_msgs.msg import AnimalPose3D, AnimalPose3DArray, IdentityTable
+from rclpy.node import Node
+
+from ..core.head import head_pose
+from ..core.keypoints import reorder_index
+from .common import Diagnostics, latched_qos, qos_from_params, run, stamp_to_ns
+
+
+class PoseFollower(Node):
+    def __init__(self) -> None:
+        super().__init__("pose_follower")
+        # -1: follow the lowest confirmed id present, switching only when it disappears.
+        self.follow_id = int(self.declare_parameter("follow_id", -1).value)
+        self.diag = Diagnostics(self)
+        self.table: IdentityTable | None = None
+        self.current = self.follow_id
+        qos = qos_from_params(self, "poses", "reliable")
+        self.create_subscription(AnimalPose3DArray, "/muppet3d/poses", self.on_poses, qos)
+        self.create_subscription(
+            IdentityTable, "/muppet3d/identities", self.on_table, latched_qos()
+        )
+        self.pub = self.create_publisher(PoseStamped, "~/head_pose", 10)
+        self.get_logger().info(f"following id {self.follow_id} (-1: lowest confirmed)")
+
+    def on_table(self, msg: IdentityTable) -> None:
+        self.table = msg
+        for event in msg.events:
+            self.get_logger().info(f"identity table: {event}")
+
+    def pick(self, msg: AnimalPose3DArray) -> AnimalPose3D | None:
+        by_id = {a.id: a for a in msg.animals}
+        if self.follow_id >= 0:
+            return by_id.get(self.follow_id)
+        if self.current not in by_id:
+            confirmed = sorted(
+                i for i, a in by_id.items() if a.state == AnimalPose3D.STATE_CONFIRMED
+            )
+            if not confirmed:
+                return None
+            self.current = confirmed[0]
+            self.get_logger().info(f"now following id {self.current}")
+        return by_id[self.current]
+
+    def on_poses(self, msg: AnimalPose3DArray) -> None:
+        latency = (self.get_clock().now().nanoseconds - stamp_to_ns(msg.header.stamp)) * 1e-9
+        self.diag.latency("image_to_follower", latency)
+        self.diag.tick("poses")
+        animal = self.pick(msg)
+        if animal is None:
+            self.diag.count("not_seen")
+            return
+        order = reorder_index(msg.keypoint_names)
+        kp = np.array([(p.x, p.y, p.z) for p in animal.keypoints], dtype=np.float64)[order]
+        head = head_pose(kp)
+        if head is None:
+            self.diag.count("head_not_triangulated")
+            return
+        out = PoseStamped()
+        out.header = msg.header
+        out.pose.position.x, out.pose.position.y, out.pose.position.z = head.position.tolist()
+        q = head.quaternion.tolist()
+        out.pose.orientation.x, out.pose.orientation.y = q[0], q[1]
+        out.pose.orientation.z, out.pose.orientation.w = q[2], q[3]
+        self.pub.publish(out)
+        self.diag.set("following", animal.id)
+        self.diag.set("latency_ms_last", f"{latency * 1e3:.1f}")
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(run(PoseFollower, args))
