@@ -142,3 +142,17 @@ def test_stamp_backwards_resets_and_low_confidence_weighs_less():
 def test_bad_config():
     with pytest.raises(ValueError, match="measurement_std"):
         SmoothingConfig(measurement_std=0)
+
+
+def test_predict_then_update_equals_step():
+    gt = truth(np.arange(12) * FPS_NS * 1e-9)
+    a, b = PoseFilter(), PoseFilter()
+    for i in range(10):
+        a.step(i * FPS_NS, gt[i])
+        b.update(gt[i], i * FPS_NS)
+    predicted = b.predict(10 * FPS_NS)
+    np.testing.assert_allclose(predicted, b.predict(10 * FPS_NS))  # idempotent at one stamp
+    assert b.state == FilterState.COASTING
+    np.testing.assert_allclose(predicted, gt[10], atol=0.02)
+    np.testing.assert_allclose(b.update(gt[10], 10 * FPS_NS), a.step(10 * FPS_NS, gt[10]).keypoints)
+    assert b.last is not None and b.last.state == FilterState.TRACKING

@@ -135,6 +135,43 @@ class PoseFilter:
         self.gated_run = np.zeros(k, dtype=np.int64)
         self.stamp_ns: int | None = None
         self.state = FilterState.EMPTY
+        self.last: FilterOutput | None = None
+
+    def predict(self, stamp_ns: int) -> np.ndarray:
+        """Advance the filter to ``stamp_ns`` without a measurement (filterpy's ``predict``).
+
+        Returns the ``(K, 3)`` predicted keypoints, NaN where unknown. Calling it
+        again, or :meth:`update`, at the same stamp does not predict twice, so
+        ``predict(t)`` (to reproject the expected pose) then ``update(z, t)`` is
+        the intended use. A stamp earlier than the filter's means the source
+        restarted: the filter resets. Keypoints unmeasured for longer than
+        ``max_coast_s`` are forgotten (NaN); the state becomes COASTING, or LOST
+        when no keypoint is left.
+        """
+        self._advance(int(stamp_ns))
+        return np.where(self.known[:, None], self.x, np.nan)
+
+    def _advance(self, stamp_ns: int) -> None:
+        if self.stamp_ns is not None and stamp_ns < self.stamp_ns:
+            self.reset()
+        if self.stamp_ns is not None and stamp_ns > self.stamp_ns:
+            self._predict((stamp_ns - self.stamp_ns) * 1e-9)
+            self.known &= stamp_ns - self.last_measured_ns <= self.config.max_coast_s * 1e9
+            if self.known.any():
+                self.state = FilterState.COASTING
+            elif self.state != FilterState.EMPTY:
+                self.state = FilterState.LOST
+        self.stamp_ns = stamp_ns
+
+    def update(
+        self, measurement: np.ndarray, stamp_ns: int, confidence: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Predict to ``stamp_ns`` and fuse ``measurement``; the ``(K, 3)`` filtered keypoints.
+
+        Same as :meth:`step` but returns the keypoints only (the rest stays in
+        :attr:`last`).
+        """
+        return self.step(stamp_ns, measurement, confidence).keypoints
 
     def step(
         self,
@@ -142,44 +179,34 @@ class PoseFilter:
         measurement: np.ndarray | None = None,
         confidence: np.ndarray | None = None,
     ) -> FilterOutput:
-        """Advance to ``stamp_ns`` and fuse a measurement.
+        """Advance to ``stamp_ns`` (see :meth:`predict`) and fuse a measurement.
 
         Args:
             stamp_ns: time of the measurement (frame-set stamp); dt comes from the
-                previous step's stamp. A stamp earlier than the previous one means
-                the source restarted: the filter resets and starts again.
+                previous stamp, so irregular frame intervals are handled.
             measurement: ``(K, 3)`` triangulated keypoints in metres, NaN rows
-                where missing; ``None`` to predict only.
+                where missing; ``None`` to predict only (coasting).
             confidence: ``(K,)`` triangulation confidence in [0, 1] scaling the
                 measurement std by ``1 / max(confidence, min_confidence)``; ``None``
                 for confidence 1.
         """
         cfg = self.config
         k = self.num_keypoints
-        if self.stamp_ns is not None and stamp_ns < self.stamp_ns:
-            self.reset()
-        if self.stamp_ns is not None:
-            self._predict((stamp_ns - self.stamp_ns) * 1e-9)
-        self.stamp_ns = int(stamp_ns)
-
+        self._advance(int(stamp_ns))
         if measurement is None:
             z = np.full((k, 3), np.nan)
         else:
             z = np.asarray(measurement, dtype=np.float64).reshape(k, 3)
         has_z = np.isfinite(z).all(axis=1)
         if confidence is None:
-            c = np.ones(k)
+            r = np.full(k, cfg.measurement_std**2)
         else:
             c = np.nan_to_num(np.asarray(confidence, dtype=np.float64).reshape(k), nan=0.0)
-        r = (cfg.measurement_std / np.clip(c, cfg.min_confidence, 1.0)) ** 2
-
-        # Keypoints not seen for longer than max_coast_s are forgotten.
-        expired = self.known & (stamp_ns - self.last_measured_ns > cfg.max_coast_s * 1e9)
-        self.known &= ~expired
+            r = (cfg.measurement_std / np.clip(c, cfg.min_confidence, 1.0)) ** 2
 
         y = z - self.x
         S = self.P00 + r
-        d2 = np.einsum("ka,ka->k", y, y) / S
+        d2 = (y * y).sum(axis=1) / S
         fuse = has_z & self.known
         gated = fuse & ~(d2 <= self._gate_d2)
         self.gated_run = np.where(gated, self.gated_run + 1, 0)
@@ -194,10 +221,11 @@ class PoseFilter:
             yf = np.where(fuse[:, None], y, 0.0)
             self.x = self.x + K0[:, None] * yf
             self.v = self.v + K1[:, None] * yf
-            P00, P01 = self.P00, self.P01
-            self.P00 = np.where(fuse, (1.0 - K0) * P00, P00)
-            self.P01 = np.where(fuse, (1.0 - K0) * P01, P01)
-            self.P11 = np.where(fuse, self.P11 - K1 * P01, self.P11)
+            # With K0 = K1 = 0 where not fused these leave P unchanged there.
+            P01 = self.P01
+            self.P00 = (1.0 - K0) * self.P00
+            self.P01 = (1.0 - K0) * P01
+            self.P11 = self.P11 - K1 * P01
         if start.any():
             self.x[start] = z[start]
             self.v[start] = 0.0
@@ -207,16 +235,11 @@ class PoseFilter:
             self.known |= start
             self.gated_run[start] = 0
         updated = fuse | start
-        self.last_measured_ns[updated] = stamp_ns
-
         if updated.any():
+            self.last_measured_ns[updated] = self.stamp_ns
             self.state = FilterState.TRACKING
-        elif self.known.any():
-            self.state = FilterState.COASTING
-        elif self.state != FilterState.EMPTY:
-            self.state = FilterState.LOST
         mask = self.known[:, None]
-        return FilterOutput(
+        self.last = FilterOutput(
             keypoints=np.where(mask, self.x, np.nan),
             velocity=np.where(mask, self.v, np.nan),
             position_std=np.where(self.known, np.sqrt(self.P00), np.nan),
@@ -224,6 +247,7 @@ class PoseFilter:
             gated=gated,
             state=self.state,
         )
+        return self.last
 
     def _predict(self, dt: float) -> None:
         if dt <= 0.0:
