@@ -1,0 +1,77 @@
+"""Each node executable starts from config/ parameters, joins the ROS graph, and stops cleanly."""
+
+from __future__ import annotations
+
+import signal
+import time
+from pathlib import Path
+
+import pytest
+import rclpy
+from ros_process import ROOT, start, stop
+
+CONFIG = ROOT / "config"
+
+
+def node_cases(tmp: Path) -> dict[str, tuple[str, list[str]]]:
+    """executable -> (fully qualified node name, its --ros-args)."""
+    return {
+        "pose_node": (
+            "/cam0/pose_node",
+            ["-r", "__ns:=/cam0", "--params-file", str(CONFIG / "pose.yaml")],
+        ),
+        "tracker_node": (
+            "/cam0/tracker_node",
+            ["-r", "__ns:=/cam0", "--params-file", str(CONFIG / "tracker.yaml")],
+        ),
+        "fusion_node": (
+            "/fusion_node",
+            [
+                "--params-file",
+                str(CONFIG / "fusion.yaml"),
+                "-p",
+                f"calibration:={CONFIG / 'calibration_example.yaml'}",
+            ],
+        ),
+        "bag_player": (
+            "/bag_player",
+            ["-p", f"bag:={ROOT / 'bags' / 'sample'}", "-p", "loop:=true", "-p", "rate:=0.1"],
+        ),
+        "bag_recorder": ("/bag_recorder", ["-p", f"output:={tmp / 'recorded'}"]),
+        "pose_follower": ("/pose_follower", []),
+    }
+
+
+def wait_for_node(name: str, timeout: float = 30.0) -> bool:
+    rclpy.init()
+    probe = rclpy.create_node("lifecycle_probe")
+    try:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            names = {f"{ns.rstrip('/')}/{n}" for n, ns in probe.get_node_names_and_namespaces()}
+            if name in names:
+                return True
+            rclpy.spin_once(probe, timeout_sec=0.2)
+        return False
+    finally:
+        probe.destroy_node()
+        rclpy.try_shutdown()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize(
+    "executable",
+    ["pose_node", "tracker_node", "fusion_node", "bag_player", "bag_recorder", "pose_follower"],
+)
+def test_node_starts_from_config_and_stops_cleanly(
+    executable: str, sig: int, tmp_path: Path
+) -> None:
+    name, args = node_cases(tmp_path)[executable]
+    proc = start(executable, ["--ros-args", *args])
+    try:
+        joined = wait_for_node(name)
+    finally:
+        code, out = stop(proc, sig)
+    assert joined, f"{name} never appeared in the graph:\n{out[-3000:]}"
+    assert code == 0, f"{executable} exited {code} on {signal.Signals(sig).name}:\n{out[-3000:]}"
+    assert "Traceback" not in out, out[-3000:]
