@@ -1,0 +1,197 @@
+"""bag_player: replay a rosbag2 bag with its original timing, QoS and CDR payloads.
+
+Parameters: ``bag`` (path), ``rate`` (speed factor), ``loop``, ``start_offset``
+(s), ``topics`` / ``exclude`` (lists), ``remap`` (``"from:=to"`` list),
+``publish_clock`` (``/clock`` for ``use_sim_time`` nodes), ``wait_for_subscribers``
+(matched subscriptions each non-latched topic waits for, at most
+``wait_timeout`` s, so discovery does not eat the first messages).
+Payloads are published as recorded, never deserialised. Exits 0 at the end
+of the bag (unless looping), 2 on a bad bag or parameter.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy
+from rosgraph_msgs.msg import Clock
+
+from muppet3d_ros.bag.playback import Timeline, latched_before, parse_remaps
+from muppet3d_ros.bag.qos import is_latched
+from muppet3d_ros.bag.rclpy_interop import message_class, playback_profile
+from muppet3d_ros.bag.reader import BagError, BagMessage, BagReader
+from muppet3d_ros.nodes.common import Diagnostics, StartupError, ns_to_stamp, run
+
+# Each timer callback publishes what falls due within this window, sleeping
+# between messages for accurate timing, then returns so signals are handled.
+_HORIZON_S = 0.02
+_PROGRESS_PERIOD_S = 1.0
+_ACK_TIMEOUT_S = 5.0
+
+
+class BagPlayer(Node):
+    """Publishes a bag's raw messages on their recorded topics at their recorded times."""
+
+    def __init__(self) -> None:
+        super().__init__("bag_player")
+        bag = self.declare_parameter("bag", "").value
+        rate = float(self.declare_parameter("rate", 1.0).value)
+        self._loop = bool(self.declare_parameter("loop", False).value)
+        offset = float(self.declare_parameter("start_offset", 0.0).value)
+        include = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY).value or []
+        exclude = self.declare_parameter("exclude", Parameter.Type.STRING_ARRAY).value or []
+        remap = self.declare_parameter("remap", Parameter.Type.STRING_ARRAY).value or []
+        self._publish_clock = bool(self.declare_parameter("publish_clock", False).value)
+        self._wait_n = int(self.declare_parameter("wait_for_subscribers", 0).value)
+        self._wait_timeout = float(self.declare_parameter("wait_timeout", 10.0).value)
+        if not bag:
+            raise StartupError("parameter 'bag' is empty; pass -p bag:=<rosbag2 dir or .mcap>")
+        try:
+            self._reader = BagReader(bag)
+            self._topics = self._reader.select(include, exclude)
+            self._timeline = Timeline.for_bag(self._reader, offset, rate)
+            remaps = parse_remaps(remap)
+        except (BagError, ValueError) as exc:
+            raise StartupError(str(exc)) from exc
+        if not self._topics:
+            raise StartupError(
+                f"no topics to play from {bag} (topics={include}, exclude={exclude})"
+            )
+        self._pubs = {}
+        for topic in self._topics:
+            info = self._reader.topics[topic]
+            try:
+                cls = message_class(info.msgtype)
+            except (ImportError, AttributeError) as exc:
+                raise StartupError(
+                    f"message type {info.msgtype} of {topic} is not installed ({exc}); "
+                    f"install its package or add {topic} to 'exclude'"
+                ) from exc
+            qos = playback_profile(info.qos)
+            self._pubs[topic] = self.create_publisher(cls, remaps.get(topic, topic), qos)
+            self.get_logger().info(
+                f"play {topic} -> {remaps.get(topic, topic)} [{info.msgtype}] "
+                f"{info.message_count} msgs, reliability={qos.reliability.name.lower()} "
+                f"durability={qos.durability.name.lower()}"
+            )
+        self._latched = [t for t in self._topics if is_latched(self._reader.topics[t].qos)]
+        self._clock_pub = (
+            self.create_publisher(Clock, "/clock", 10) if self._publish_clock else None
+        )
+        self._diag = Diagnostics(self)
+        self._count = 0
+        self._loops = 0
+        self._wait_until = time.monotonic() + self._wait_timeout
+        self._started = False
+        self._pending: BagMessage | None = None
+        self._messages = iter(())
+        self._t0 = 0.0
+        self._last_progress = 0.0
+        self._timer = self.create_timer(_HORIZON_S / 2, self._tick)
+
+    def _ready(self) -> bool:
+        """True once every non-latched topic has its wanted subscriptions, or on timeout."""
+        if self._wait_n <= 0:
+            return True
+        short = [
+            topic
+            for topic, pub in self._pubs.items()
+            if pub.qos_profile.durability != DurabilityPolicy.TRANSIENT_LOCAL
+            and pub.get_subscription_count() < self._wait_n
+        ]
+        if not short:
+            return True
+        if time.monotonic() >= self._wait_until:
+            self.get_logger().warn(
+                f"wait_for_subscribers={self._wait_n}: timed out after {self._wait_timeout} s "
+                f"waiting on {short}; playing anyway"
+            )
+            self._diag.count("wait/timed_out")
+            return True
+        return False
+
+    def _start_pass(self) -> None:
+        """Start (or restart, when looping) playback from the timeline's beginning."""
+        begin = self._timeline.begin_ns
+        for msg in latched_before(self._reader, self._latched, begin):
+            self._publish(msg)
+        self._messages = self._reader.messages(self._topics, start_ns=begin)
+        self._pending = next(self._messages, None)
+        self._t0 = time.monotonic()
+
+    def _publish(self, msg: BagMessage) -> None:
+        if self._clock_pub is not None:
+            self._clock_pub.publish(Clock(clock=ns_to_stamp(msg.stamp_ns)))
+        self._pubs[msg.topic].publish(msg.data)
+        self._count += 1
+        self._diag.tick("published")
+
+    def _tick(self) -> None:
+        if not self._started:
+            if not self._ready():
+                return
+            self._started = True
+            self._start_pass()
+        horizon = time.monotonic() + _HORIZON_S
+        while self._pending is not None:
+            due = self._t0 + self._timeline.due_s(self._pending.stamp_ns)
+            now = time.monotonic()
+            if due > horizon:
+                break
+            if due > now:
+                time.sleep(due - now)
+            self._publish(self._pending)
+            self._pending = next(self._messages, None)
+        elapsed = time.monotonic() - self._t0
+        if self._clock_pub is not None and self._pending is not None:
+            stamp = min(self._timeline.bag_time_ns(elapsed), self._pending.stamp_ns)
+            self._clock_pub.publish(Clock(clock=ns_to_stamp(stamp)))
+        self._progress(elapsed)
+        if self._pending is None:
+            self._end_of_bag()
+
+    def _progress(self, elapsed: float, final: bool = False) -> None:
+        now = time.monotonic()
+        if not final and now - self._last_progress < _PROGRESS_PERIOD_S:
+            return
+        self._last_progress = now
+        total = self._timeline.duration_s
+        played = min(elapsed * self._timeline.rate, total)
+        pct = 100.0 if total == 0 else 100.0 * played / total
+        end = "\n" if final or not sys.stderr.isatty() else "\r"
+        loop = f" loop {self._loops + 1}" if self._loop else ""
+        sys.stderr.write(
+            f"[bag_player] {played:8.2f} / {total:.2f} s {pct:5.1f}% {self._count} msgs{loop}{end}"
+        )
+        sys.stderr.flush()
+
+    def _end_of_bag(self) -> None:
+        if self._loop:
+            self._loops += 1
+            self._diag.count("loops")
+            self._start_pass()
+            return
+        self._progress(time.monotonic() - self._t0, final=True)
+        # Reliable subscribers get everything before the publishers go away.
+        for topic, pub in self._pubs.items():
+            if not pub.wait_for_all_acked(Duration(seconds=_ACK_TIMEOUT_S)):
+                self.get_logger().warn(f"{topic}: not all messages acknowledged at exit")
+        self.get_logger().info(f"played {self._count} messages from {self._reader.path}")
+        raise SystemExit(0)
+
+    def close(self) -> None:
+        """Release the bag."""
+        self._reader.close()
+
+
+def main(args: list[str] | None = None) -> None:
+    """Console entry point."""
+    sys.exit(run(BagPlayer, args))
+
+
+if __name__ == "__main__":
+    main()
