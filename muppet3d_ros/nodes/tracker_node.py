@@ -1,0 +1,149 @@
+"""Per-camera SORT tracker node: ``detections`` in, ``tracks`` out (same type, same header).
+
+Run one per camera namespace::
+
+    tracker_node --ros-args -r __ns:=/cam0 --params-file config/tracker.yaml
+
+Topics (relative, so they live under the namespace):
+    ``detections`` (sub, ``muppet3d_msgs/Detection2DArray``): the pose node's output.
+    ``tracks`` (pub, ``muppet3d_msgs/Detection2DArray``): the same detections,
+    ``track_id``/``track_confirmed`` filled, header copied from the input.
+
+Parameters: ``max_age``, ``min_hits``, ``iou_threshold``, ``emit_tentative``
+(changeable at run time; live tracks are kept), ``input_reliability``,
+``output_reliability`` and ``queue_depth`` (start-up only).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, replace
+
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from muppet3d_msgs.msg import Detection2DArray
+
+from ..core.sort import CameraTracker, SortConfig
+from .common import Diagnostics, StartupError, qos_from_params, run
+from .convert import detections_from_msg, detections_to_msg
+
+LOG_THROTTLE_S = 5.0
+
+
+class TrackerNode(Node):
+    """Thin adapter around :class:`CameraTracker`: parameters, QoS, messages, counters."""
+
+    def __init__(self) -> None:
+        super().__init__("tracker_node")
+        defaults = SortConfig()
+        for name, value in asdict(defaults).items():
+            # One descriptor each: rclpy records the parameter's type in it.
+            live = ParameterDescriptor(description="SORT setting; may be changed at run time")
+            self.declare_parameter(name, value, live)
+        depth = self.declare_parameter(
+            "queue_depth",
+            10,
+            ParameterDescriptor(
+                description="subscription and publisher queue depth", read_only=True
+            ),
+        ).value
+        if depth < 1:
+            raise StartupError(
+                f"parameter queue_depth={depth} must be >= 1; e.g. -p queue_depth:=10"
+            )
+        try:
+            config = self._config_from(self._parameters_by_name(), defaults)
+        except ValueError as exc:
+            raise StartupError(f"tracker parameters: {exc}") from exc
+        self.tracker = CameraTracker(config)
+        self.diagnostics = Diagnostics(self)
+        in_qos = qos_from_params(self, "input", "reliable", depth)
+        out_qos = qos_from_params(self, "output", "reliable", depth)
+        self.publisher = self.create_publisher(Detection2DArray, "tracks", out_qos)
+        self.subscription = self.create_subscription(
+            Detection2DArray, "detections", self._on_detections, in_qos
+        )
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.get_logger().info(
+            f"tracking {self.subscription.topic_name} -> {self.publisher.topic_name}; "
+            f"SORT {self._describe(config)}, queue_depth={depth}"
+        )
+
+    def _parameters_by_name(self) -> dict[str, object]:
+        names = asdict(SortConfig()).keys()
+        return {name: self.get_parameter(name).value for name in names}
+
+    @staticmethod
+    def _config_from(values: dict[str, object], base: SortConfig) -> SortConfig:
+        """A validated config: ``base`` with ``values`` applied (ValueError names the field)."""
+        return replace(base, **values)
+
+    @staticmethod
+    def _describe(config: SortConfig) -> str:
+        return " ".join(f"{k}={v}" for k, v in asdict(config).items())
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        fields = asdict(SortConfig()).keys()
+        changes = {p.name: p.value for p in params if p.name in fields}
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            config = self._config_from(changes, self.tracker.config)
+        except (ValueError, TypeError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.tracker.config = config
+        self.get_logger().info(f"SORT settings changed: {self._describe(config)}")
+        return SetParametersResult(successful=True)
+
+    def _on_detections(self, msg: Detection2DArray) -> None:
+        start = time.perf_counter()
+        diag = self.diagnostics
+        diag.tick("frames")
+        try:
+            det, problems = detections_from_msg(msg)
+            step = self.tracker.step(det)
+        except Exception as exc:  # a message must never take the node down
+            diag.count("rejected/message")
+            self.get_logger().error(
+                f"message on {self.subscription.topic_name} could not be tracked: {exc!r}",
+                throttle_duration_sec=LOG_THROTTLE_S,
+            )
+            return
+        if problems:
+            diag.count("rejected/structure", len(problems))
+            self.get_logger().error("; ".join(problems), throttle_duration_sec=LOG_THROTTLE_S)
+        if step.duplicate:
+            diag.count("dropped/duplicate_stamp")
+            self.get_logger().warning(
+                f"dropped a message with the same stamp ({det.stamp_ns} ns) as the previous one "
+                "(a publisher sending a frame twice?)",
+                throttle_duration_sec=LOG_THROTTLE_S,
+            )
+            return
+        if step.reset:
+            diag.count("resets/stamp_backwards")
+            self.get_logger().info(
+                f"stamp went back to {det.stamp_ns} ns (bag restarted or looped): tracker reset"
+            )
+        for rejection in step.rejected:
+            diag.count(f"rejected/{rejection.field}")
+        if step.rejected:
+            self.get_logger().error(
+                f"camera {det.camera!r} stamp {det.stamp_ns}: {len(step.rejected)} detection(s) "
+                "rejected: " + "; ".join(str(r) for r in step.rejected),
+                throttle_duration_sec=LOG_THROTTLE_S,
+            )
+        tracks = step.tracks
+        if tracks is None:
+            return
+        self.publisher.publish(detections_to_msg(tracks, msg.header))
+        diag.count("tracks_published", len(tracks))
+        diag.set("live_tracks", self.tracker.sort.num_tracks)
+        diag.latency("update", time.perf_counter() - start)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console-script entry point."""
+    return run(TrackerNode, args)

@@ -1,0 +1,123 @@
+"""The tracker node as a real process over loopback DDS: ids, headers, bad input, parameters."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import rclpy
+from muppet3d_msgs.msg import Detection2D, Detection2DArray, Keypoint2D
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from ros_process import spin_until, start, stop
+
+from muppet3d_ros.core.keypoints import KEYPOINT_NAMES
+
+NS = "/cam0"
+FRAME_NS = 33_333_333
+
+
+def detection(cx: float, cy: float, n_keypoints: int = len(KEYPOINT_NAMES)) -> Detection2D:
+    kps = [Keypoint2D(x=cx + i, y=cy - i, confidence=0.9) for i in range(n_keypoints)]
+    return Detection2D(
+        x1=cx - 20.0,
+        y1=cy - 20.0,
+        x2=cx + 20.0,
+        y2=cy + 20.0,
+        score=0.9,
+        keypoints=kps,
+        track_id=-1,
+    )
+
+
+def message(k: int, dets: list[Detection2D]) -> Detection2DArray:
+    msg = Detection2DArray(camera_name="cam0", image_width=640, image_height=480)
+    msg.header.frame_id = "cam0_optical_frame"
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(1_000_000_000 + k * FRAME_NS, 10**9)
+    msg.keypoint_names = list(KEYPOINT_NAMES)
+    msg.detections = dets
+    return msg
+
+
+@pytest.fixture()
+def node():
+    rclpy.init()
+    n = rclpy.create_node("tracker_node_test")
+    yield n
+    n.destroy_node()
+    rclpy.try_shutdown()
+
+
+def set_parameter(node, client, name: str, value: object):
+    if isinstance(value, bool):
+        pv = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
+    else:
+        pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value))
+    future = client.call_async(SetParameters.Request(parameters=[Parameter(name=name, value=pv)]))
+    assert spin_until(node, future.done, timeout=10)
+    return future.result().results[0]
+
+
+def test_tracker_node_tracks_keeps_headers_survives_bad_input_and_exits_cleanly(node) -> None:
+    received: list[Detection2DArray] = []
+    pub = node.create_publisher(Detection2DArray, f"{NS}/detections", 10)
+    node.create_subscription(Detection2DArray, f"{NS}/tracks", received.append, 10)
+    proc = start(
+        "tracker_node", ["--ros-args", "-r", f"__ns:={NS}", "--params-file", "config/tracker.yaml"]
+    )
+    try:
+        assert spin_until(
+            node,
+            lambda: pub.get_subscription_count() > 0 and node.count_publishers(f"{NS}/tracks") > 0,
+        ), "tracker node never appeared"
+        sent = []
+        for k in range(8):
+            msg = message(k, [detection(100.0 + 5 * k, 100.0), detection(400.0 - 5 * k, 300.0)])
+            if k == 5:
+                # One broken box and one short keypoint list among good detections.
+                bad_box = detection(250.0, 50.0)
+                bad_box.x2 = math.nan
+                msg.detections += [bad_box, detection(500.0, 400.0, n_keypoints=5)]
+            sent.append(msg)
+            pub.publish(msg)
+            assert spin_until(node, lambda k=k: len(received) == k + 1, timeout=10), (
+                f"no tracks for frame {k}"
+            )
+        pub.publish(sent[-1])  # duplicate stamp: dropped, not tracked twice
+
+        client = node.create_client(SetParameters, f"{NS}/tracker_node/set_parameters")
+        assert client.wait_for_service(timeout_sec=10)
+        assert not set_parameter(node, client, "iou_threshold", 1.5).successful
+        assert set_parameter(node, client, "iou_threshold", 0.2).successful
+
+        pub.publish(message(8, [detection(140.0, 100.0), detection(360.0, 300.0)]))
+        assert spin_until(node, lambda: len(received) == 9, timeout=10)
+        pub.publish(message(0, [detection(100.0, 100.0)]))  # the bag looped
+        assert spin_until(node, lambda: len(received) == 10, timeout=10)
+    finally:
+        code, out = stop(proc)
+    assert code == 0, out
+    looped = received.pop()
+    assert [d.track_id for d in looped.detections] == [3]  # a fresh track, a fresh ID
+    assert "tracker reset" in out
+
+    for msg_in, msg_out in zip(sent, received, strict=False):
+        assert msg_out.header.stamp == msg_in.header.stamp
+        assert msg_out.header.frame_id == "cam0_optical_frame"
+    for msg_out in received:
+        ids = [d.track_id for d in msg_out.detections]
+        assert ids == [1, 2], ids  # bird at x~100 is 1, bird at x~400 is 2, every frame
+        assert all(d.track_confirmed for d in msg_out.detections)
+        assert msg_out.detections[0].keypoints[1].x == pytest.approx(msg_out.detections[0].x1 + 21)
+    assert len(received) == 9
+    assert "detection 2: boxes: box corner is NaN" in out
+    assert "keypoints has 5 entries" in out
+    assert "same stamp" in out
+    assert "SORT settings changed" in out and "iou_threshold=0.2" in out
+
+
+def test_bad_parameter_stops_start_up_with_exit_2_and_a_message() -> None:
+    proc = start("tracker_node", ["--ros-args", "-r", f"__ns:={NS}", "-p", "iou_threshold:=1.5"])
+    out, _ = proc.communicate(timeout=20)
+    assert proc.returncode == 2, out
+    assert "iou_threshold (1.5) must be in [0, 1]" in out
