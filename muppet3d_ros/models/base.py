@@ -1,0 +1,143 @@
+"""The pose-estimator interface: BGR images in, per-image detections in canonical order out."""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..core.detections import Detections
+from ..core.keypoints import NUM_KEYPOINTS, reorder_index
+
+
+class WeightsError(RuntimeError):
+    """A weights file is missing, unreadable or does not fit the model."""
+
+
+def resolve_device(device: str = "auto") -> torch.device:
+    """``'auto'`` picks CUDA when present, else CPU; ``'cpu'``/``'cuda'`` force one."""
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise RuntimeError(
+            f"device {device!r} requested but CUDA is not available here; use 'auto' or 'cpu'"
+        )
+    if device != "cpu" and not device.startswith("cuda"):
+        raise ValueError(f"device must be 'auto', 'cpu' or 'cuda[:N]', not {device!r}")
+    return torch.device(device)
+
+
+def load_checkpoint(path: str | Path) -> object:
+    """``torch.load`` on CPU with a message that says which file failed and how to fix it."""
+    path = Path(path)
+    if not path.is_file():
+        raise WeightsError(
+            f"weights file {str(path)!r} does not exist; pass the path of a checkpoint "
+            "(parameter 'weights'), or train one with `muppet3d train`"
+        )
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:
+        raise WeightsError(
+            f"weights file {str(path)!r} cannot be read as a torch checkpoint ({exc}); "
+            "it is corrupt or not a checkpoint: re-copy or re-train it"
+        ) from exc
+
+
+class PoseEstimator(abc.ABC):
+    """A multi-animal 2D pose model.
+
+    Subclasses set :attr:`keypoint_names` (the model's own output order) and
+    :attr:`device`, and implement :meth:`_predict_raw`; :meth:`predict` maps
+    their keypoints to the canonical order and packs :class:`Detections`.
+    """
+
+    keypoint_names: tuple[str, ...]
+    device: torch.device
+
+    def __init__(self, score_threshold: float = 0.5, max_animals: int = 10) -> None:
+        self.score_threshold = float(score_threshold)
+        self.max_animals = int(max_animals)
+
+    @abc.abstractmethod
+    def _predict_raw(
+        self, images: Sequence[np.ndarray]
+    ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Per image ``(boxes (N,4), scores (N,), keypoints (N,K,3))`` in the model's order,
+        sorted by descending score, at most ``max_animals``, scores >= ``score_threshold``."""
+
+    def predict(self, images: Sequence[np.ndarray]) -> list[Detections]:
+        """Detect animals and their keypoints in a batch of BGR ``uint8`` images."""
+        for i, image in enumerate(images):
+            check_image(image, f"image {i}")
+        if not images:
+            return []
+        index = reorder_index(self.keypoint_names)
+        out = []
+        with torch.inference_mode():
+            raw = self._predict_raw(images)
+        for image, (boxes, scores, keypoints) in zip(images, raw, strict=True):
+            keypoints = np.asarray(keypoints, dtype=np.float64).reshape(-1, NUM_KEYPOINTS, 3)
+            keypoints = keypoints[:, index, :]
+            h, w = image.shape[:2]
+            out.append(Detections(boxes, scores, keypoints, image_size=(w, h)))
+        return out
+
+
+def check_image(image: np.ndarray, what: str = "image") -> None:
+    """Raise ``ValueError`` unless ``image`` is a non-empty ``(H, W, 3)`` ``uint8`` BGR array."""
+    if not isinstance(image, np.ndarray) or image.dtype != np.uint8:
+        raise ValueError(
+            f"{what}: expected a uint8 numpy array, got {type(image).__name__} "
+            f"{getattr(image, 'dtype', '')}"
+        )
+    if image.ndim != 3 or image.shape[2] != 3 or image.shape[0] == 0 or image.shape[1] == 0:
+        raise ValueError(f"{what}: expected shape (H, W, 3) BGR, got {image.shape}")
+
+
+def to_tensor_rgb(images: Sequence[np.ndarray], device: torch.device) -> list[torch.Tensor]:
+    """BGR ``uint8`` HWC arrays -> RGB float CHW tensors in [0, 1] on ``device``."""
+    return [
+        torch.from_numpy(np.ascontiguousarray(im[:, :, ::-1].transpose(2, 0, 1)))
+        .to(device)
+        .float()
+        .div_(255.0)
+        for im in images
+    ]
+
+
+KINDS = ("fast", "keypoint_rcnn")
+
+
+def default_weights(kind: str) -> Path | None:
+    """The weights shipped with the package for ``kind`` (None where none ship)."""
+    if kind == "fast":
+        return Path(__file__).with_name("weights") / "fast_pose.pt"
+    return None
+
+
+def load_estimator(kind: str, weights: str | Path | None = None, **params: object) -> PoseEstimator:
+    """Build the estimator ``kind`` (``'fast'`` or ``'keypoint_rcnn'``) from ``weights``.
+
+    ``params`` go to the estimator (``device``, ``score_threshold``,
+    ``max_animals``, and model-specific settings). Raises :class:`WeightsError`
+    naming the file when the weights are missing or do not fit.
+    """
+    if weights is None or str(weights) == "":
+        weights = default_weights(kind)
+        if weights is None:
+            raise WeightsError(
+                f"model {kind!r} ships no weights; pass a checkpoint path (parameter 'weights')"
+            )
+    if kind == "fast":
+        from .fast_pose import FastPoseEstimator
+
+        return FastPoseEstimator(weights, **params)  # type: ignore[arg-type]
+    if kind == "keypoint_rcnn":
+        from .keypoint_rcnn import KeypointRCNNEstimator
+
+        return KeypointRCNNEstimator(weights, **params)  # type: ignore[arg-type]
+    raise ValueError(f"unknown pose model {kind!r}; choose one of {list(KINDS)}")

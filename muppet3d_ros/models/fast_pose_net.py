@@ -1,0 +1,101 @@
+"""FastPoseNet: a compact bottom-up multi-animal keypoint network (CenterNet-style).
+
+One stride-4 feature map predicts, per cell:
+
+- ``center`` (1): heatmap of animal centres (box centres), focal-loss trained;
+- ``center_offset`` (2): sub-cell position of the centre;
+- ``size`` (2): box width, height (in output cells, log-encoded);
+- ``kp_offset`` (2K): each keypoint relative to the centre (in cells);
+- ``kp_heat`` (K): heatmaps of every keypoint of every animal;
+- ``kp_sub`` (2): sub-cell position of a keypoint peak (shared by all keypoints).
+
+Decoding takes the centre peaks (3x3 max-pool NMS), regresses the keypoints
+from them, then snaps each regressed keypoint to the nearest keypoint-heatmap
+peak inside the animal's box, which gives the precision of a heatmap with the
+grouping of a regression (as CenterNet's multi-pose head).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+STRIDE = 4
+
+
+def _conv(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv2d(cin, cout, 3, stride, 1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True)
+    )
+
+
+class _Residual(nn.Module):
+    def __init__(self, ch: int) -> None:
+        super().__init__()
+        self.body = nn.Sequential(
+            nn.Conv2d(ch, ch, 3, 1, 1, bias=False),
+            nn.BatchNorm2d(ch),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(ch, ch, 3, 1, 1, bias=False),
+            nn.BatchNorm2d(ch),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return F.relu(x + self.body(x))
+
+
+class FastPoseNet(nn.Module):
+    """Strided residual encoder, FPN-style top-down decoder to stride 4, one shared head."""
+
+    def __init__(self, num_keypoints: int = 9, width: int = 32) -> None:
+        super().__init__()
+        w = width
+        self.num_keypoints = num_keypoints
+        self.width = width
+        self.stem = nn.Sequential(_conv(3, w // 2, 2), _conv(w // 2, w, 2))  # stride 4
+        self.c3 = nn.Sequential(_conv(w, 2 * w, 2), _Residual(2 * w))  # stride 8
+        self.c4 = nn.Sequential(_conv(2 * w, 3 * w, 2), _Residual(3 * w))  # stride 16
+        self.c5 = nn.Sequential(_conv(3 * w, 4 * w, 2), _Residual(4 * w))  # stride 32
+        self.lat4 = nn.Conv2d(3 * w, 2 * w, 1)
+        self.lat3 = nn.Conv2d(2 * w, 2 * w, 1)
+        self.lat2 = nn.Conv2d(w, 2 * w, 1)
+        self.top = nn.Conv2d(4 * w, 2 * w, 1)
+        self.smooth = _conv(2 * w, 2 * w)
+        self.head = nn.Sequential(_conv(2 * w, 2 * w), nn.Conv2d(2 * w, self.out_channels, 1))
+        # Start the heatmaps near the background prior (focal-loss practice).
+        with torch.no_grad():
+            bias = self.head[-1].bias
+            bias.zero_()
+            bias[0] = -2.19
+            bias[self.kp_heat_slice] = -2.19
+
+    @property
+    def out_channels(self) -> int:
+        return 1 + 2 + 2 + 2 * self.num_keypoints + self.num_keypoints + 2
+
+    @property
+    def kp_heat_slice(self) -> slice:
+        k = self.num_keypoints
+        return slice(5 + 2 * k, 5 + 3 * k)
+
+    def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+        """``x``: ``(B, 3, H, W)`` normalised RGB, H and W multiples of 32."""
+        c2 = self.stem(x)
+        c3 = self.c3(c2)
+        c4 = self.c4(c3)
+        c5 = self.c5(c4)
+        p = self.top(c5)
+        p = F.interpolate(p, size=c4.shape[-2:], mode="nearest") + self.lat4(c4)
+        p = F.interpolate(p, size=c3.shape[-2:], mode="nearest") + self.lat3(c3)
+        p = F.interpolate(p, size=c2.shape[-2:], mode="nearest") + self.lat2(c2)
+        out = self.head(self.smooth(p))
+        k = self.num_keypoints
+        return {
+            "center": out[:, 0:1],
+            "center_offset": out[:, 1:3],
+            "size": out[:, 3:5],
+            "kp_offset": out[:, 5 : 5 + 2 * k],
+            "kp_heat": out[:, self.kp_heat_slice],
+            "kp_sub": out[:, 5 + 3 * k : 7 + 3 * k],
+        }

@@ -1,0 +1,160 @@
+"""KeypointRCNN (torchvision ResNet-50-FPN, 2 classes, 9 keypoints): the paper's 2D pose module.
+
+Loads checkpoints saved by the upstream 3D-MuPPET training code: a plain
+``state_dict``, possibly wrapped as ``{'model': ...}`` / ``{'state_dict': ...}``
+or with ``module.`` prefixes (DataParallel), with frozen batch-norm buffers
+(the upstream model was built on an ImageNet backbone, which torchvision freezes).
+Keypoints come out in the upstream order
+(:data:`~muppet3d_ros.core.keypoints.UPSTREAM_KEYPOINTRCNN_ORDER`) and are
+mapped to the canonical one by :class:`~muppet3d_ros.models.base.PoseEstimator`.
+
+Inference settings: ``preset='default'`` keeps torchvision's (images resized
+to a short side of 800, 1000 RPN proposals, 100 detections per image through
+the keypoint head); ``preset='tuned'`` sends only ``max_animals`` detections
+above ``score_threshold`` through the keypoint head and keeps half the proposals,
+which leaves the top detections unchanged (NMS is greedy by score, so boxes
+below the threshold never suppress those above it) and cuts the keypoint head,
+the dominant cost at low resolution. ``min_size``/``max_size`` set the working
+resolution for either preset.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+from torchvision.models.detection import keypointrcnn_resnet50_fpn
+from torchvision.ops.misc import FrozenBatchNorm2d
+
+from ..core.keypoints import NUM_KEYPOINTS, UPSTREAM_KEYPOINTRCNN_ORDER
+from .base import PoseEstimator, WeightsError, load_checkpoint, resolve_device, to_tensor_rgb
+
+PRESETS = ("default", "tuned")
+# Proposals kept by the tuned preset: torchvision's 1000 before NMS (per level), half
+# its 1000 after NMS, which halves the box head's work.
+TUNED_RPN_PRE_NMS = 1000
+TUNED_RPN_POST_NMS = 500
+
+
+def _freeze_batch_norm(module: nn.Module) -> nn.Module:
+    """Replace every ``BatchNorm2d`` by a ``FrozenBatchNorm2d`` with the same statistics."""
+    for name, child in module.named_children():
+        if isinstance(child, nn.BatchNorm2d):
+            frozen = FrozenBatchNorm2d(child.num_features, eps=child.eps)
+            frozen.weight.copy_(child.weight.detach())
+            frozen.bias.copy_(child.bias.detach())
+            frozen.running_mean.copy_(child.running_mean)
+            frozen.running_var.copy_(child.running_var)
+            setattr(module, name, frozen)
+        else:
+            _freeze_batch_norm(child)
+    return module
+
+
+def build_keypoint_rcnn(**settings: object) -> nn.Module:
+    """The upstream architecture with frozen batch norm; ``settings`` go to torchvision's
+    ``KeypointRCNN`` (``min_size``, ``rpn_post_nms_top_n_test``, ``box_score_thresh`` ...)."""
+    model = keypointrcnn_resnet50_fpn(
+        weights=None,
+        weights_backbone=None,
+        num_classes=2,
+        num_keypoints=NUM_KEYPOINTS,
+        **settings,
+    )
+    with torch.no_grad():
+        return _freeze_batch_norm(model)
+
+
+def upstream_state_dict(checkpoint: object, path: str | Path) -> dict[str, torch.Tensor]:
+    """The model ``state_dict`` inside an upstream checkpoint, ``module.`` prefixes removed."""
+    state = checkpoint
+    for key in ("model", "state_dict", "model_state_dict"):
+        if isinstance(state, dict) and key in state and isinstance(state[key], dict):
+            state = state[key]
+            break
+    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise WeightsError(
+            f"weights file {str(path)!r} holds no KeypointRCNN state_dict (expected a dict of "
+            "tensors, or one under 'model'/'state_dict'); is it a checkpoint of another model?"
+        )
+    out = {}
+    for key, value in state.items():
+        key = key.removeprefix("module.")
+        # Frozen batch norm has no batch counter; a model saved with trainable BN has one.
+        if not key.endswith("num_batches_tracked"):
+            out[key] = value
+    return out
+
+
+def save_upstream_checkpoint(model: nn.Module, path: str | Path) -> None:
+    """Save ``model`` as the upstream training code does (``{'model': state_dict}``)."""
+    torch.save({"model": model.state_dict()}, Path(path))
+
+
+def preset_settings(
+    preset: str, score_threshold: float, max_animals: int
+) -> dict[str, int | float]:
+    """torchvision ``KeypointRCNN`` keyword settings of ``preset``."""
+    if preset == "default":
+        return {}
+    if preset == "tuned":
+        return {
+            "rpn_pre_nms_top_n_test": TUNED_RPN_PRE_NMS,
+            "rpn_post_nms_top_n_test": TUNED_RPN_POST_NMS,
+            "box_detections_per_img": max_animals,
+            "box_score_thresh": score_threshold,
+        }
+    raise ValueError(f"KeypointRCNN preset must be one of {PRESETS}, not {preset!r}")
+
+
+class KeypointRCNNEstimator(PoseEstimator):
+    """Upstream 3D-MuPPET KeypointRCNN behind the :class:`PoseEstimator` interface.
+
+    All images of one :meth:`predict` call go through one forward pass.
+    """
+
+    keypoint_names = UPSTREAM_KEYPOINTRCNN_ORDER
+
+    def __init__(
+        self,
+        weights: str | Path,
+        device: str = "auto",
+        score_threshold: float = 0.5,
+        max_animals: int = 10,
+        preset: str = "tuned",
+        min_size: int = 800,
+        max_size: int = 1333,
+    ) -> None:
+        super().__init__(score_threshold, max_animals)
+        self.device = resolve_device(device)
+        self.preset = preset
+        settings = preset_settings(preset, self.score_threshold, self.max_animals)
+        self.model = build_keypoint_rcnn(min_size=min_size, max_size=max_size, **settings)
+        state = upstream_state_dict(load_checkpoint(weights), weights)
+        try:
+            self.model.load_state_dict(state, strict=True)
+        except RuntimeError as exc:
+            raise WeightsError(
+                f"weights file {str(weights)!r} does not fit KeypointRCNN (2 classes, "
+                f"{NUM_KEYPOINTS} keypoints, ResNet-50-FPN): {str(exc)[:400]}"
+            ) from exc
+        self.model.eval().to(self.device)
+
+    def _predict_raw(
+        self, images: Sequence[np.ndarray]
+    ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        outputs = self.model(to_tensor_rgb(images, self.device))
+        result = []
+        for out in outputs:
+            keep = (out["labels"] == 1) & (out["scores"] >= self.score_threshold)
+            scores = out["scores"][keep][: self.max_animals].cpu().numpy()
+            boxes = out["boxes"][keep][: self.max_animals].cpu().numpy()
+            kps = out["keypoints"][keep][: self.max_animals].cpu().numpy().copy()
+            # Keypoint scores are heatmap logits; a sigmoid maps them to [0, 1].
+            conf = torch.sigmoid(out["keypoints_scores"][keep][: self.max_animals]).cpu().numpy()
+            kps[..., 2] = conf
+            result.append((boxes, scores, kps))
+        return result

@@ -1,0 +1,228 @@
+"""Training FastPoseNet from COCO-keypoints data: augmentation, validation, best-checkpoint keeping.
+
+Images are letterboxed once into the network input and kept in memory; each
+step augments them (random scale and shift, horizontal flip with left/right
+keypoints swapped, brightness and contrast) and encodes dense targets. The
+checkpoint with the lowest validation loss is kept (as the paper selects its
+models), and written again on every improvement, so an interrupted run still
+leaves its best model behind.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from ..core.keypoints import FLIP_PAIRS, NUM_KEYPOINTS
+from .coco import CocoImage, read_image
+from .fast_pose import (
+    DEFAULT_INPUT_SIZE,
+    encode_targets,
+    letterbox,
+    normalise,
+    pose_loss,
+    save_fast_pose,
+)
+from .fast_pose_net import STRIDE, FastPoseNet
+
+FLIP_INDEX = np.arange(NUM_KEYPOINTS)
+for _a, _b in FLIP_PAIRS:
+    FLIP_INDEX[_a], FLIP_INDEX[_b] = _b, _a
+
+
+@dataclass
+class Sample:
+    """One letterboxed image with its boxes and keypoints in network-input pixels."""
+
+    image: np.ndarray
+    boxes: np.ndarray
+    keypoints: np.ndarray
+
+
+def prepare(images: list[CocoImage], input_size: tuple[int, int]) -> list[Sample]:
+    """Read and letterbox every image; annotations scaled alike."""
+    out = []
+    for item in images:
+        boxed, s = letterbox(read_image(item.path), input_size)
+        kp = item.keypoints.copy()
+        kp[..., :2] *= s
+        out.append(Sample(boxed, item.boxes * s, kp))
+    return out
+
+
+def augment(sample: Sample, rng: np.random.Generator) -> Sample:
+    """Random scale/shift, flip and photometric change of one sample (a new copy)."""
+    h, w = sample.image.shape[:2]
+    s = rng.uniform(0.7, 1.3)
+    cx, cy = w / 2, h / 2
+    tx = cx - s * cx + rng.uniform(-0.15, 0.15) * w
+    ty = cy - s * cy + rng.uniform(-0.15, 0.15) * h
+    M = np.array([[s, 0, tx], [0, s, ty]], np.float64)
+    image = cv2.warpAffine(sample.image, M, (w, h), flags=cv2.INTER_LINEAR, borderValue=0)
+    boxes = sample.boxes * s + np.array([tx, ty, tx, ty])
+    kp = sample.keypoints.copy()
+    kp[..., 0] = kp[..., 0] * s + tx
+    kp[..., 1] = kp[..., 1] * s + ty
+    if rng.random() < 0.5:
+        image = image[:, ::-1]
+        boxes = np.stack([w - boxes[:, 2], boxes[:, 1], w - boxes[:, 0], boxes[:, 3]], 1)
+        kp[..., 0] = w - kp[..., 0]
+        kp = kp[:, FLIP_INDEX]
+    out_of_image = (kp[..., 0] < 0) | (kp[..., 0] >= w) | (kp[..., 1] < 0) | (kp[..., 1] >= h)
+    kp[out_of_image, 2] = 0
+    centre = (boxes[:, :2] + boxes[:, 2:]) / 2
+    keep = (centre[:, 0] >= 0) & (centre[:, 0] < w) & (centre[:, 1] >= 0) & (centre[:, 1] < h)
+    boxes = np.clip(boxes[keep], 0, [w, h, w, h])
+    gain, bias = rng.uniform(0.7, 1.3), rng.uniform(-25, 25)
+    image = cv2.convertScaleAbs(np.ascontiguousarray(image), alpha=gain, beta=bias)
+    return Sample(image, boxes, kp[keep])
+
+
+def make_batch(
+    samples: list[Sample], device: torch.device
+) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """Network input and stacked targets for a list of samples."""
+    h, w = samples[0].image.shape[:2]
+    out_hw = (h // STRIDE, w // STRIDE)
+    targets = [encode_targets(s.boxes, s.keypoints, out_hw) for s in samples]
+    x = normalise(np.stack([s.image for s in samples]), device)
+    tgt = {k: torch.from_numpy(np.stack([t[k] for t in targets])).to(device) for k in targets[0]}
+    return x, tgt
+
+
+def _fmt(seconds: float) -> str:
+    m, s = divmod(int(max(seconds, 0)), 60)
+    return f"{m}m{s:02d}s"
+
+
+def train(
+    images: list[CocoImage],
+    out_dir: str | Path,
+    epochs: int = 30,
+    batch_size: int = 16,
+    lr: float = 2e-3,
+    width: int = 32,
+    input_size: tuple[int, int] = DEFAULT_INPUT_SIZE,
+    val_fraction: float = 0.1,
+    time_limit_s: float | None = None,
+    seed: int = 0,
+    device: torch.device | None = None,
+    log: Callable[[str], None] = print,
+) -> dict[str, object]:
+    """Train, keeping ``out_dir/best.pt`` (lowest validation loss) and ``out_dir/last.pt``.
+
+    The validation split is the last ``val_fraction`` of the images in their
+    given order (consecutive frames are near copies, so a random split would
+    leak). Ctrl-C (``KeyboardInterrupt``) ends training early; the best
+    checkpoint so far stays. Returns a summary (best epoch and losses, timing).
+    """
+    device = device or torch.device("cpu")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    torch.manual_seed(seed)
+    n_val = max(1, round(len(images) * val_fraction)) if len(images) > 1 else 0
+    train_items, val_items = images[: len(images) - n_val], images[len(images) - n_val :]
+    t0 = time.monotonic()
+    train_set = prepare(train_items, input_size)
+    val_set = prepare(val_items, input_size)
+    val_batches = [
+        make_batch(val_set[i : i + batch_size], device) for i in range(0, len(val_set), batch_size)
+    ]
+    log(
+        f"data: {len(train_set)} training, {len(val_set)} validation images "
+        f"at {input_size[0]}x{input_size[1]} (loaded in {time.monotonic() - t0:.1f} s)"
+    )
+
+    net = FastPoseNet(NUM_KEYPOINTS, width).to(device)
+    opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=1e-4)
+    steps_per_epoch = max(1, len(train_set) // batch_size)
+    total_steps = epochs * steps_per_epoch
+    sched = torch.optim.lr_scheduler.OneCycleLR(
+        opt, max_lr=lr, total_steps=total_steps, pct_start=0.1
+    )
+    meta_base = {
+        "width": width,
+        "input_size": list(input_size),
+        "batch_size": batch_size,
+        "lr": lr,
+        "train_images": len(train_set),
+        "val_images": len(val_set),
+    }
+    best = {"val_loss": math.inf, "epoch": -1}
+    start = time.monotonic()
+    step = 0
+    interrupted = False
+    try:
+        for epoch in range(1, epochs + 1):
+            net.train()
+            order = rng.permutation(len(train_set))
+            running = []
+            for b in range(steps_per_epoch):
+                idx = order[b * batch_size : (b + 1) * batch_size]
+                x, tgt = make_batch([augment(train_set[i], rng) for i in idx], device)
+                terms = pose_loss(net(x), tgt)
+                opt.zero_grad(set_to_none=True)
+                terms["total"].backward()
+                torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
+                opt.step()
+                sched.step()
+                step += 1
+                running.append(float(terms["total"]))
+                elapsed = time.monotonic() - start
+                if step % 20 == 0 or b == steps_per_epoch - 1:
+                    rate = step * batch_size / elapsed
+                    left = (total_steps - step) * elapsed / step
+                    if time_limit_s is not None:
+                        left = min(left, time_limit_s - elapsed)
+                    log(
+                        f"epoch {epoch}/{epochs} step {b + 1}/{steps_per_epoch} "
+                        f"loss {np.mean(running[-20:]):.3f} {rate:.1f} img/s "
+                        f"elapsed {_fmt(elapsed)} left {_fmt(left)}"
+                    )
+                if time_limit_s is not None and elapsed > time_limit_s:
+                    break
+            val_loss = _validate(net, val_batches) if val_batches else float(np.mean(running))
+            improved = val_loss < best["val_loss"]
+            meta = {
+                **meta_base,
+                "epoch": epoch,
+                "val_loss": val_loss,
+                "train_loss": float(np.mean(running)),
+            }
+            if improved:
+                best = {"val_loss": val_loss, "epoch": epoch}
+                save_fast_pose(out_dir / "best.pt", net, input_size, meta)
+            save_fast_pose(out_dir / "last.pt", net, input_size, meta)
+            log(
+                f"epoch {epoch}: train loss {np.mean(running):.4f} val loss {val_loss:.4f}"
+                + (" (best, saved)" if improved else "")
+            )
+            if time_limit_s is not None and time.monotonic() - start > time_limit_s:
+                log(f"time limit {_fmt(time_limit_s)} reached; stopping")
+                break
+    except KeyboardInterrupt:
+        interrupted = True
+        log(f"interrupted; best checkpoint (epoch {best['epoch']}) kept in {out_dir / 'best.pt'}")
+    return {
+        **best,
+        "steps": step,
+        "seconds": time.monotonic() - start,
+        "interrupted": interrupted,
+        "best_path": str(out_dir / "best.pt"),
+    }
+
+
+def _validate(net: FastPoseNet, batches: list) -> float:
+    net.eval()
+    with torch.inference_mode():
+        losses = [float(pose_loss(net(x), tgt)["total"]) * len(x) for x, tgt in batches]
+    n = sum(len(x) for x, _ in batches)
+    return sum(losses) / n
