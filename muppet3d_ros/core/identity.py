@@ -1,0 +1,649 @@
+"""Global identities across cameras: which per-camera track belongs to which animal.
+
+Two modes (:attr:`IdentityConfig.mode`):
+
+``first_frame`` (3D-MuPPET, after Huang et al. 2020 "dynamic matching")
+    In the first frame set with tracked detections in at least two views, every
+    pair of 2D poses from every pair of cameras is triangulated; the 3D
+    candidates are clustered greedily by ascending distance while the distance
+    is below ``cluster_max_distance_m``, at most one detection per camera per
+    cluster (:func:`cluster_detections`). Each cluster becomes a global identity
+    bound to one track per camera. Later frame sets only follow the bound track
+    IDs; a camera whose bound track is gone is skipped for that identity, for
+    good. Nothing is re-matched: the paper's behaviour, kept as a baseline.
+
+``reassociate`` (default; after Chen et al. CVPR 2020 and the 4D association graph)
+    Every frame set, each identity's predicted 3D pose is reprojected into every
+    view and the view's detections are assigned to identities optimally
+    (``scipy.optimize.linear_sum_assignment``) on the reprojection cost, gated.
+    Bindings give hysteresis: a detection of the bound track is cheaper
+    (``keep_bonus``); a bound track that disagrees with its identity for
+    ``switch_frames`` frame sets in a row is unbound (an ID switch in that
+    view) and its detections are bound where the assignment puts them; new or
+    re-created tracks are bound to the identity they reproject onto. What no
+    identity explains is clustered as in ``first_frame``: a cluster seen by at
+    least ``min_views_new`` cameras becomes a new identity (late entry), or is
+    handed back to a nearby identity that lost its views (re-acquisition).
+    Identities unseen for ``retire_after_s`` are retired; IDs are never reused.
+
+The reprojection cost of a detection against an identity is the mean pixel
+distance over keypoints with confidence at least ``min_keypoint_confidence``,
+divided by the detection box's size ``sqrt(w h)``. Pixel residuals grow as an
+animal comes closer to a camera and with the image resolution; in units of the
+animal's apparent size the gate means the same thing ("a fifth of a body")
+near and far and on any camera. The table reports the cost in pixels.
+
+Which detection feeds which identity's triangulation comes from the
+assignment itself, every frame set; the table follows it with the hysteresis
+above, so a switch costs no wrong triangulations, only a late table update.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from .camera import Rig
+from .detections import Detections
+
+MODES = ("first_frame", "reassociate")
+_INFEASIBLE = 1e9
+
+
+@dataclass
+class IdentityConfig:
+    """Parameters of :class:`IdentityManager` (SI units, costs in box sizes).
+
+    Attributes:
+        mode: ``reassociate`` (default) or ``first_frame`` (the paper's).
+        cluster_max_distance_m: two 3D candidates join a cluster only when their
+            mean keypoint distance is strictly below this (the paper's 200 mm).
+        candidate_max_ray_gap_m: a pair of 2D poses is a 3D candidate only when
+            the mean gap between its back-projected keypoint rays is at most
+            this; pairs of different animals mostly miss each other by far more.
+        min_keypoint_confidence: keypoints below this confidence are ignored by
+            matching and clustering.
+        min_shared_keypoints: fewest keypoints a cost or candidate may rest on.
+        match_gate: largest reprojection cost (in box sizes) of an assignment.
+        keep_bonus: cost subtracted for the detection of an identity's bound track.
+        switch_frames: consecutive disagreeing frame sets before a bound track
+            is declared switched and unbound.
+        min_views_new: cameras that must agree before a new identity is made.
+        new_identity_min_separation_m: a cluster closer than this (mean
+            keypoint distance) to an identity's prediction is that identity.
+        require_confirmed_tracks: only confirmed tracks may found an identity.
+        retire_after_s: an identity unseen for this long is retired.
+    """
+
+    mode: str = "reassociate"
+    cluster_max_distance_m: float = 0.2
+    candidate_max_ray_gap_m: float = 0.03
+    min_keypoint_confidence: float = 0.2
+    min_shared_keypoints: int = 3
+    match_gate: float = 0.6
+    keep_bonus: float = 0.15
+    switch_frames: int = 5
+    min_views_new: int = 2
+    new_identity_min_separation_m: float = 0.15
+    require_confirmed_tracks: bool = True
+    retire_after_s: float = 3.0
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"identity mode {self.mode!r} is unknown; choose one of {MODES}")
+        for name in (
+            "cluster_max_distance_m",
+            "candidate_max_ray_gap_m",
+            "match_gate",
+            "retire_after_s",
+        ):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"IdentityConfig.{name} must be > 0, got {getattr(self, name)}")
+        for name in ("min_shared_keypoints", "switch_frames", "min_views_new"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"IdentityConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.min_views_new < 2:
+            raise ValueError(
+                "IdentityConfig.min_views_new must be >= 2: one view cannot place a 3D pose"
+            )
+
+
+@dataclass
+class Cluster:
+    """Detections of several cameras that show the same animal.
+
+    Attributes:
+        members: camera name -> detection index in that camera's view.
+        pose: ``(K, 3)`` mean of the cluster's pairwise candidates (m), NaN where none.
+    """
+
+    members: dict[str, int]
+    pose: np.ndarray
+
+
+@dataclass
+class Association:
+    """Result of one :meth:`IdentityManager.associate`.
+
+    Attributes:
+        ids: ``(M,)`` active identities, ascending.
+        det_index: ``(C, M)`` detection index in each rig camera's view feeding
+            each identity, -1 for none.
+        cost_px: ``(C, M)`` reprojection cost in pixels of those detections
+            against the prediction, NaN where none or unpredicted.
+        new_ids: identities created in this frame set.
+        retired_ids: identities retired in this frame set.
+        events: identity-table changes, human readable.
+    """
+
+    ids: np.ndarray
+    det_index: np.ndarray
+    cost_px: np.ndarray
+    new_ids: list[int] = field(default_factory=list)
+    retired_ids: list[int] = field(default_factory=list)
+    events: list[str] = field(default_factory=list)
+
+    @property
+    def changed(self) -> bool:
+        """Whether the identity table changed."""
+        return bool(self.events)
+
+
+def _keypoint_rays(rig: Rig, name: str, det: Detections, min_conf: float):
+    """Ray origin ``(3,)``, unit directions ``(N, K, 3)`` and validity ``(N, K)`` of a view."""
+    cam = rig[name]
+    xy = det.keypoints[..., :2]
+    norm = cam.undistort(xy)
+    d = np.concatenate([norm, np.ones((*norm.shape[:-1], 1))], axis=-1) @ cam.R
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    valid = np.isfinite(d).all(axis=-1) & (det.keypoints[..., 2] >= min_conf)
+    return cam.center, d, valid
+
+
+def _pair_candidates(ray_a, ray_b, cfg: IdentityConfig):
+    """Midpoint triangulation of every detection pair of two views.
+
+    Returns the candidate points ``(Na, Nb, K, 3)`` (NaN where a keypoint is
+    not in both views or the rays meet behind a camera) and the feasibility
+    ``(Na, Nb)`` under the ray-gap and shared-keypoint limits.
+    """
+    ca, da, va = ray_a
+    cb, db, vb = ray_b
+    u = da[:, None]  # (Na, 1, K, 3)
+    v = db[None, :]  # (1, Nb, K, 3)
+    w0 = ca - cb
+    b = np.einsum("...i,...i->...", u, v)
+    d = u @ w0
+    e = v @ w0
+    denom = 1.0 - b * b  # unit directions: |u| = |v| = 1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = (b * e - d) / denom
+        t = (e - b * d) / denom
+    p = ca + s[..., None] * u
+    q = cb + t[..., None] * v
+    gap = np.linalg.norm(p - q, axis=-1)
+    ok = va[:, None] & vb[None, :] & (s > 0) & (t > 0) & (denom > 1e-9)
+    points = np.where(ok[..., None], 0.5 * (p + q), np.nan)
+    count = ok.sum(axis=-1)
+    mean_gap = np.where(ok, gap, 0.0).sum(axis=-1) / np.maximum(count, 1)
+    feasible = (count >= cfg.min_shared_keypoints) & (mean_gap <= cfg.candidate_max_ray_gap_m)
+    return points, feasible
+
+
+def mean_pose_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Mean distance over the keypoints both poses have: ``(P, K, 3) x (Q, K, 3) -> (P, Q)``.
+
+    NaN where the two share no keypoint.
+    """
+    d = np.linalg.norm(a[:, None] - b[None, :], axis=-1)
+    shared = np.isfinite(d)
+    count = shared.sum(axis=-1)
+    with np.errstate(invalid="ignore"):
+        return np.where(count > 0, np.where(shared, d, 0.0).sum(axis=-1) / count, np.nan)
+
+
+def cluster_detections(
+    rig: Rig,
+    views: Mapping[str, Detections],
+    config: IdentityConfig,
+    allowed: Mapping[str, np.ndarray] | None = None,
+) -> list[Cluster]:
+    """Group detections of several views into animals (Huang et al. 2020).
+
+    Every pair of allowed detections of every pair of cameras is triangulated
+    (all keypoints at once); candidates are merged greedily by ascending mean
+    keypoint distance while it is below ``cluster_max_distance_m``, never
+    putting two detections of one camera in one cluster. Clusters are then
+    taken largest first (most cameras, then most supporting candidates), each
+    detection used once; those left with at least ``min_views_new`` cameras
+    are returned. The number of animals need not be known.
+
+    Args:
+        rig: the cameras.
+        views: camera name -> detections (cameras missing from the rig are ignored).
+        config: thresholds.
+        allowed: camera name -> boolean mask of detections that may take part;
+            all by default.
+    """
+    names = [n for n in rig.names if n in views and len(views[n])]
+    rays = {}
+    index = {}
+    for n in names:
+        mask = np.ones(len(views[n]), bool) if allowed is None else np.asarray(allowed[n], bool)
+        if mask.any():
+            index[n] = np.nonzero(mask)[0]
+            rays[n] = _keypoint_rays(
+                rig, n, views[n].select(index[n]), config.min_keypoint_confidence
+            )
+    names = [n for n in names if n in rays]
+    cand_members: list[tuple[str, int, str, int]] = []
+    cand_points = []
+    for ia, a in enumerate(names):
+        for b in names[ia + 1 :]:
+            pts, feasible = _pair_candidates(rays[a], rays[b], config)
+            ii, jj = np.nonzero(feasible)
+            cand_points.append(pts[ii, jj])
+            cand_members += [
+                (a, int(index[a][i]), b, int(index[b][j])) for i, j in zip(ii, jj, strict=True)
+            ]
+    if not cand_members:
+        return []
+    points = np.concatenate(cand_points)
+    dist = mean_pose_distance(points, points)
+    iu, ju = np.triu_indices(len(points), 1)
+    dd = dist[iu, ju]
+    close = np.nonzero(dd < config.cluster_max_distance_m)[0]
+    order = close[np.argsort(dd[close], kind="stable")]
+
+    # Union of candidates; each root keeps its camera -> detection map.
+    parent = list(range(len(points)))
+    members = [{a: i, b: j} for a, i, b, j in cand_members]
+
+    def root(x: int) -> int:
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for k in order:
+        ra, rb = root(int(iu[k])), root(int(ju[k]))
+        if ra == rb:
+            continue
+        ma, mb = members[ra], members[rb]
+        if any(ma[c] != mb[c] for c in ma.keys() & mb.keys()):
+            continue
+        parent[rb] = ra
+        ma.update(mb)
+    roots = np.array([root(x) for x in range(len(points))])
+    groups = {}
+    for cand, r in enumerate(roots):
+        groups.setdefault(int(r), []).append(cand)
+    ranked = sorted(groups.items(), key=lambda g: (-len(members[g[0]]), -len(g[1]), g[0]))
+
+    used: set[tuple[str, int]] = set()
+    clusters = []
+    for r, cands in ranked:
+        keep = {c: i for c, i in members[r].items() if (c, i) not in used}
+        if len(keep) < config.min_views_new:
+            continue
+        support = [
+            k
+            for k in cands
+            if keep.get(cand_members[k][0]) == cand_members[k][1]
+            and keep.get(cand_members[k][2]) == cand_members[k][3]
+        ]
+        if not support:
+            continue
+        used.update(keep.items())
+        sel = points[support]
+        n = np.isfinite(sel).all(-1).sum(0)
+        with np.errstate(invalid="ignore"):
+            pose = np.where(n[:, None] > 0, np.nansum(sel, axis=0) / n[:, None], np.nan)
+        clusters.append(Cluster(members=keep, pose=pose))
+    return clusters
+
+
+def reprojection_costs(
+    rig: Rig, name: str, predicted: np.ndarray, det: Detections, config: IdentityConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """Cost of every detection of one view against every predicted 3D pose.
+
+    Args:
+        predicted: ``(M, K, 3)`` predicted poses (m), NaN allowed.
+        det: the view's ``N`` detections.
+
+    Returns:
+        ``(M, N)`` mean pixel distance over keypoints with enough confidence
+        and a finite reprojection, and the same divided by the box size
+        ``sqrt(w h)``; both ``inf`` where fewer than ``min_shared_keypoints``
+        keypoints are shared.
+    """
+    uv = rig[name].project(predicted)  # (M, K, 2)
+    diff = np.linalg.norm(uv[:, None] - det.keypoints[None, :, :, :2], axis=-1)  # (M, N, K)
+    valid = np.isfinite(diff) & (det.keypoints[None, :, :, 2] >= config.min_keypoint_confidence)
+    count = valid.sum(axis=-1)
+    px = np.where(valid, diff, 0.0).sum(axis=-1) / np.maximum(count, 1)
+    px = np.where(count >= config.min_shared_keypoints, px, np.inf)
+    wh = np.clip(det.boxes[:, 2:] - det.boxes[:, :2], 1.0, None)
+    return px, px / np.sqrt(wh[:, 0] * wh[:, 1])[None, :]
+
+
+@dataclass
+class _Identity:
+    created_ns: int
+    last_seen_ns: int
+    frames_seen: int = 0
+    confidence: float = 0.0
+    costs: dict[str, float] = field(default_factory=dict)
+    last_pose: np.ndarray | None = None
+
+
+class IdentityManager:
+    """The identity table and its per-frame-set update (see the module docstring).
+
+    State: active identities, per camera the binding track -> identity (and
+    its inverse), per bound track its run of disagreeing frame sets. Memory is
+    bounded by the active identities and the cameras.
+    """
+
+    def __init__(self, rig: Rig, config: IdentityConfig | None = None, confidence_window: int = 30):
+        self.rig = rig
+        self.config = config or IdentityConfig()
+        self._alpha = 1.0 / max(1, confidence_window)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every identity; IDs keep counting up (never reused in a run)."""
+        self._identities: dict[int, _Identity] = {}
+        self._track_to_id: dict[str, dict[int, int]] = {n: {} for n in self.rig.names}
+        self._id_to_track: dict[int, dict[str, int]] = {}
+        self._disagree: dict[tuple[str, int], int] = {}
+        self._bound_once = False
+        if not hasattr(self, "_next_id"):
+            self._next_id = 1
+
+    @property
+    def ids(self) -> np.ndarray:
+        """Active identities, ascending."""
+        return np.array(sorted(self._identities), dtype=np.int64)
+
+    def table(self) -> dict[int, dict[str, object]]:
+        """identity -> ``{"tracks": {camera: track}, "costs": {camera: px}, "confidence": c}``."""
+        return {
+            i: {
+                "tracks": dict(sorted(self._id_to_track.get(i, {}).items())),
+                "costs": dict(sorted(s.costs.items())),
+                "confidence": s.confidence,
+            }
+            for i, s in sorted(self._identities.items())
+        }
+
+    # binding bookkeeping -------------------------------------------------
+
+    def _bind(self, cam: str, track: int, ident: int, cost: float, events: list[str]) -> None:
+        old = self._id_to_track.setdefault(ident, {}).get(cam)
+        if old is not None and old != track:
+            self._unbind(cam, old, f"replaced by {cam}:{track}", events)
+        self._track_to_id[cam][track] = ident
+        self._id_to_track[ident][cam] = track
+        self._identities[ident].costs[cam] = cost
+        self._disagree.pop((cam, track), None)
+        events.append(f"bound {cam}:{track} to id {ident}")
+
+    def _unbind(self, cam: str, track: int, reason: str, events: list[str]) -> None:
+        ident = self._track_to_id[cam].pop(track)
+        self._id_to_track[ident].pop(cam, None)
+        self._identities[ident].costs.pop(cam, None)
+        self._disagree.pop((cam, track), None)
+        events.append(f"unbound {cam}:{track} from id {ident} ({reason})")
+
+    def _new_identity(self, stamp_ns: int, reason: str, events: list[str]) -> int:
+        ident = self._next_id
+        self._next_id += 1
+        self._identities[ident] = _Identity(created_ns=stamp_ns, last_seen_ns=stamp_ns)
+        self._id_to_track[ident] = {}
+        events.append(f"new id {ident} ({reason})")
+        return ident
+
+    def _retire(self, ident: int, reason: str, events: list[str]) -> None:
+        for cam, track in list(self._id_to_track.get(ident, {}).items()):
+            self._unbind(cam, track, "identity retired", events)
+        del self._identities[ident]
+        self._id_to_track.pop(ident, None)
+        events.append(f"retired id {ident} ({reason})")
+
+    # the per-frame-set step ---------------------------------------------
+
+    def associate(
+        self, stamp_ns: int, views: Mapping[str, Detections], predicted: np.ndarray | None = None
+    ) -> Association:
+        """Decide which detection feeds which identity in this frame set.
+
+        Args:
+            stamp_ns: frame-set stamp.
+            views: camera name -> tracked detections; cameras not in the rig are ignored.
+            predicted: ``(M, K, 3)`` predicted poses of :attr:`ids` at ``stamp_ns``
+                (NaN where unknown); needed in ``reassociate`` mode.
+        """
+        events: list[str] = []
+        ids_before = self.ids
+        if predicted is None:
+            predicted = np.full((len(ids_before), 0, 3), np.nan)
+        predicted = np.asarray(predicted, dtype=np.float64)
+        if len(predicted) != len(ids_before):
+            raise ValueError(
+                f"{len(predicted)} predicted poses for {len(ids_before)} identities; "
+                "pass one per identity of .ids, in that order"
+            )
+        retired = self._retire_stale(stamp_ns, events)
+        predicted = predicted[np.isin(ids_before, self.ids)]
+        if self.config.mode == "first_frame":
+            assigned, new_ids = self._follow_bindings(stamp_ns, views, predicted, events)
+        else:
+            assigned, new_ids = self._reassociate(stamp_ns, views, predicted, events)
+        ids = self.ids
+        det_index = np.full((len(self.rig), len(ids)), -1, dtype=np.intp)
+        costs = np.full((len(self.rig), len(ids)), np.nan)
+        col = {int(i): m for m, i in enumerate(ids)}
+        for c, name in enumerate(self.rig.names):
+            for ident, (j, px) in assigned.get(name, {}).items():
+                det_index[c, col[ident]] = j
+                costs[c, col[ident]] = px
+        return Association(ids, det_index, costs, new_ids, retired, events)
+
+    def observe(self, ids: np.ndarray, seen: np.ndarray, stamp_ns: int, poses: np.ndarray) -> None:
+        """Record which identities were triangulated at ``stamp_ns``, and where (``(M, K, 3)``)."""
+        for m, (ident, s) in enumerate(
+            zip(np.asarray(ids).tolist(), np.asarray(seen, bool).tolist(), strict=True)
+        ):
+            st = self._identities.get(ident)
+            if st is None:
+                continue
+            st.confidence += self._alpha * (float(s) - st.confidence)
+            if s:
+                st.last_seen_ns = stamp_ns
+                st.frames_seen += 1
+                st.last_pose = poses[m]
+
+    def frames_seen(self, ids: np.ndarray) -> np.ndarray:
+        """Frame sets in which each identity was triangulated."""
+        return np.array([self._identities[int(i)].frames_seen for i in ids], dtype=np.int64)
+
+    def _retire_stale(self, stamp_ns: int, events: list[str]) -> list[int]:
+        if self.config.mode == "first_frame":
+            return []
+        limit = self.config.retire_after_s * 1e9
+        stale = [i for i, s in self._identities.items() if stamp_ns - s.last_seen_ns > limit]
+        for i in stale:
+            self._retire(
+                i,
+                f"unseen for {(stamp_ns - self._identities[i].last_seen_ns) * 1e-9:.1f} s",
+                events,
+            )
+        return stale
+
+    def _tracked(self, views: Mapping[str, Detections]) -> dict[str, Detections]:
+        return {n: views[n] for n in self.rig.names if n in views}
+
+    def _found_from_clusters(
+        self,
+        stamp_ns: int,
+        views: Mapping[str, Detections],
+        allowed: Mapping[str, np.ndarray],
+        reason: str,
+        events: list[str],
+        assigned: dict[str, dict[int, tuple[int, float]]],
+        predicted: np.ndarray,
+        ids: np.ndarray,
+    ) -> list[int]:
+        """Cluster the allowed detections; a cluster re-acquires a lost identity or founds one."""
+        new_ids = []
+        clusters = cluster_detections(self.rig, views, self.config, allowed)
+        if not clusters:
+            return new_ids
+        near = np.full((len(clusters), len(ids)), np.nan)
+        if len(ids):
+            # Where the filter has given up predicting, the last triangulated pose still
+            # says where the animal was: re-acquire it there rather than found a duplicate.
+            ref = np.full((len(ids), self._num_keypoints(clusters), 3), np.nan)
+            for m, i in enumerate(ids.tolist()):
+                last = self._identities[i].last_pose
+                if last is not None:
+                    ref[m] = last
+            if predicted.shape[1]:
+                ref = np.where(np.isfinite(predicted).all(-1, keepdims=True), predicted, ref)
+            near = mean_pose_distance(np.stack([c.pose for c in clusters]), ref)
+        views_of = {int(i): sum(int(i) in a for a in assigned.values()) for i in ids}
+        for k, cl in enumerate(clusters):
+            target = None
+            if len(ids):
+                with np.errstate(invalid="ignore"):
+                    m = int(np.nanargmin(np.where(np.isfinite(near[k]), near[k], np.inf)))
+                if near[k, m] < self.config.new_identity_min_separation_m:
+                    target = int(ids[m])
+                    if views_of[target] >= self.config.min_views_new:
+                        continue  # an identity already triangulated: stray detections of it
+            if target is None:
+                target = self._new_identity(stamp_ns, reason, events)
+                new_ids.append(target)
+            for cam, j in cl.members.items():
+                if target in assigned.setdefault(cam, {}):
+                    continue
+                assigned[cam][target] = (j, np.nan)
+                track = int(views[cam].track_ids[j])
+                if track >= 0 and track not in self._track_to_id[cam]:
+                    self._bind(cam, track, target, np.nan, events)
+        return new_ids
+
+    @staticmethod
+    def _num_keypoints(clusters: list[Cluster]) -> int:
+        return clusters[0].pose.shape[0]
+
+    def _follow_bindings(self, stamp_ns, views, predicted, events):
+        views = self._tracked(views)
+        assigned: dict[str, dict[int, tuple[int, float]]] = {}
+        new_ids: list[int] = []
+        if not self._bound_once:
+            allowed = {n: d.track_ids >= 0 for n, d in views.items()}
+            new_ids = self._found_from_clusters(
+                stamp_ns, views, allowed, "first frame", events, assigned, predicted, self.ids
+            )
+            self._bound_once = bool(new_ids)
+            return assigned, new_ids
+        ids = self.ids
+        for name, det in views.items():
+            binding = self._track_to_id[name]
+            hits = [(j, binding[t]) for j, t in enumerate(det.track_ids.tolist()) if t in binding]
+            if not hits:
+                continue
+            px = np.full(len(hits), np.nan)
+            if predicted.shape[1] and len(ids):
+                cost, _ = reprojection_costs(self.rig, name, predicted, det, self.config)
+                rows = np.searchsorted(ids, [h[1] for h in hits])
+                px = cost[rows, [h[0] for h in hits]]
+            assigned[name] = {ident: (j, float(p)) for (j, ident), p in zip(hits, px, strict=True)}
+            for ident, (_, p) in assigned[name].items():
+                if np.isfinite(p):
+                    self._identities[ident].costs[name] = float(p)
+        return assigned, new_ids
+
+    def _reassociate(self, stamp_ns, views, predicted, events):
+        cfg = self.config
+        views = self._tracked(views)
+        ids = self.ids
+        col = {int(i): m for m, i in enumerate(ids)}
+        assigned: dict[str, dict[int, tuple[int, float]]] = {}
+        unexplained: dict[str, np.ndarray] = {}
+        for name, det in views.items():
+            n = len(det)
+            binding = self._track_to_id[name]
+            tracks = det.track_ids.tolist()
+            free = np.ones(n, bool)
+            if n and len(ids) and predicted.shape[1]:
+                px, cost = reprojection_costs(self.rig, name, predicted, det, cfg)
+                bound_col = np.array([col.get(binding.get(t, -1), -1) for t in tracks])
+                has = bound_col >= 0
+                cost[bound_col[has], np.nonzero(has)[0]] -= cfg.keep_bonus
+                feasible = cost <= cfg.match_gate
+                rows, cols = linear_sum_assignment(np.where(feasible, cost, _INFEASIBLE))
+                ok = feasible[rows, cols]
+                rows, cols = rows[ok], cols[ok]
+                assigned[name] = {
+                    int(ids[r]): (int(j), float(px[r, j])) for r, j in zip(rows, cols, strict=True)
+                }
+                free[cols] = False
+                self._update_bindings(name, det, assigned[name], events)
+            present = {t for t in tracks if t >= 0}
+            for key in [k for k in self._disagree if k[0] == name and k[1] not in present]:
+                del self._disagree[key]
+            # A detection of a track bound elsewhere is that identity's business, not a newcomer.
+            unbound = np.array([t >= 0 and t not in binding for t in tracks], bool)
+            ok_track = det.confirmed if cfg.require_confirmed_tracks else np.ones(n, bool)
+            unexplained[name] = free & unbound & ok_track
+        new_ids = self._found_from_clusters(
+            stamp_ns,
+            views,
+            unexplained,
+            "late entry" if self._bound_once else "first frame",
+            events,
+            assigned,
+            predicted,
+            ids,
+        )
+        self._bound_once |= bool(self._identities)
+        return assigned, new_ids
+
+    def _update_bindings(
+        self, name: str, det: Detections, assigned: dict[int, tuple[int, float]], events
+    ) -> None:
+        """Hysteresis of one view's bindings given its assignment."""
+        cfg = self.config
+        binding = self._track_to_id[name]
+        tracks = det.track_ids.tolist()
+        by_det = {j: ident for ident, (j, _) in assigned.items()}
+        present = {t: j for j, t in enumerate(tracks) if t >= 0}
+        # Bound tracks: agree, or count towards a switch.
+        for track, j in present.items():
+            ident = binding.get(track)
+            if ident is None:
+                continue
+            if by_det.get(j) == ident:
+                self._disagree.pop((name, track), None)
+                self._identities[ident].costs[name] = assigned[ident][1]
+                continue
+            run = self._disagree.get((name, track), 0) + 1
+            self._disagree[(name, track)] = run
+            if run >= cfg.switch_frames:
+                self._unbind(name, track, "switch detected", events)
+        # Unbound tracks assigned to an identity whose slot in this view is free
+        # (never bound, or its bound track is not in this view any more).
+        for j, ident in sorted(by_det.items()):
+            track = tracks[j]
+            if track < 0 or track in binding:
+                continue
+            slot = self._id_to_track.get(ident, {}).get(name)
+            if slot is None or slot not in present:
+                self._bind(name, track, ident, assigned[ident][1], events)
