@@ -1,0 +1,338 @@
+"""Multi-view triangulation, batched over points (animals x keypoints) and views.
+
+:func:`triangulate_dlt` is the weighted linear (DLT) solver on undistorted
+normalised coordinates. :func:`triangulate` is the pipeline's entry point: it
+undistorts distorted pixels, weights each view by its keypoint confidence,
+rejects views whose reprojection error exceeds a gate (worst view first, while
+enough views remain), and refines the points by Gauss-Newton on the
+confidence-weighted reprojection error. Everything is numpy over whole arrays;
+the only Python loops run over cameras or rejection rounds, never over points.
+
+Missing data is NaN in, NaN out: a point seen by fewer than ``min_views``
+usable views comes back as NaN, never as a guess.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from muppet3d_ros.core.camera import Rig
+
+#: Default reprojection gate in pixels (distorted image), for outlier views.
+DEFAULT_REPROJ_GATE_PX = 20.0
+#: Default lowest keypoint confidence a view needs to be used.
+DEFAULT_MIN_CONFIDENCE = 0.1
+#: Gauss-Newton iterations of the final refinement.
+REFINE_ITERATIONS = 3
+
+
+@dataclass
+class TriangulationResult:
+    """Triangulated keypoints of ``N`` animals x ``K`` keypoints from ``C`` cameras.
+
+    Attributes:
+        points: ``(N, K, 3)`` world coordinates in metres; NaN where not triangulated.
+        num_views: ``(N, K)`` uint8, views used for each point (0 where NaN).
+        reproj_error: ``(N, K)`` mean reprojection error in pixels over the used views.
+        used: ``(C, N, K)`` bool, whether a view contributed to the point.
+    """
+
+    points: np.ndarray
+    num_views: np.ndarray
+    reproj_error: np.ndarray
+    used: np.ndarray
+
+
+def _check_dlt_inputs(
+    P: np.ndarray, xy: np.ndarray, weights: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    P = np.asarray(P, dtype=np.float64)
+    xy = np.asarray(xy, dtype=np.float64)
+    if P.ndim != 3 or P.shape[1:] != (3, 4):
+        raise ValueError(f"projection matrices have shape {P.shape}; expected (C, 3, 4)")
+    if not np.isfinite(P).all():
+        raise ValueError("projection matrices contain NaN or inf; check the calibration")
+    if xy.ndim != 3 or xy.shape[0] != P.shape[0] or xy.shape[2] != 2:
+        raise ValueError(f"coordinates have shape {xy.shape}; expected ({P.shape[0]}, N, 2)")
+    if weights is None:
+        w = np.ones(xy.shape[:2])
+    else:
+        w = np.asarray(weights, dtype=np.float64)
+        if w.shape != xy.shape[:2]:
+            raise ValueError(f"weights have shape {w.shape}; expected {xy.shape[:2]}")
+    return P, xy, w
+
+
+def triangulate_dlt(P: np.ndarray, xy: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """Weighted linear triangulation of ``N`` points seen by ``C`` views.
+
+    Each view adds the rows ``x P_3 - P_1`` and ``y P_3 - P_2`` (normalised to unit
+    length for conditioning, then multiplied by the view's weight) to a ``(2C, 4)``
+    system per point; the point is the right singular vector of the smallest
+    singular value, found by one batched SVD of shape ``(N, 2C, 4)``.
+
+    Args:
+        P: ``(C, 3, 4)`` projection matrices of undistorted normalised coordinates
+            (``[R | t]``, see :attr:`Rig.extrinsics`).
+        xy: ``(C, N, 2)`` undistorted normalised coordinates; NaN = not seen.
+        weights: ``(C, N)`` non-negative view weights; 0, NaN or inf = view not used.
+            ``None`` weighs every view equally.
+
+    Returns:
+        ``(N, 3)`` points; NaN where fewer than two views are usable or the
+        solution is at infinity.
+
+    Raises:
+        ValueError: shapes do not match, or ``P`` is not finite.
+    """
+    P, xy, w = _check_dlt_inputs(P, xy, weights)
+    n = xy.shape[1]
+    # rows[c, i, j] = xy[c, i, j] * P[c, 2] - P[c, j]: shape (C, N, 2, 4).
+    with np.errstate(invalid="ignore", over="ignore"):
+        rows = xy[..., None] * P[:, None, None, 2, :] - P[:, None, :2, :]
+        scale = np.abs(rows).max(axis=-1, keepdims=True)
+        rows = rows / scale
+        rows = rows / np.linalg.norm(rows, axis=-1, keepdims=True)
+    ok = np.isfinite(rows).all(axis=(2, 3)) & np.isfinite(w) & (w > 0)
+    w = np.where(ok, w, 0.0)
+    # Only relative weights matter; dividing by the largest keeps huge weights finite.
+    wmax = w.max(axis=0, initial=0.0)
+    w = np.divide(w, wmax, out=np.zeros_like(w), where=wmax > 0)
+    rows = np.where(ok[..., None, None], rows, 0.0) * w[..., None, None]
+    A = rows.transpose(1, 0, 2, 3).reshape(n, 2 * P.shape[0], 4)
+    out = np.full((n, 3), np.nan)
+    solvable = ok.sum(axis=0) >= 2
+    if solvable.any():
+        vh = np.linalg.svd(A[solvable])[2]
+        X = vh[:, -1, :]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            pts = X[:, :3] / X[:, 3:]
+        out[solvable] = np.where(np.isfinite(pts).all(axis=1, keepdims=True), pts, np.nan)
+    return out
+
+
+def triangulate_pointwise_loop(
+    P: np.ndarray, xy: np.ndarray, weights: np.ndarray | None = None
+) -> np.ndarray:
+    """Plain per-point DLT with a Python loop over points and views.
+
+    Kept only as the benchmark baseline for :func:`triangulate_dlt` (same
+    arguments and result on well-posed input); the pipeline never calls it.
+    """
+    P, xy, w = _check_dlt_inputs(P, xy, weights)
+    out = np.full((xy.shape[1], 3), np.nan)
+    for i in range(xy.shape[1]):
+        rows = []
+        for c in range(P.shape[0]):
+            x, y = xy[c, i]
+            if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(w[c, i]) and w[c, i] > 0):
+                continue
+            for r in (x * P[c, 2] - P[c, 0], y * P[c, 2] - P[c, 1]):
+                rows.append(w[c, i] * r / np.linalg.norm(r))
+        if len(rows) >= 4:
+            X = np.linalg.svd(np.array(rows))[2][-1]
+            out[i] = X[:3] / X[3]
+    return out
+
+
+def _reprojection_errors(rig: Rig, points: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+    """``(C, M)`` pixel distances between projected ``points (M, 3)`` and ``pixels (C, M, 2)``.
+
+    Non-finite distances (NaN points, points behind a camera) become inf.
+    """
+    # Far-off points from degenerate input overflow in the lens model; they end up inf.
+    with np.errstate(over="ignore", invalid="ignore"):
+        proj = rig.project(points)
+        err = np.linalg.norm(proj - pixels, axis=-1)
+    return np.where(np.isfinite(err), err, np.inf)
+
+
+def _refine(
+    rig: Rig, points: np.ndarray, xy: np.ndarray, w: np.ndarray, iterations: int
+) -> np.ndarray:
+    """Gauss-Newton on the weighted reprojection error in normalised coordinates.
+
+    Residuals are scaled by each camera's mean focal length so that they are
+    roughly pixels; a step is kept per point only where it lowers the cost,
+    so the refinement never makes a point worse than its start.
+    """
+    R = rig.extrinsics[:, :, :3]
+    t = rig.extrinsics[:, :, 3]
+    focal = np.array([(c.K[0, 0] + c.K[1, 1]) / 2 for c in rig])
+    wf = w * focal[:, None] ** 2  # (C, M)
+
+    def residuals(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        pc = np.einsum("cij,mj->cmi", R, X) + t[:, None, :]  # (C, M, 3)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            proj = pc[..., :2] / pc[..., 2:]
+        r = np.where(wf[..., None] > 0, proj - xy, 0.0)
+        cost = np.einsum("cm,cmi,cmi->m", wf, r, r)
+        return r, pc, proj, cost
+
+    X = points.copy()
+    r, pc, proj, cost = residuals(X)
+    for _ in range(iterations):
+        # d(proj_j)/dX = (R_j - proj_j R_3) / z for j = x, y: (C, M, 2, 3).
+        with np.errstate(divide="ignore", invalid="ignore"):
+            J = (R[:, None, :2, :] - proj[..., None] * R[:, None, 2:3, :]) / pc[..., 2, None, None]
+        J = np.where(wf[..., None, None] > 0, J, 0.0)
+        H = np.einsum("cm,cmji,cmjk->mik", wf, J, J)
+        g = np.einsum("cm,cmji,cmj->mi", wf, J, r)
+        ok = np.isfinite(H).all(axis=(1, 2)) & np.isfinite(g).all(axis=1) & np.isfinite(cost)
+        damping = 1e-9 * np.trace(H, axis1=1, axis2=2) + 1e-300
+        H = np.where(ok[:, None, None], H + damping[:, None, None] * np.eye(3), np.eye(3))
+        step = np.linalg.solve(H, np.where(ok[:, None], -g, 0.0)[..., None])[..., 0]
+        X_new = X + step
+        r_new, pc_new, proj_new, cost_new = residuals(X_new)
+        better = ok & (cost_new < cost)
+        X = np.where(better[:, None], X_new, X)
+        r = np.where(better[None, :, None], r_new, r)
+        pc = np.where(better[None, :, None], pc_new, pc)
+        proj = np.where(better[None, :, None], proj_new, proj)
+        cost = np.where(better, cost_new, cost)
+    return X
+
+
+def _consensus_views(
+    rig: Rig,
+    P: np.ndarray,
+    xy: np.ndarray,
+    w: np.ndarray,
+    px: np.ndarray,
+    used: np.ndarray,
+    min_views: int,
+    gate: float,
+) -> np.ndarray:
+    """Views that agree with the best two-view hypothesis of each point.
+
+    Every pair of cameras triangulates every point it sees (one batched DLT per
+    pair); the pair whose point reprojects within ``gate`` in the most views
+    (ties: smallest summed error) wins, and its inlier views are kept. A single
+    gross outlier can drag an all-view DLT far enough that an inlier view looks
+    worst; a pair of inliers cannot be dragged. Points where no hypothesis
+    gathers ``min_views`` inliers keep all their views.
+    """
+    C, M = used.shape
+    best_count = np.zeros(M, dtype=np.int64)
+    best_cost = np.full(M, np.inf)
+    best = used.copy()
+    for a in range(C):
+        for b in range(a + 1, C):
+            pair = used[a] & used[b]
+            if not pair.any():
+                continue
+            idx = np.flatnonzero(pair)
+            w_pair = np.zeros((C, idx.size))
+            w_pair[[a, b]] = w[[a, b]][:, idx]
+            X = triangulate_dlt(P, xy[:, idx], w_pair)
+            err = _reprojection_errors(rig, X, px[:, idx])
+            inl = used[:, idx] & (err <= gate)
+            count = inl.sum(axis=0)
+            cost = np.where(inl, err, 0.0).sum(axis=0)
+            win = (count > best_count[idx]) | ((count == best_count[idx]) & (cost < best_cost[idx]))
+            win &= count >= min_views
+            best_count[idx[win]] = count[win]
+            best_cost[idx[win]] = cost[win]
+            best[:, idx[win]] = inl[:, win]
+    return best
+
+
+def triangulate(
+    rig: Rig,
+    pixels: np.ndarray,
+    confidence: np.ndarray,
+    min_views: int = 2,
+    reproj_gate_px: float = DEFAULT_REPROJ_GATE_PX,
+    min_confidence: float = DEFAULT_MIN_CONFIDENCE,
+    refine: bool = True,
+) -> TriangulationResult:
+    """Robust confidence-weighted triangulation of keypoints from distorted pixels.
+
+    Steps: undistort each camera's pixels; drop views with non-finite pixels or
+    confidence below ``min_confidence``; keep the views that agree (within the
+    gate) with the best two-view hypothesis; confidence-weighted DLT; then, while a
+    point has more than ``min_views`` views and its worst view reprojects more
+    than ``reproj_gate_px`` away, drop that view and solve again (vectorised over
+    points, at most ``C - min_views`` rounds); finally (``refine``) a few
+    Gauss-Newton steps on the weighted reprojection error.
+
+    Args:
+        rig: the ``C`` cameras, in the order of the first axis of ``pixels``.
+        pixels: ``(C, N, K, 2)`` distorted pixel coordinates; NaN = not seen.
+        confidence: ``(C, N, K)`` keypoint confidences (weights of the views).
+        min_views: fewest views a point needs (>= 2); fewer gives NaN.
+        reproj_gate_px: reprojection error above which a view is an outlier.
+        min_confidence: confidence below which a view is not used.
+        refine: run the Gauss-Newton refinement.
+
+    Returns:
+        :class:`TriangulationResult`; a point with a view it could not drop
+        (only ``min_views`` left) keeps its large ``reproj_error`` for the caller
+        to judge.
+
+    Raises:
+        ValueError: shapes do not match the rig, or ``min_views < 2``.
+    """
+    pixels = np.asarray(pixels, dtype=np.float64)
+    confidence = np.asarray(confidence, dtype=np.float64)
+    C = len(rig)
+    if pixels.ndim != 4 or pixels.shape[0] != C or pixels.shape[3] != 2:
+        raise ValueError(f"pixels have shape {pixels.shape}; expected ({C}, N, K, 2) for this rig")
+    if confidence.shape != pixels.shape[:3]:
+        raise ValueError(f"confidence has shape {confidence.shape}; expected {pixels.shape[:3]}")
+    if min_views < 2:
+        raise ValueError(f"min_views is {min_views}; a point needs at least 2 views")
+    _, N, K, _ = pixels.shape
+    M = N * K
+    px = pixels.reshape(C, M, 2)
+    conf = confidence.reshape(C, M)
+    xy = np.stack([cam.undistort(px[c]) for c, cam in enumerate(rig)])
+    with np.errstate(invalid="ignore"):
+        used = np.isfinite(xy).all(axis=-1) & np.isfinite(conf) & (conf >= min_confidence)
+        used &= conf > 0
+    # Only relative confidences matter; scaling by the largest keeps the weights finite.
+    w = np.where(used, conf, 0.0)
+    wmax = w.max(axis=0, initial=0.0)
+    w = np.divide(w, wmax, out=np.zeros_like(w), where=wmax > 0)
+    P = rig.extrinsics
+    enough = used.sum(axis=0) >= min_views
+    used &= enough
+    used = _consensus_views(rig, P, xy, w, px, used, min_views, reproj_gate_px)
+    points = np.full((M, 3), np.nan)
+    w = np.where(used, w, 0.0)
+    points[enough] = triangulate_dlt(P, xy[:, enough], w[:, enough])
+    err = _reprojection_errors(rig, points, px)
+    for _ in range(C - min_views):
+        count = used.sum(axis=0)
+        masked = np.where(used, err, -np.inf)
+        worst = masked.argmax(axis=0)
+        worst_err = masked.max(axis=0, initial=-np.inf)
+        redo = (count > min_views) & (worst_err > reproj_gate_px)
+        if not redo.any():
+            break
+        idx = np.flatnonzero(redo)
+        used[worst[idx], idx] = False
+        w_redo = np.where(used[:, idx], w[:, idx], 0.0)
+        points[idx] = triangulate_dlt(P, xy[:, idx], w_redo)
+        err[:, idx] = _reprojection_errors(rig, points[idx], px[:, idx])
+    if refine:
+        ok = np.isfinite(points).all(axis=1)
+        if ok.any():
+            w_ok = np.where(used[:, ok], w[:, ok], 0.0)
+            points[ok] = _refine(rig, points[ok], xy[:, ok], w_ok, REFINE_ITERATIONS)
+            err[:, ok] = _reprojection_errors(rig, points[ok], px[:, ok])
+    solved = np.isfinite(points).all(axis=1)
+    points[~solved] = np.nan
+    used &= solved
+    num_views = used.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_err = np.where(used, err, 0.0).sum(axis=0) / num_views
+    mean_err[num_views == 0] = np.nan
+    return TriangulationResult(
+        points=points.reshape(N, K, 3),
+        num_views=num_views.astype(np.uint8).reshape(N, K),
+        reproj_error=mean_err.reshape(N, K),
+        used=used.reshape(C, N, K),
+    )

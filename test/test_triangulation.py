@@ -1,0 +1,142 @@
+"""Triangulation against known answers."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from muppet3d_ros.core.calibration import load_calibration
+from muppet3d_ros.core.triangulation import (
+    triangulate,
+    triangulate_dlt,
+    triangulate_pointwise_loop,
+)
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "config" / "calibration_example.yaml"
+
+
+@pytest.fixture(scope="module")
+def rig():
+    return load_calibration(EXAMPLE)
+
+
+def _scene(rig, n: int, seed: int):
+    rng = np.random.default_rng(seed)
+    X = rng.uniform([-0.6, -0.6, 0.0], [0.6, 0.6, 0.8], size=(n, 9, 3))
+    px = rig.project(X)
+    assert np.isfinite(px).all() and all(c.in_image(px[i]).all() for i, c in enumerate(rig))
+    return rng, X, px
+
+
+def _undistorted(rig, px):
+    return np.stack([c.undistort(px[i].reshape(-1, 2)) for i, c in enumerate(rig)])
+
+
+def test_exact_projections_with_distortion_come_back_to_1e9(rig) -> None:
+    assert np.abs(rig[0].dist).max() > 0.1  # distortion is really exercised
+    _, X, px = _scene(rig, 10, 0)
+    res = triangulate(rig, px, np.ones(px.shape[:3]))
+    np.testing.assert_allclose(res.points, X, rtol=0, atol=1e-9)
+    assert (res.num_views == 4).all() and res.used.all()
+    assert np.nanmax(res.reproj_error) < 1e-6
+    dlt = triangulate_dlt(rig.extrinsics, _undistorted(rig, px))
+    np.testing.assert_allclose(dlt, X.reshape(-1, 3), rtol=0, atol=1e-9)
+
+
+def test_robust_equals_plain_dlt_on_exact_input(rig) -> None:
+    _, _, px = _scene(rig, 10, 1)
+    conf = np.random.default_rng(2).uniform(0.3, 1.0, size=px.shape[:3])
+    robust = triangulate(rig, px, conf).points.reshape(-1, 3)
+    plain = triangulate_dlt(rig.extrinsics, _undistorted(rig, px))
+    np.testing.assert_allclose(robust, plain, rtol=0, atol=1e-6)
+
+
+def test_loop_baseline_equals_batched(rig) -> None:
+    rng, _, px = _scene(rig, 5, 3)
+    xy = _undistorted(rig, px + rng.normal(scale=3.0, size=px.shape))
+    w = rng.uniform(0.1, 1.0, size=xy.shape[:2])
+    w[0, :7] = 0.0
+    xy[1, 3:9] = np.nan
+    np.testing.assert_allclose(
+        triangulate_pointwise_loop(rig.extrinsics, xy, w),
+        triangulate_dlt(rig.extrinsics, xy, w),
+        rtol=0,
+        atol=1e-9,
+    )
+
+
+def test_outlier_views_are_rejected(rig) -> None:
+    rng, X, px = _scene(rig, 100, 4)
+    noisy = px + rng.normal(scale=2.0, size=px.shape)
+    outlier = rng.random(px.shape[:3]) < 0.1
+    magnitude = rng.uniform(50, 200, size=px.shape[:3])
+    angle = rng.uniform(0, 2 * np.pi, size=px.shape[:3])
+    kick = np.stack([magnitude * np.cos(angle), magnitude * np.sin(angle)], axis=-1)
+    noisy[outlier] += kick[outlier]
+    conf = np.ones(px.shape[:3])
+
+    def rmse(points):
+        return float(np.sqrt(np.mean(np.sum((points - X) ** 2, axis=-1))))
+
+    plain = rmse(triangulate_dlt(rig.extrinsics, _undistorted(rig, noisy)).reshape(X.shape))
+    res = triangulate(rig, noisy, conf, reproj_gate_px=20.0)
+    robust = rmse(res.points)
+    print(f"\nRMSE plain all-view DLT {plain * 1000:.1f} mm, robust {robust * 1000:.1f} mm")
+    assert robust <= 0.7 * plain
+    # Points with a single outlier view are as good as clean ones: that view is dropped.
+    single = outlier.sum(axis=0) == 1
+    err = np.linalg.norm(res.points - X, axis=-1)
+    assert np.median(err[single]) < 0.01
+    assert not res.used[outlier & single[None]].any()
+    assert (res.num_views[single] == 3).all()
+
+
+def test_confidence_weights_and_threshold(rig) -> None:
+    _, X, px = _scene(rig, 1, 5)
+    shifted = px.copy()
+    shifted[0] += 15.0  # within the gate, so only the weighting can limit its pull
+    conf = np.ones(px.shape[:3])
+    even = triangulate(rig, shifted, conf, refine=False).points
+    conf[0] = 0.2
+    weighted = triangulate(rig, shifted, conf, refine=False).points
+    e_even = np.linalg.norm(even - X, axis=-1)
+    e_weighted = np.linalg.norm(weighted - X, axis=-1)
+    assert (e_weighted < 0.5 * e_even).all()
+    dropped = triangulate(rig, shifted, conf, min_confidence=0.5)
+    np.testing.assert_allclose(dropped.points, X, atol=1e-9)
+    assert not dropped.used[0].any() and (dropped.num_views == 3).all()
+
+
+def test_too_few_views_give_nan(rig) -> None:
+    _, X, px = _scene(rig, 2, 6)
+    px = px.copy()
+    conf = np.ones(px.shape[:3])
+    px[1:, 0, 0] = np.nan  # one view left
+    conf[:, 0, 1] = 0.0  # no view
+    conf[2:, 0, 2] = np.nan  # two views left, but three demanded below
+    res = triangulate(rig, px, conf, min_views=3)
+    assert np.isnan(res.points[0, :3]).all()
+    assert (res.num_views[0, :3] == 0).all() and not res.used[:, 0, :3].any()
+    assert np.isnan(res.reproj_error[0, :3]).all()
+    np.testing.assert_allclose(res.points[0, 3:], X[0, 3:], atol=1e-9)
+    np.testing.assert_allclose(res.points[1], X[1], atol=1e-9)
+    two = triangulate(rig, px, conf)
+    np.testing.assert_allclose(two.points[0, 2], X[0, 2], atol=1e-9)
+    assert two.num_views[0, 2] == 2
+
+
+def test_bad_shapes_raise_clear_errors(rig) -> None:
+    with pytest.raises(ValueError, match=r"expected \(4, N, K, 2\)"):
+        triangulate(rig, np.zeros((3, 1, 9, 2)), np.ones((3, 1, 9)))
+    with pytest.raises(ValueError, match="confidence has shape"):
+        triangulate(rig, np.zeros((4, 1, 9, 2)), np.ones((4, 9)))
+    with pytest.raises(ValueError, match="at least 2 views"):
+        triangulate(rig, np.zeros((4, 1, 9, 2)), np.ones((4, 1, 9)), min_views=1)
+    with pytest.raises(ValueError, match="expected \\(C, 3, 4\\)"):
+        triangulate_dlt(np.zeros((4, 4, 4)), np.zeros((4, 1, 2)))
+    with pytest.raises(ValueError, match="weights have shape"):
+        triangulate_dlt(rig.extrinsics, np.zeros((4, 2, 2)), np.ones((4, 3)))
+    with pytest.raises(ValueError, match="NaN or inf"):
+        triangulate_dlt(np.full((2, 3, 4), np.nan), np.zeros((2, 1, 2)))
