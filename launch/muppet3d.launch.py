@@ -6,100 +6,51 @@
 
 Camera drivers publish /<cam>/image_raw/compressed (or image_raw with
 compressed:=false); the outputs are /muppet3d/poses, /muppet3d/identities and
-/muppet3d/markers.
+/muppet3d/markers. The node list comes from muppet3d_ros.graph.node_specs, the
+same list `muppet3d demo` starts without a launch system.
 """
 
-import os
-
-import yaml
-from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from muppet3d_ros.graph import NodeSpec, node_specs
+
 PACKAGE = "muppet3d_ros"
 
 
-def _graph(context):
-    share = get_package_share_directory(PACKAGE)
-    config = os.path.join(share, "config")
-    with open(os.path.join(config, "graph.yaml"), encoding="utf-8") as f:
-        graph = yaml.safe_load(f)
-    arg = LaunchConfiguration("cameras").perform(context)
-    cameras = [c for c in arg.split(",") if c] if arg else graph["cameras"]
-    calibration = LaunchConfiguration("calibration").perform(context) or graph["calibration"]
-    compressed = LaunchConfiguration("compressed").perform(context).lower() == "true"
-    bag = LaunchConfiguration("bag").perform(context)
-    record = LaunchConfiguration("record").perform(context)
-
-    nodes = []
-    if bag:
-        nodes.append(
-            Node(
-                package=PACKAGE,
-                executable="bag_player",
-                name="bag_player",
-                parameters=[{"bag": bag, "wait_for_subscribers": 1}],
-                output="screen",
-            )
-        )
-    pose_params = [os.path.join(config, "pose.yaml"), {"compressed": compressed}]
-    if graph.get("batch_pose", True):
-        nodes.append(
-            Node(
-                package=PACKAGE,
-                executable="pose_node",
-                name="pose_node",
-                parameters=[*pose_params, {"cameras": cameras}],
-                output="screen",
-            )
-        )
-    for cam in cameras:
-        if not graph.get("batch_pose", True):
-            nodes.append(
-                Node(
-                    package=PACKAGE,
-                    executable="pose_node",
-                    name="pose_node",
-                    namespace=cam,
-                    parameters=pose_params,
-                    output="screen",
-                )
-            )
-        nodes.append(
-            Node(
-                package=PACKAGE,
-                executable="tracker_node",
-                name="tracker_node",
-                namespace=cam,
-                parameters=[os.path.join(config, "tracker.yaml")],
-                output="screen",
-            )
-        )
-    nodes.append(
-        Node(
-            package=PACKAGE,
-            executable="fusion_node",
-            name="fusion_node",
-            parameters=[
-                os.path.join(config, "fusion.yaml"),
-                {"cameras": cameras, "calibration": calibration},
-            ],
-            output="screen",
-        )
+def _node(spec: NodeSpec) -> Node:
+    return Node(
+        package=PACKAGE,
+        executable=spec.executable,
+        name=spec.name,
+        namespace=spec.namespace or None,
+        parameters=[*spec.params_files, spec.params],
+        output="screen",
     )
-    if record:
-        nodes.append(
-            Node(
-                package=PACKAGE,
-                executable="bag_recorder",
-                name="bag_recorder",
-                parameters=[{"output": record}],
-                output="screen",
-            )
+
+
+def _graph(context):
+    def arg(name: str) -> str:
+        return LaunchConfiguration(name).perform(context)
+
+    cameras = [c for c in arg("cameras").split(",") if c] or None
+    specs = node_specs(
+        cameras=cameras,
+        calibration=arg("calibration") or None,
+        compressed=arg("compressed").lower() == "true",
+    )
+    if arg("bag"):
+        specs.insert(
+            0,
+            NodeSpec(
+                "bag_player", "bag_player", params={"bag": arg("bag"), "wait_for_subscribers": 1}
+            ),
         )
-    return nodes
+    if arg("record"):
+        specs.append(NodeSpec("bag_recorder", "bag_recorder", params={"output": arg("record")}))
+    return [_node(spec) for spec in specs]
 
 
 def generate_launch_description():

@@ -73,21 +73,28 @@ def test_every_node_entry_point_resolves() -> None:
 
 
 def test_launch_file_compiles_and_names_existing_executables() -> None:
+    from muppet3d_ros.graph import node_specs
+
     source = (ROOT / "launch" / "muppet3d.launch.py").read_text()
     tree = ast.parse(source)
     compile(source, "muppet3d.launch.py", "exec")
-    named = {
-        kw.value.value
+    in_launch = {
+        node.args[0].value
         for node in ast.walk(tree)
         if isinstance(node, ast.Call)
-        for kw in node.keywords
-        if kw.arg == "executable" and isinstance(kw.value, ast.Constant)
+        and getattr(node.func, "id", "") == "NodeSpec"
+        and node.args
+        and isinstance(node.args[0], ast.Constant)
     }
-    assert {"pose_node", "tracker_node", "fusion_node"} <= named
-    assert named <= set(console_scripts())
-    for yaml_name in ("graph.yaml", "pose.yaml", "tracker.yaml", "fusion.yaml"):
-        if f'"{yaml_name}"' in source:
-            assert (ROOT / "config" / yaml_name).exists(), yaml_name
+    specs = node_specs(cameras=["cam0", "cam1"], batch_pose=False)
+    graph = {s.executable for s in specs}
+    assert graph == {"pose_node", "tracker_node", "fusion_node"}
+    assert {s.fqn for s in specs} >= {"/cam0/pose_node", "/cam1/tracker_node", "/fusion_node"}
+    assert in_launch == {"bag_player", "bag_recorder"}
+    assert in_launch | graph <= set(console_scripts())
+    for spec in specs:
+        for path in spec.params_files:
+            assert Path(path).exists(), path
 
 
 @pytest.mark.skipif(

@@ -1,0 +1,213 @@
+"""The node graph as data, and a runner that starts it as separate processes.
+
+``launch/muppet3d.launch.py`` turns :func:`node_specs` into ``launch_ros`` nodes
+for ``ros2 launch``; :class:`LocalGraph` starts the same specs as processes
+where there is no launch system (these machines, the demo, end-to-end tests).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+PACKAGE = "muppet3d_ros"
+
+
+def share_dir() -> Path:
+    """The package's share directory: the source tree in a checkout, else the install."""
+    source = Path(__file__).resolve().parents[1]
+    if (source / "config" / "graph.yaml").exists():
+        return source
+    from ament_index_python.packages import get_package_share_directory
+
+    return Path(get_package_share_directory(PACKAGE))
+
+
+@dataclass
+class NodeSpec:
+    """One node of the graph: which executable, under which name and namespace, with what."""
+
+    executable: str
+    name: str
+    namespace: str = ""
+    params_files: list[str] = field(default_factory=list)
+    params: dict[str, object] = field(default_factory=dict)
+
+    @property
+    def fqn(self) -> str:
+        """Fully qualified node name, as the ROS graph lists it."""
+        return f"{self.namespace.rstrip('/')}/{self.name}" if self.namespace else f"/{self.name}"
+
+    def ros_args(self) -> list[str]:
+        """``--ros-args`` for a process running this node."""
+        args = ["--ros-args", "-r", f"__node:={self.name}"]
+        if self.namespace:
+            args += ["-r", f"__ns:={self.namespace}"]
+        for path in self.params_files:
+            args += ["--params-file", path]
+        for key, value in self.params.items():
+            args += ["-p", f"{key}:={yaml.safe_dump(value, default_flow_style=True).strip()}"]
+            if args[-1].endswith("\n..."):
+                args[-1] = args[-1][: -len("\n...")]
+        return args
+
+
+def load_graph_config(path: Path | None = None) -> dict:
+    """``config/graph.yaml`` (or ``path``)."""
+    path = path or share_dir() / "config" / "graph.yaml"
+    with open(path, encoding="utf-8") as f:
+        return yaml.safe_load(f)
+
+
+def node_specs(
+    cameras: Sequence[str] | None = None,
+    calibration: str | None = None,
+    compressed: bool = True,
+    batch_pose: bool | None = None,
+    overrides: dict[str, dict[str, object]] | None = None,
+) -> list[NodeSpec]:
+    """Pose, tracker and fusion nodes for ``cameras`` (default: those in graph.yaml).
+
+    ``overrides`` maps an executable name to extra parameters for every node of it.
+    """
+    graph = load_graph_config()
+    config = share_dir() / "config"
+    cameras = list(cameras or graph["cameras"])
+    calibration = graph.get("calibration", "") if calibration is None else calibration
+    batch = graph.get("batch_pose", True) if batch_pose is None else batch_pose
+    extra = overrides or {}
+
+    def params(executable: str, **base: object) -> dict[str, object]:
+        return {**base, **extra.get(executable, {})}
+
+    pose_file = [str(config / "pose.yaml")]
+    specs: list[NodeSpec] = []
+    if batch:
+        specs.append(
+            NodeSpec(
+                "pose_node",
+                "pose_node",
+                params_files=pose_file,
+                params=params("pose_node", cameras=cameras, compressed=compressed),
+            )
+        )
+    for cam in cameras:
+        if not batch:
+            specs.append(
+                NodeSpec(
+                    "pose_node",
+                    "pose_node",
+                    f"/{cam}",
+                    pose_file,
+                    params("pose_node", compressed=compressed),
+                )
+            )
+        specs.append(
+            NodeSpec(
+                "tracker_node",
+                "tracker_node",
+                f"/{cam}",
+                [str(config / "tracker.yaml")],
+                params("tracker_node"),
+            )
+        )
+    specs.append(
+        NodeSpec(
+            "fusion_node",
+            "fusion_node",
+            params_files=[str(config / "fusion.yaml")],
+            params=params("fusion_node", cameras=cameras, calibration=calibration),
+        )
+    )
+    return specs
+
+
+class LocalGraph:
+    """Starts node specs as child processes, waits for them to join, stops them with SIGINT."""
+
+    def __init__(self, log_dir: Path, env: dict[str, str] | None = None) -> None:
+        self.log_dir = Path(log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
+        self.procs: dict[str, subprocess.Popen] = {}
+        self._logs: dict[str, object] = {}
+
+    @staticmethod
+    def executable(name: str) -> str:
+        """Path of a node executable installed beside this interpreter, or found on PATH."""
+        local = Path(sys.executable).parent / name
+        return str(local) if local.exists() else name
+
+    def start(self, spec: NodeSpec) -> subprocess.Popen:
+        key = spec.fqn
+        log = open(self.log_dir / f"{key.strip('/').replace('/', '.')}.log", "w")  # noqa: SIM115
+        proc = subprocess.Popen(
+            [self.executable(spec.executable), *spec.ros_args()],
+            env=self.env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        )
+        self.procs[key], self._logs[key] = proc, log
+        return proc
+
+    def start_all(self, specs: Iterable[NodeSpec]) -> None:
+        for spec in specs:
+            self.start(spec)
+
+    def log_text(self, fqn: str) -> str:
+        path = self.log_dir / f"{fqn.strip('/').replace('/', '.')}.log"
+        return path.read_text(errors="replace") if path.exists() else ""
+
+    def dead(self) -> dict[str, int]:
+        """Processes that have exited, with their exit codes."""
+        return {k: p.returncode for k, p in self.procs.items() if p.poll() is not None}
+
+    def wait_joined(self, names: Iterable[str], timeout: float = 60.0) -> list[str]:
+        """Wait until every node name appears in the ROS graph; returns those still missing."""
+        import rclpy
+
+        wanted = set(names)
+        context = rclpy.Context()
+        rclpy.init(context=context)
+        probe = rclpy.create_node("graph_probe", context=context)
+        try:
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline:
+                seen = {f"{ns.rstrip('/')}/{n}" for n, ns in probe.get_node_names_and_namespaces()}
+                missing = sorted(wanted - seen)
+                if not missing or self.dead():
+                    return missing
+                time.sleep(0.2)
+            return missing
+        finally:
+            probe.destroy_node()
+            rclpy.shutdown(context=context)
+
+    def stop(self, fqn: str, timeout: float = 20.0) -> int:
+        """SIGINT one node and wait for it; returns its exit code (-9 if it had to be killed)."""
+        proc = self.procs[fqn]
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+        try:
+            code = proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+            code = -9
+        self._logs[fqn].close()  # type: ignore[attr-defined]
+        return code
+
+    def stop_all(self) -> dict[str, int]:
+        """Stop every node still running, newest first; returns exit codes."""
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        return {k: self.stop(k) for k in reversed(list(self.procs))}
