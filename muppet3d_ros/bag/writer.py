@@ -104,7 +104,10 @@ class BagWriter:
     def write(self, topic: str, stamp_ns: int, msg: Any) -> None:
         """Serialise a rosbags message object to CDR and write it with log time ``stamp_ns``."""
         conn = self._connection(topic)
-        self.write_raw(topic, stamp_ns, self.typestore.serialize_cdr(msg, conn.msgtype))
+        data = self.typestore.serialize_cdr(msg, conn.msgtype)
+        # rmw pads serialised messages to 4 bytes on the wire; doing the same here
+        # makes a played and re-recorded bag byte-identical to this one.
+        self.write_raw(topic, stamp_ns, bytes(data) + b"\0" * (-len(data) % 4))
 
     def write_raw(self, topic: str, stamp_ns: int, data: bytes | memoryview) -> None:
         """Write already serialised CDR bytes with log time ``stamp_ns``."""
