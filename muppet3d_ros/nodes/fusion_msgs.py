@@ -1,0 +1,166 @@
+"""Messages of the fusion node: 3D poses, the identity table and RViz/Foxglove markers.
+
+The inputs are the fusion core's numpy outputs (``FusionOutput`` of
+``core/fusion.py``: ``ids``, ``keypoints`` (M, K, 3) metres with NaN where
+missing, ``confidence``, ``num_views``, ``reproj_error``, ``state``; and the
+identity table ``{id: {"tracks": {camera: track}, "costs": {camera: px},
+"confidence": c}}``). Missing values stay NaN in the messages, never zeros.
+"""
+
+from __future__ import annotations
+
+import colorsys
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from builtin_interfaces.msg import Duration
+from geometry_msgs.msg import Point
+from muppet3d_msgs.msg import AnimalPose3D, AnimalPose3DArray, IdentityBinding, IdentityTable
+from std_msgs.msg import ColorRGBA, Header
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ..core.keypoints import KEYPOINT_NAMES, SKELETON
+from .common import ns_to_stamp
+
+TRACK_UNBOUND = -1
+
+
+def make_header(stamp_ns: int, frame_id: str) -> Header:
+    """A header with the frame-set stamp and the world frame."""
+    return Header(stamp=ns_to_stamp(stamp_ns), frame_id=frame_id)
+
+
+def poses_to_msg(
+    output: Any,
+    frame_id: str,
+    cameras: Sequence[str],
+    keypoint_names: Sequence[str] = KEYPOINT_NAMES,
+) -> AnimalPose3DArray:
+    """The fused animals of one frame set as an ``AnimalPose3DArray``.
+
+    Args:
+        output: a ``FusionOutput`` (``stamp_ns``, ``ids``, ``keypoints``,
+            ``confidence``, ``num_views``, ``reproj_error``, ``state``).
+        frame_id: the world frame.
+        cameras: cameras whose views were in the frame set.
+        keypoint_names: order of the keypoints.
+    """
+    msg = AnimalPose3DArray()
+    msg.header = make_header(output.stamp_ns, frame_id)
+    msg.keypoint_names = list(keypoint_names)
+    msg.cameras = list(cameras)
+    kps = np.asarray(output.keypoints, dtype=np.float64).tolist()
+    conf = np.nan_to_num(np.asarray(output.confidence, dtype=np.float64), nan=0.0)
+    conf = np.clip(conf, 0.0, 1.0).astype(np.float32)
+    views = np.clip(np.asarray(output.num_views), 0, 255).astype(np.uint8)
+    reproj = np.asarray(output.reproj_error, dtype=np.float32).tolist()
+    msg.animals = [
+        AnimalPose3D(
+            id=int(ident),
+            state=int(state),
+            keypoints=[Point(x=p[0], y=p[1], z=p[2]) for p in kp],
+            confidence=c,
+            num_views=v,
+            reprojection_error=e,
+        )
+        for ident, state, kp, c, v, e in zip(
+            np.asarray(output.ids).tolist(),
+            np.asarray(output.state).tolist(),
+            kps,
+            conf,
+            views,
+            reproj,
+            strict=True,
+        )
+    ]
+    return msg
+
+
+def identity_table_to_msg(
+    table: Mapping[int, Mapping[str, Any]],
+    stamp_ns: int,
+    frame_id: str,
+    camera_names: Sequence[str],
+    events: Sequence[str] = (),
+) -> IdentityTable:
+    """The identity table as an ``IdentityTable`` (unbound cameras: track -1, cost NaN)."""
+    msg = IdentityTable()
+    msg.header = make_header(stamp_ns, frame_id)
+    msg.camera_names = list(camera_names)
+    msg.events = list(events)
+    for ident, entry in sorted(table.items()):
+        tracks = entry.get("tracks", {})
+        costs = entry.get("costs", {})
+        msg.identities.append(
+            IdentityBinding(
+                global_id=int(ident),
+                track_ids=[int(tracks.get(c, TRACK_UNBOUND)) for c in camera_names],
+                costs=[
+                    float(costs.get(c, np.nan)) if c in tracks else float("nan")
+                    for c in camera_names
+                ],
+                confidence=float(np.clip(entry.get("confidence", 0.0), 0.0, 1.0)),
+            )
+        )
+    return msg
+
+
+def identity_color(ident: int, alpha: float = 1.0) -> ColorRGBA:
+    """A distinct, stable colour per identity (golden-ratio hue steps)."""
+    hue = (int(ident) * 0.618033988749895) % 1.0
+    r, g, b = colorsys.hsv_to_rgb(hue, 0.85, 0.95)
+    return ColorRGBA(r=r, g=g, b=b, a=float(alpha))
+
+
+def markers_to_msg(
+    output: Any,
+    frame_id: str,
+    lifetime_s: float = 0.5,
+    sphere_m: float = 0.02,
+    line_m: float = 0.006,
+    coasting_state: int = AnimalPose3D.STATE_COASTING,
+) -> MarkerArray:
+    """Keypoint spheres, skeleton lines and an id label per animal.
+
+    The array starts with a DELETEALL, so animals that are gone vanish at once;
+    each marker also has a ``lifetime`` so a display that stops receiving clears
+    itself. Coasting animals are drawn translucent.
+    """
+    header = make_header(output.stamp_ns, frame_id)
+    life = Duration(sec=int(lifetime_s), nanosec=int((lifetime_s % 1.0) * 1e9))
+    markers = [Marker(header=header, action=Marker.DELETEALL)]
+    edges = np.asarray(SKELETON, dtype=np.intp)
+    for ident, state, kp in zip(
+        np.asarray(output.ids).tolist(),
+        np.asarray(output.state).tolist(),
+        np.asarray(output.keypoints, dtype=np.float64),
+        strict=True,
+    ):
+        finite = np.isfinite(kp).all(axis=1)
+        if not finite.any():
+            continue
+        color = identity_color(ident, 0.4 if state == coasting_state else 1.0)
+        common = {"header": header, "id": int(ident), "action": Marker.ADD, "lifetime": life}
+        spheres = Marker(ns="keypoints", type=Marker.SPHERE_LIST, color=color, **common)
+        spheres.scale.x = spheres.scale.y = spheres.scale.z = sphere_m
+        spheres.pose.orientation.w = 1.0
+        spheres.points = [Point(x=p[0], y=p[1], z=p[2]) for p in kp[finite].tolist()]
+        markers.append(spheres)
+        drawn = edges[finite[edges].all(axis=1)]
+        if len(drawn):
+            lines = Marker(ns="skeleton", type=Marker.LINE_LIST, color=color, **common)
+            lines.scale.x = line_m
+            lines.pose.orientation.w = 1.0
+            lines.points = [Point(x=p[0], y=p[1], z=p[2]) for p in kp[drawn.ravel()].tolist()]
+            markers.append(lines)
+        label = Marker(ns="label", type=Marker.TEXT_VIEW_FACING, color=color, **common)
+        top = kp[finite]
+        label.pose.position.x = float(top[:, 0].mean())
+        label.pose.position.y = float(top[:, 1].mean())
+        label.pose.position.z = float(top[:, 2].max() + 0.05)
+        label.pose.orientation.w = 1.0
+        label.scale.z = 0.05
+        label.text = str(ident)
+        markers.append(label)
+    return MarkerArray(markers=markers)

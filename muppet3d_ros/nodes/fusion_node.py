@@ -1,0 +1,276 @@
+"""Fusion node: every camera's ``tracks`` in, 3D poses with global identities out.
+
+Run once for the rig::
+
+    fusion_node --ros-args --params-file config/fusion.yaml -p calibration:=rig.yaml
+
+Topics (relative, so the node can live in a namespace):
+    ``<cam>/tracks`` (sub, ``muppet3d_msgs/Detection2DArray``), one per camera.
+    ``muppet3d/calibration`` (sub, latched ``RigCalibration``): used only when the
+    ``calibration`` parameter is empty; nothing is fused before it arrives.
+    ``muppet3d/poses`` (pub, ``AnimalPose3DArray``): header stamp = frame-set stamp.
+    ``muppet3d/identities`` (pub, latched ``IdentityTable``): whenever the table changes.
+    ``muppet3d/markers`` (pub, ``visualization_msgs/MarkerArray``).
+
+Parameters: ``cameras``, ``calibration``, ``world_frame``, ``mode`` (overrides
+``algorithm.identity.mode`` when set), ``sync.*`` (see
+:class:`~muppet3d_ros.core.sync.FrameSynchronizer`), ``marker_lifetime_s``,
+``tracks_reliability``, ``queue_depth`` and ``algorithm.*`` (every field of
+:class:`~muppet3d_ros.core.fusion.FusionConfig`, e.g. ``algorithm.smoothing.accel_std``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from muppet3d_msgs.msg import (
+    AnimalPose3DArray,
+    Detection2DArray,
+    IdentityTable,
+    RigCalibration,
+)
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from visualization_msgs.msg import MarkerArray
+
+from ..core.calibration import CalibrationError, load_calibration, rig_from_camera_infos
+from ..core.camera import Rig
+from ..core.fusion import Fusion, FusionConfig
+from ..core.sync import FrameSet, FrameSynchronizer
+from .common import Diagnostics, StartupError, latched_qos, qos_from_params, run
+from .convert import detections_from_msg
+from .fusion_msgs import identity_table_to_msg, markers_to_msg, poses_to_msg
+
+LOG_THROTTLE_S = 5.0
+STATE_NAMES = {0: "tentative", 1: "confirmed", 2: "coasting"}
+SYNC_DEFAULTS = {
+    "slop_s": 0.010,
+    "deadline_s": 0.100,
+    "stale_timeout_s": 1.0,
+    "min_views": 2,
+    "max_buffer": 30,
+    "reset_jump_s": 1.0,
+    "poll_period_s": 0.010,
+}
+
+
+def flat_fields(config: Any, prefix: str) -> dict[str, Any]:
+    """Dotted parameter name -> default for every field of a (nested) dataclass."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(config):
+        if f.name.startswith("_"):
+            continue
+        value = getattr(config, f.name)
+        if dataclasses.is_dataclass(value):
+            out.update(flat_fields(value, f"{prefix}{f.name}."))
+        else:
+            out[f"{prefix}{f.name}"] = value
+    return out
+
+
+class FusionNode(Node):
+    """Thin adapter around :class:`FrameSynchronizer` and :class:`Fusion`."""
+
+    def __init__(self) -> None:
+        super().__init__("fusion_node")
+        p = self._param
+        self.cameras: list[str] = list(p("cameras", [""], "camera names; topics <cam>/tracks"))
+        self.cameras = [c for c in self.cameras if c]
+        if not self.cameras:
+            raise StartupError(
+                "parameter cameras is empty; list the rig's cameras, "
+                'e.g. -p "cameras:=[cam0, cam1, cam2, cam3]"'
+            )
+        calibration = p("calibration", "", "rig calibration file; empty: the latched topic")
+        self.world_frame = p("world_frame", "world", "frame of the published poses")
+        mode = p("mode", "", "identity mode (reassociate | first_frame); empty: algorithm's")
+        sync = {k: p(f"sync.{k}", v, "frame synchroniser") for k, v in SYNC_DEFAULTS.items()}
+        self.marker_lifetime_s = float(p("marker_lifetime_s", 0.5, "marker lifetime (s)"))
+        depth = int(p("queue_depth", 10, "subscription queue depth per camera"))
+
+        defaults = flat_fields(FusionConfig(), "")
+        algorithm = {
+            name: self._coerce(p(f"algorithm.{name}", value, "fusion algorithm"), value)
+            for name, value in defaults.items()
+        }
+        if mode:
+            algorithm["identity.mode"] = mode
+        try:
+            self.config = FusionConfig.from_dict(algorithm)
+            self.sync = FrameSynchronizer(
+                self.cameras,
+                slop_ns=int(float(sync["slop_s"]) * 1e9),
+                deadline_ns=int(float(sync["deadline_s"]) * 1e9),
+                stale_timeout_ns=int(float(sync["stale_timeout_s"]) * 1e9),
+                min_views=int(sync["min_views"]),
+                max_buffer=int(sync["max_buffer"]),
+                reset_jump_ns=int(float(sync["reset_jump_s"]) * 1e9),
+            )
+        except ValueError as exc:
+            raise StartupError(f"fusion_node parameters: {exc}") from exc
+
+        self.diagnostics = Diagnostics(self)
+        self.fusion: Fusion | None = None
+        self._last_log: dict[str, float] = {}
+        self._identity_keys: set[str] = set()
+        self.poses_pub = self.create_publisher(AnimalPose3DArray, "muppet3d/poses", 10)
+        self.markers_pub = self.create_publisher(MarkerArray, "muppet3d/markers", 10)
+        self.table_pub = self.create_publisher(IdentityTable, "muppet3d/identities", latched_qos())
+        if calibration:
+            try:
+                self._set_rig(load_calibration(calibration), f"file {calibration}")
+            except CalibrationError as exc:
+                raise StartupError(f"parameter calibration: {exc}") from exc
+        else:
+            self.calibration_sub = self.create_subscription(
+                RigCalibration, "muppet3d/calibration", self._on_calibration, latched_qos()
+            )
+            self.get_logger().info(
+                f"waiting for the rig calibration on {self.calibration_sub.topic_name}"
+            )
+        qos = qos_from_params(self, "tracks", "reliable", depth)
+        self.subs = [
+            self.create_subscription(
+                Detection2DArray,
+                f"{cam}/tracks",
+                lambda msg, cam=cam: self._on_tracks(cam, msg),
+                qos,
+            )
+            for cam in self.cameras
+        ]
+        self.timer = self.create_timer(float(sync["poll_period_s"]), self._on_timer)
+        self.get_logger().info(
+            f"fusing {[s.topic_name for s in self.subs]} -> {self.poses_pub.topic_name}; "
+            f"mode={self.config.identity.mode}, sync {sync}"
+        )
+
+    # ------------------------------------------------------------- set-up
+
+    def _param(self, name: str, default: Any, description: str) -> Any:
+        # Dynamic typing lets a YAML 30 stand for 30.0; _coerce restores the type.
+        desc = ParameterDescriptor(description=description, dynamic_typing=True)
+        return self.declare_parameter(name, default, desc).value
+
+    @staticmethod
+    def _coerce(value: Any, default: Any) -> Any:
+        if isinstance(default, bool) or default is None:
+            return value
+        if isinstance(default, float) and isinstance(value, int):
+            return float(value)
+        return value
+
+    def _set_rig(self, rig: Rig, source: str) -> None:
+        missing = [c for c in self.cameras if c not in rig.names]
+        if missing:
+            raise CalibrationError(
+                f"{source}: cameras {missing} are not in the calibration (it has {rig.names}); "
+                "fix the cameras parameter or the calibration"
+            )
+        self.rig = rig.subset(self.cameras)
+        self.fusion = Fusion(self.rig, self.config)
+        self.get_logger().info(f"rig calibration from {source}: {self.rig.names}")
+
+    def _on_calibration(self, msg: RigCalibration) -> None:
+        if self.fusion is not None:
+            return
+        try:
+            rig = rig_from_camera_infos(msg.cameras, world_frame=msg.header.frame_id or "world")
+            self._set_rig(rig, "topic " + self.calibration_sub.topic_name)
+        except CalibrationError as exc:
+            self.diagnostics.count("rejected/calibration")
+            self.get_logger().error(f"calibration message rejected: {exc}")
+
+    # ------------------------------------------------------------ runtime
+
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _warn(self, key: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last_log.get(key, -LOG_THROTTLE_S) >= LOG_THROTTLE_S:
+            self._last_log[key] = now
+            self.get_logger().warning(text)
+
+    def _on_tracks(self, cam: str, msg: Detection2DArray) -> None:
+        det, problems = detections_from_msg(msg)
+        for problem in problems:
+            self.diagnostics.count(f"rejected/{cam}/detection")
+            self._warn(f"problem/{cam}", problem)
+        if det.camera != cam:
+            self.diagnostics.count(f"renamed/{cam}/camera_name")
+            self._warn(
+                f"name/{cam}",
+                f"message on {cam}/tracks says camera_name={det.camera!r}; using {cam!r} "
+                "(the topic decides; fix the publisher's camera name)",
+            )
+            det.camera = cam
+        if self.fusion is None:
+            self.diagnostics.count("dropped/no_calibration")
+            self._warn("nocal", "tracks arrive but no rig calibration yet: dropped")
+            return
+        self.diagnostics.tick(f"received/{cam}")
+        self._publish(self.sync.push(det, self._now_ns()))
+
+    def _on_timer(self) -> None:
+        if self.fusion is not None:
+            self._publish(self.sync.poll(self._now_ns()))
+        self._report_sync()
+
+    def _publish(self, frame_sets: list[FrameSet]) -> None:
+        assert self.fusion is not None
+        for fs in frame_sets:
+            start = time.perf_counter()
+            out = self.fusion.step(fs)
+            self.diagnostics.latency("fusion_step", time.perf_counter() - start)
+            self.diagnostics.latency("age_at_publish", (self._now_ns() - fs.stamp_ns) * 1e-9)
+            for problem in out.problems:
+                self.diagnostics.count("fusion/problems")
+                self._warn("fusion", problem)
+            self.poses_pub.publish(poses_to_msg(out, self.world_frame, list(fs.views)))
+            self.markers_pub.publish(
+                markers_to_msg(out, self.world_frame, lifetime_s=self.marker_lifetime_s)
+            )
+            if out.table_changed:
+                self.table_pub.publish(
+                    identity_table_to_msg(
+                        out.table, out.stamp_ns, self.world_frame, self.cameras, out.events
+                    )
+                )
+                for event in out.events:
+                    self.get_logger().info(f"identity: {event}")
+            self.diagnostics.tick("frame_sets")
+            self._report_identities(out)
+
+    def _report_identities(self, out: Any) -> None:
+        keys = {f"identity/{i}" for i in out.ids.tolist()}
+        for key in self._identity_keys - keys:
+            self.diagnostics.values.pop(key, None)
+        for ident, state in zip(out.ids.tolist(), out.state.tolist(), strict=True):
+            self.diagnostics.set(f"identity/{ident}", STATE_NAMES.get(state, str(state)))
+        self._identity_keys = keys
+
+    def _report_sync(self) -> None:
+        now = self._now_ns()
+        for name, value in self.sync.counters.items():
+            self.diagnostics.set(f"sync/{name}", value)
+        live = set(self.sync.live_cameras(now))
+        for cam, age in self.sync.staleness_s(now).items():
+            self.diagnostics.set(f"staleness_s/{cam}", f"{age:.3f}")
+            self.diagnostics.set(f"live/{cam}", cam in live)
+        for event in self.sync.pop_events():
+            if "stale" in event or "rejoins" in event or "reset" in event:
+                self.get_logger().info(f"sync: {event}")
+            else:
+                self._warn(f"sync/{event.split(' ')[1]}", f"sync: {event}")
+        if len(live) < self.sync.min_views:
+            self.diagnostics.status(DiagnosticStatus.WARN, f"only {sorted(live)} publishing")
+        else:
+            self.diagnostics.status(DiagnosticStatus.OK, "ok")
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console entry point ``fusion_node``."""
+    return run(FusionNode, args)
