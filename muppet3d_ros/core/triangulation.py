@@ -105,7 +105,7 @@ def triangulate_dlt(P: np.ndarray, xy: np.ndarray, weights: np.ndarray | None = 
     out = np.full((n, 3), np.nan)
     solvable = ok.sum(axis=0) >= 2
     if solvable.any():
-        vh = np.linalg.svd(A[solvable])[2]
+        vh = np.linalg.svd(A[solvable], full_matrices=False)[2]
         X = vh[:, -1, :]
         with np.errstate(divide="ignore", invalid="ignore"):
             pts = X[:, :3] / X[:, 3:]
@@ -164,11 +164,11 @@ def _refine(
     wf = w * focal[:, None] ** 2  # (C, M)
 
     def residuals(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        pc = np.einsum("cij,mj->cmi", R, X) + t[:, None, :]  # (C, M, 3)
+        pc = X @ R.transpose(0, 2, 1) + t[:, None, :]  # (C, M, 3)
         with np.errstate(divide="ignore", invalid="ignore"):
             proj = pc[..., :2] / pc[..., 2:]
         r = np.where(wf[..., None] > 0, proj - xy, 0.0)
-        cost = np.einsum("cm,cmi,cmi->m", wf, r, r)
+        cost = (wf * (r * r).sum(axis=-1)).sum(axis=0)
         return r, pc, proj, cost
 
     X = points.copy()
@@ -178,8 +178,9 @@ def _refine(
         with np.errstate(divide="ignore", invalid="ignore"):
             J = (R[:, None, :2, :] - proj[..., None] * R[:, None, 2:3, :]) / pc[..., 2, None, None]
         J = np.where(wf[..., None, None] > 0, J, 0.0)
-        H = np.einsum("cm,cmji,cmjk->mik", wf, J, J)
-        g = np.einsum("cm,cmji,cmj->mi", wf, J, r)
+        WJt = (wf[..., None, None] * J).swapaxes(-1, -2)  # (C, M, 3, 2)
+        H = (WJt @ J).sum(axis=0)
+        g = (WJt @ r[..., None]).sum(axis=0)[..., 0]
         ok = np.isfinite(H).all(axis=(1, 2)) & np.isfinite(g).all(axis=1) & np.isfinite(cost)
         damping = 1e-9 * np.trace(H, axis1=1, axis2=2) + 1e-300
         H = np.where(ok[:, None, None], H + damping[:, None, None] * np.eye(3), np.eye(3))
@@ -195,48 +196,58 @@ def _refine(
     return X
 
 
+def _ray_midpoints(
+    centers: np.ndarray, rays: np.ndarray, a: np.ndarray, b: np.ndarray
+) -> np.ndarray:
+    """Midpoints of closest approach of the rays of view pairs ``(a[p], b[p])``: ``(Pairs, M, 3)``.
+
+    ``centers`` ``(C, 3)``, ``rays`` ``(C, M, 3)`` world directions. Parallel rays give NaN.
+    """
+    ca, cb = centers[a][:, None, :], centers[b][:, None, :]
+    da, db = rays[a], rays[b]
+    w0 = ca - cb
+    aa = np.einsum("pmi,pmi->pm", da, da)
+    ab = np.einsum("pmi,pmi->pm", da, db)
+    bb = np.einsum("pmi,pmi->pm", db, db)
+    dw = np.einsum("pmi,pmi->pm", da, w0)
+    ew = np.einsum("pmi,pmi->pm", db, w0)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        denom = aa * bb - ab * ab
+        s = (ab * ew - bb * dw) / denom
+        t = (aa * ew - ab * dw) / denom
+        return 0.5 * (ca + s[..., None] * da + cb + t[..., None] * db)
+
+
 def _consensus_views(
-    rig: Rig,
-    P: np.ndarray,
-    xy: np.ndarray,
-    w: np.ndarray,
-    px: np.ndarray,
-    used: np.ndarray,
-    min_views: int,
-    gate: float,
+    rig: Rig, xy: np.ndarray, px: np.ndarray, used: np.ndarray, min_views: int, gate: float
 ) -> np.ndarray:
     """Views that agree with the best two-view hypothesis of each point.
 
-    Every pair of cameras triangulates every point it sees (one batched DLT per
-    pair); the pair whose point reprojects within ``gate`` in the most views
-    (ties: smallest summed error) wins, and its inlier views are kept. A single
-    gross outlier can drag an all-view DLT far enough that an inlier view looks
-    worst; a pair of inliers cannot be dragged. Points where no hypothesis
-    gathers ``min_views`` inliers keep all their views.
+    Every pair of cameras proposes each point it sees (the midpoint of the two
+    rays, closed form, all pairs and points at once); the pair whose point
+    reprojects within ``gate`` in the most views (ties: smallest summed error)
+    wins, and its inlier views are kept. A single gross outlier can drag an
+    all-view DLT far enough that an inlier view looks worst; a pair of inliers
+    cannot be dragged. Points where no hypothesis gathers ``min_views`` inliers
+    keep all their views.
     """
     C, M = used.shape
-    best_count = np.zeros(M, dtype=np.int64)
-    best_cost = np.full(M, np.inf)
-    best = used.copy()
-    for a in range(C):
-        for b in range(a + 1, C):
-            pair = used[a] & used[b]
-            if not pair.any():
-                continue
-            idx = np.flatnonzero(pair)
-            w_pair = np.zeros((C, idx.size))
-            w_pair[[a, b]] = w[[a, b]][:, idx]
-            X = triangulate_dlt(P, xy[:, idx], w_pair)
-            err = _reprojection_errors(rig, X, px[:, idx])
-            inl = used[:, idx] & (err <= gate)
-            count = inl.sum(axis=0)
-            cost = np.where(inl, err, 0.0).sum(axis=0)
-            win = (count > best_count[idx]) | ((count == best_count[idx]) & (cost < best_cost[idx]))
-            win &= count >= min_views
-            best_count[idx[win]] = count[win]
-            best_cost[idx[win]] = cost[win]
-            best[:, idx[win]] = inl[:, win]
-    return best
+    a, b = np.triu_indices(C, k=1)
+    R = rig.extrinsics[:, :, :3]
+    with np.errstate(invalid="ignore", over="ignore"):
+        rays = np.einsum("cji,cmj->cmi", R, np.concatenate([xy, np.ones((C, M, 1))], axis=-1))
+    X = _ray_midpoints(np.stack([cam.center for cam in rig]), rays, a, b)  # (Pairs, M, 3)
+    X[~(used[a] & used[b])] = np.nan
+    err = _reprojection_errors(rig, X.reshape(-1, 3), np.tile(px, (1, a.size, 1)))
+    err = err.reshape(C, a.size, M).transpose(1, 0, 2)  # (Pairs, C, M)
+    inl = used[None] & np.isfinite(err) & (err <= gate)
+    count = inl.sum(axis=1)  # (Pairs, M)
+    cost = np.where(inl, err, 0.0).sum(axis=1)
+    # Most inliers first, then least summed error (cost < C * gate, so it only breaks ties).
+    score = count - cost / (C * gate + 1.0)
+    best = score.argmax(axis=0)
+    chosen = inl[best, :, np.arange(M)].T  # (C, M)
+    return np.where(count[best, np.arange(M)] >= min_views, chosen, used)
 
 
 def triangulate(
@@ -299,7 +310,7 @@ def triangulate(
     P = rig.extrinsics
     enough = used.sum(axis=0) >= min_views
     used &= enough
-    used = _consensus_views(rig, P, xy, w, px, used, min_views, reproj_gate_px)
+    used = _consensus_views(rig, xy, px, used, min_views, reproj_gate_px)
     points = np.full((M, 3), np.nan)
     w = np.where(used, w, 0.0)
     points[enough] = triangulate_dlt(P, xy[:, enough], w[:, enough])
