@@ -18,6 +18,11 @@ Metrics come from the field's own tools, run in-process on numpy arrays:
   pair when the similarity is at least their threshold: 0.5 IoU in 2D (the
   same rule as motmetrics), and any similarity above zero (d < gate) in 3D.
 
+Both ``evaluate_*`` return the figures under the paper's names (``HOTA, DetA,
+AssA, MOTA, MOTP, IDF1, IDS, Frag, MT, ML``), each tool's own output, and
+``matches``: an ``(M, 3)`` int array ``frame, gt_id, pred_id`` of motmetrics'
+matches, for identity timelines.
+
 Ground-truth filtering: TrackEval's file-based MOTChallenge loader drops GT
 rows with conf 0 or class != 1. 3D-POP's MOT files carry class -1, so that
 loader would drop every row; here nothing is dropped unless the caller asks:
@@ -94,6 +99,27 @@ class Tracks:
     def select(self, mask: np.ndarray) -> Tracks:
         """The rows selected by ``mask``."""
         return Tracks(self.frame[mask], self.id[mask], self.data[mask], self.conf[mask])
+
+
+def tracks_from_slots(
+    values: np.ndarray, ids: np.ndarray, frames: np.ndarray | None = None
+) -> Tracks:
+    """Rows from per-frame slot arrays, as the pipeline and the 3D-POP reader give them.
+
+    Args:
+        values: ``(F, M, D)`` per-slot data (a box ``x, y, w, h`` or a position), NaN where absent.
+        ids: ``(F, M)`` identity per slot (negative: none) or ``(M,)`` fixed per slot.
+        frames: ``(F,)`` 0-based frame indices; ``arange(F)`` by default.
+
+    A slot becomes a row when its identity is non-negative and its values are finite.
+    """
+    values = np.asarray(values, dtype=np.float64)
+    F, M = values.shape[:2]
+    ids = np.broadcast_to(np.asarray(ids, dtype=np.int64), (F, M))
+    frames = np.arange(F) if frames is None else np.asarray(frames, dtype=np.int64)
+    keep = (ids >= 0) & np.isfinite(values).all(axis=-1)
+    f, m = np.nonzero(keep)
+    return Tracks(frames[f], ids[f, m], values[f, m], None)
 
 
 def boxes_xyxy_to_xywh(boxes: np.ndarray) -> np.ndarray:
@@ -201,13 +227,24 @@ def _iou_distance(gt_boxes: np.ndarray, pred_boxes: np.ndarray, max_distance: fl
     return d
 
 
-def _motmetrics(frames, gt: Tracks, pred: Tracks, distance) -> dict:
+def _motmetrics(frames, gt: Tracks, pred: Tracks, distance) -> tuple[dict, np.ndarray]:
+    """motmetrics figures and the ``(M, 3)`` matches ``frame, gt_id, pred_id`` it made."""
     acc = mm.MOTAccumulator(auto_id=False)
     for f, gi, pi in frames:
         acc.update(gt.id[gi], pred.id[pi], distance(gt.data[gi], pred.data[pi]), frameid=f)
     summary = mm.metrics.create().compute(acc, metrics=list(MOTMETRICS_FIELDS), name="seq")
     row = summary.loc["seq"]
-    return {k: int(row[k]) if k in _COUNT_FIELDS else float(row[k]) for k in MOTMETRICS_FIELDS}
+    figures = {k: int(row[k]) if k in _COUNT_FIELDS else float(row[k]) for k in MOTMETRICS_FIELDS}
+    events = acc.mot_events
+    matched = events[events["Type"].isin(["MATCH", "SWITCH"])]
+    matches = np.column_stack(
+        [
+            matched.index.get_level_values("FrameId").to_numpy(dtype=np.int64),
+            matched["OId"].to_numpy(dtype=np.int64),
+            matched["HId"].to_numpy(dtype=np.int64),
+        ]
+    ).reshape(-1, 3)
+    return figures, matches
 
 
 def _trackeval_data(frames, gt: Tracks, pred: Tracks, similarity) -> dict:
@@ -245,8 +282,8 @@ def _trackeval(data: dict, threshold: float) -> dict:
     }
 
 
-def _combined(mmres: dict, teres: dict, gate: dict) -> dict:
-    """The headline figures (paper names) plus both tools' full outputs."""
+def _combined(mmres: dict, teres: dict, gate: dict, matches: np.ndarray) -> dict:
+    """The headline figures (paper names), both tools' full outputs and the matches."""
     return {
         "HOTA": teres["HOTA"],
         "DetA": teres["DetA"],
@@ -265,6 +302,7 @@ def _combined(mmres: dict, teres: dict, gate: dict) -> dict:
         "gate": gate,
         "motmetrics": mmres,
         "trackeval": teres,
+        "matches": matches,
     }
 
 
@@ -275,9 +313,11 @@ def evaluate_mot2d(gt: Tracks, pred: Tracks, iou_threshold: float = IOU_THRESHOL
     TrackEval's mean IoU (the paper's figure).
     """
     frames = _per_frame(gt, pred)
-    mmres = _motmetrics(frames, gt, pred, lambda g, p: _iou_distance(g, p, 1 - iou_threshold))
+    mmres, matches = _motmetrics(
+        frames, gt, pred, lambda g, p: _iou_distance(g, p, 1 - iou_threshold)
+    )
     teres = _trackeval(_trackeval_data(frames, gt, pred, _iou), iou_threshold)
-    return _combined(mmres, teres, {"iou": iou_threshold})
+    return _combined(mmres, teres, {"iou": iou_threshold}, matches)
 
 
 def evaluate_mot3d(gt: Tracks, pred: Tracks, gate: float = GATE_3D_M) -> dict:
@@ -287,7 +327,7 @@ def evaluate_mot3d(gt: Tracks, pred: Tracks, gate: float = GATE_3D_M) -> dict:
     ``MOTP`` is TrackEval's mean similarity ``1 - d / gate``.
     """
     frames = _per_frame(gt, pred)
-    mmres = _motmetrics(
+    mmres, matches = _motmetrics(
         frames, gt, pred, lambda g, p: mm.distances.norm2squared_matrix(g, p, max_d2=gate**2)
     )
 
@@ -300,4 +340,4 @@ def evaluate_mot3d(gt: Tracks, pred: Tracks, gate: float = GATE_3D_M) -> dict:
         return np.maximum(0.0, 1.0 - d / gate)
 
     teres = _trackeval(_trackeval_data(frames, gt, pred, similarity), _SIMILARITY_EPS_3D)
-    return _combined(mmres, teres, {"distance_m": gate})
+    return _combined(mmres, teres, {"distance_m": gate}, matches)
