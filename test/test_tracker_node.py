@@ -6,6 +6,7 @@ import math
 
 import pytest
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from muppet3d_msgs.msg import Detection2D, Detection2DArray, Keypoint2D
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -60,6 +61,14 @@ def set_parameter(node, client, name: str, value: object):
 
 def test_tracker_node_tracks_keeps_headers_survives_bad_input_and_exits_cleanly(node) -> None:
     received: list[Detection2DArray] = []
+    counters: dict[str, str] = {}
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name == f"{NS}/tracker_node":
+                counters.update({kv.key: kv.value for kv in status.values})
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
     pub = node.create_publisher(Detection2DArray, f"{NS}/detections", 10)
     node.create_subscription(Detection2DArray, f"{NS}/tracks", received.append, 10)
     proc = start(
@@ -94,12 +103,15 @@ def test_tracker_node_tracks_keeps_headers_survives_bad_input_and_exits_cleanly(
         assert spin_until(node, lambda: len(received) == 9, timeout=10)
         pub.publish(message(0, [detection(100.0, 100.0)]))  # the bag looped
         assert spin_until(node, lambda: len(received) == 10, timeout=10)
+        assert spin_until(node, lambda: counters.get("frames") == "11", timeout=10), counters
     finally:
         code, out = stop(proc)
     assert code == 0, out
     looped = received.pop()
     assert [d.track_id for d in looped.detections] == [3]  # a fresh track, a fresh ID
     assert "tracker reset" in out
+    assert counters["rejected/boxes"] == "1" and counters["rejected/structure"] == "1"
+    assert counters["dropped/duplicate_stamp"] == "1" and counters["resets/stamp_backwards"] == "1"
 
     for msg_in, msg_out in zip(sent, received, strict=False):
         assert msg_out.header.stamp == msg_in.header.stamp

@@ -28,11 +28,15 @@ behind 3D-MuPPET):
   not even after :meth:`Sort.reset`, so a downstream identity table never
   sees one ID stand for two animals.
 
-Time: the motion model steps once per frame and ignores the actual interval
-between stamps, as SORT does; at a steady camera rate that is exact, and a
-dropped frame only makes one prediction step short. :class:`CameraTracker`
-uses the stamps to keep the frame sequence sane (duplicates dropped, time
-going backwards = a restarted or looping bag = reset).
+Time: the motion model steps once per frame received and ignores the actual
+interval between stamps, as SORT does; at a steady camera rate that is exact,
+and a dropped frame only makes one prediction step short. ``max_age`` and
+``min_hits`` therefore count frames that reached the tracker: a pose node that
+skips images under load (depth-1 image queue) or a camera that goes silent
+does not age the tracks, and an empty detection message does. Where frames
+are skipped, the velocity state is simply per processed frame.
+:class:`CameraTracker` uses the stamps to keep the frame sequence sane
+(duplicates dropped, time going backwards = a restarted or looping bag = reset).
 """
 
 from __future__ import annotations
