@@ -10,7 +10,9 @@ the same input:
 - ``dlt_loop``: :func:`triangulate_pointwise_loop`, the per-point baseline, on
   the same coordinates; ``speedup`` = its median over the batched median;
 - ``robust``: :func:`triangulate` on distorted pixels (undistortion, two-view
-  consensus, reprojection gating, Gauss-Newton refinement), 10 % outlier views.
+  consensus, reprojection gating, Gauss-Newton refinement), 10 % outlier views
+  (50-200 px); its RMSE is dominated by the few points with 3 of 4 views wrong,
+  which no per-point method can save, hence the median beside it.
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ def _row(stage: str, animals: int, views: int, times: np.ndarray, **extra: objec
 
 
 def run_bench(quick: bool) -> list[dict]:
-    """Rows: stage, animals, points, views, repeats, median and p99 ms, speedup, error."""
+    """Rows: stage, animals, points, views, repeats, median and p99 ms, speedup, 3D error."""
     rig = load_calibration(EXAMPLE_CALIBRATION)
     P = rig.extrinsics
     repeats = 20 if quick else 200
@@ -80,6 +82,15 @@ def run_bench(quick: bool) -> list[dict]:
         conf = rng.uniform(0.5, 1.0, pixels.shape[:3])
         robust = _time_ms(lambda noisy=noisy, conf=conf: triangulate(rig, noisy, conf), repeats)
         points = triangulate(rig, noisy, conf).points
-        rmse_mm = float(np.sqrt(np.nanmean(np.sum((points - X) ** 2, axis=-1)))) * 1e3
-        rows.append(_row("robust", animals, len(rig), robust, rmse_mm=rmse_mm))
+        err_mm = np.linalg.norm(points - X, axis=-1) * 1e3
+        rows.append(
+            _row(
+                "robust",
+                animals,
+                len(rig),
+                robust,
+                rmse_mm=float(np.sqrt(np.nanmean(err_mm**2))),
+                median_mm=float(np.nanmedian(err_mm)),
+            )
+        )
     return rows
