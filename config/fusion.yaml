@@ -32,3 +32,54 @@
       reset_jump_s: 1.0
       # How often the deadline is checked (s).
       poll_period_s: 0.010
+    # Fusion algorithm (core/fusion.py FusionConfig); every key is a parameter
+    # algorithm.<section>.<name>. Units SI; identity costs in box sizes sqrt(w h).
+    algorithm:
+      # Frame sets an identity must be triangulated in before it is confirmed.
+      confirm_frames: 3
+      # Frame sets over which an identity's confidence (share triangulated) is averaged.
+      confidence_window: 30
+      identity:
+        # reassociate (match every frame set, repair switches, late entries) or
+        # first_frame (3D-MuPPET: bind in the first frame, then follow track ids).
+        mode: reassociate
+        # Candidates join a cluster below this mean keypoint distance (paper: 200 mm).
+        cluster_max_distance_m: 0.2
+        # A pair of 2D poses is a 3D candidate when its keypoint rays pass this close.
+        candidate_max_ray_gap_m: 0.03
+        # Keypoints below this confidence are ignored by matching and clustering.
+        min_keypoint_confidence: 0.2
+        # Fewest keypoints a matching cost or candidate may rest on.
+        min_shared_keypoints: 3
+        # Largest reprojection cost of a match, in box sizes.
+        match_gate: 0.6
+        # Cost discount for an identity's bound track (hysteresis).
+        keep_bonus: 0.15
+        # Frame sets of disagreement before a bound track counts as switched.
+        switch_frames: 5
+        # Cameras that must agree on an unexplained animal to found an identity.
+        min_views_new: 2
+        # A new cluster closer than this to an identity's pose is that identity (m).
+        new_identity_min_separation_m: 0.15
+        # Only confirmed tracks may found an identity.
+        require_confirmed_tracks: true
+        # Identities unseen this long are retired (IDs are never reused) (s).
+        retire_after_s: 3.0
+      triangulation:
+        # Fewest views per keypoint.
+        min_views: 2
+        # Views reprojecting farther than this are outliers (px).
+        reproj_gate_px: 20.0
+        # Keypoints below this confidence are not triangulated.
+        min_confidence: 0.1
+        # Gauss-Newton refinement after the DLT.
+        refine: true
+      smoothing:
+        # Constant-velocity Kalman filter (core/smoothing.py SmoothingConfig).
+        accel_std: 30.0
+        measurement_std: 0.01
+        init_velocity_std: 2.0
+        min_confidence: 0.1
+        gate_probability: 0.9999
+        gate_reset_after: 5
+        max_coast_s: 1.0

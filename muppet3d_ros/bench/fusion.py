@@ -1,0 +1,183 @@
+"""Fusion: step time per number of animals, and simulated accuracy of both identity modes.
+
+:func:`run_scenario` plays a simulated recording through the offline pipeline
+(detector noise -> SORT per camera -> :class:`~muppet3d_ros.core.fusion.Fusion`)
+and :func:`score_run` scores it as 3D-MuPPET does: 3D MOT on the bottom keel
+with a 30 mm gate (py-motmetrics, squared distances) and the 3D keypoint error
+(median, RMSE, PCK05/PCK10 against the largest GT keypoint distance).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from muppet3d_ros.core.detections import Detections
+from muppet3d_ros.core.fusion import (
+    STATE_TENTATIVE,
+    Fusion,
+    FusionConfig,
+    FusionOutput,
+)
+from muppet3d_ros.core.keypoints import BOTTOM_KEEL
+from muppet3d_ros.core.sort import Sort, SortConfig
+from muppet3d_ros.core.sync import FrameSet
+from muppet3d_ros.eval.mot import Tracks, evaluate_mot3d
+from muppet3d_ros.eval.pose_metrics import evaluate_poses
+from muppet3d_ros.sim.noise import DetectionNoise, frame_rng, noisy_detections
+from muppet3d_ros.sim.scenario import Scenario
+from muppet3d_ros.sim.sequence import SimSequence, generate
+
+#: 3D-MuPPET's SORT setting.
+PAPER_SORT = SortConfig(max_age=10)
+#: Largest mean keypoint distance at which a prediction is scored against a GT animal.
+POSE_MATCH_M = 0.1
+
+ViewHook = Callable[[int, dict[str, Detections]], None]
+
+
+@dataclass
+class SimRun:
+    """What one simulated run produced."""
+
+    seq: SimSequence
+    outputs: list[FusionOutput]
+    step_ms: np.ndarray
+    tracked: list[dict[str, Detections]] = field(repr=False, default_factory=list)
+
+
+def tracked_views(
+    seq: SimSequence, noise: DetectionNoise | None = None
+) -> list[dict[str, Detections]]:
+    """Detector output of every frame through one SORT per camera: ``[t] -> {camera: tracked}``."""
+    trackers = [Sort(PAPER_SORT) for _ in seq.rig]
+    out = []
+    for t in range(seq.n_frames):
+        views = {}
+        for c, cam in enumerate(seq.rig):
+            if not seq.camera_active[t, c]:
+                continue
+            det = noisy_detections(seq, t, c, frame_rng(seq.scenario.seed, t, c), noise)
+            views[cam.name] = trackers[c].update(det)
+        out.append(views)
+    return out
+
+
+def run_scenario(
+    scenario: Scenario,
+    config: FusionConfig | None = None,
+    noise: DetectionNoise | None = None,
+    hook: ViewHook | None = None,
+    seq: SimSequence | None = None,
+    tracked: list[dict[str, Detections]] | None = None,
+) -> SimRun:
+    """Run the offline pipeline over a simulated scenario.
+
+    ``hook(t, views)`` may edit the tracked views of frame ``t`` in place before
+    fusion (to inject faults, e.g. swapped track ids). ``seq`` and ``tracked``
+    reuse an earlier generation (to compare configurations on one input).
+    """
+    seq = generate(scenario) if seq is None else seq
+    tracked = tracked_views(seq, noise) if tracked is None else tracked
+    fusion = Fusion(seq.rig, config)
+    outputs, times = [], []
+    for t, views in enumerate(tracked):
+        views = {n: d.select(slice(None)) for n, d in views.items()}
+        if hook is not None:
+            hook(t, views)
+        frame_set = FrameSet(int(seq.stamps_ns[t]), views)
+        t0 = time.perf_counter()
+        outputs.append(fusion.step(frame_set))
+        times.append(time.perf_counter() - t0)
+    return SimRun(seq, outputs, np.array(times) * 1e3, tracked)
+
+
+def predicted_tracks(outputs: list[FusionOutput]) -> Tracks:
+    """Bottom-keel positions of the reported (non-tentative) identities as MOT rows."""
+    frame, ids, pos = [], [], []
+    for f, out in enumerate(outputs):
+        keel = out.keypoints[:, BOTTOM_KEEL]
+        ok = np.isfinite(keel).all(axis=1) & (out.state != STATE_TENTATIVE)
+        frame += [f] * int(ok.sum())
+        ids += out.ids[ok].tolist()
+        pos.append(keel[ok])
+    return Tracks(frame, ids, np.concatenate(pos) if pos else np.zeros((0, 3)), None)
+
+
+def gt_tracks(seq: SimSequence) -> Tracks:
+    """Ground-truth bottom-keel positions as MOT rows."""
+    keel = seq.poses3d[:, :, BOTTOM_KEEL]
+    f, a = np.nonzero(np.isfinite(keel).all(axis=-1))
+    return Tracks(f, seq.ids[a], keel[f, a], None)
+
+
+def stacked_poses(outputs: list[FusionOutput]) -> np.ndarray:
+    """``(F, M_max, K, 3)`` reported poses per frame, NaN padded."""
+    m = max((len(o.ids) for o in outputs), default=0)
+    k = outputs[0].keypoints.shape[1] if outputs else 0
+    out = np.full((len(outputs), m, k, 3), np.nan)
+    for f, o in enumerate(outputs):
+        ok = o.state != STATE_TENTATIVE
+        out[f, : ok.sum()] = o.keypoints[ok]
+    return out
+
+
+def score_run(run: SimRun, frames: slice = slice(None)) -> dict:
+    """3D MOT (bottom keel, 30 mm) and 3D keypoint accuracy of a run over ``frames``."""
+    idx = np.arange(run.seq.n_frames)[frames]
+    gt = gt_tracks(run.seq)
+    pred = predicted_tracks(run.outputs)
+    sel_g, sel_p = np.isin(gt.frame, idx), np.isin(pred.frame, idx)
+    mot = evaluate_mot3d(gt.select(sel_g), pred.select(sel_p))
+    summary, _ = evaluate_poses(
+        run.seq.poses3d[idx],
+        stacked_poses([run.outputs[i] for i in idx]),
+        max_distance=POSE_MATCH_M,
+    )
+    acc = summary["overall"]
+    return {
+        "mota": mot["MOTA"],
+        "idsw": int(mot["IDS"]),
+        "idf1": mot["IDF1"],
+        "hota": mot["HOTA"],
+        "median_mm": acc["median"] * 1e3,
+        "rmse_mm": acc["rmse"] * 1e3,
+        "pck05": acc["pck05"],
+        "pck10": acc["pck10"],
+        "ids_made": len({int(i) for o in run.outputs for i in o.ids}),
+    }
+
+
+def _timing(run: SimRun, skip: int = 5) -> dict:
+    ms = run.step_ms[skip:]
+    return {"median_ms": float(np.median(ms)), "p99_ms": float(np.percentile(ms, 99))}
+
+
+def run_bench(quick: bool) -> list[dict]:
+    """Step time for 1..50 animals x 4 views (re-association), then both modes on one scene."""
+    rows = []
+    duration = 2.0 if quick else 5.0
+    sizes = (1, 10, 50) if quick else (1, 2, 5, 10, 30, 50)
+    base = FusionConfig()
+    for n in sizes:
+        sc = Scenario(n_animals=n, duration_s=duration, seed=1)
+        run = run_scenario(sc, base)
+        rows.append({"case": f"step, {n} animals x 4 views", "mode": "reassociate", **_timing(run)})
+    sc = Scenario(n_animals=10, duration_s=10.0 if quick else 60.0, seed=2)
+    seq = generate(sc)
+    tracked = tracked_views(seq)
+    for mode in ("first_frame", "reassociate"):
+        cfg = replace(base, identity=replace(base.identity, mode=mode))
+        run = run_scenario(sc, cfg, seq=seq, tracked=tracked)
+        rows.append(
+            {
+                "case": f"10 animals, {sc.duration_s:g} s, 4 views",
+                "mode": mode,
+                **_timing(run),
+                **score_run(run),
+            }
+        )
+    return rows

@@ -1,0 +1,268 @@
+"""One fusion step per synchronised frame set: identities, triangulation, 3D smoothing.
+
+For each frame set: predict every identity's pose at the set's stamp
+(:class:`~muppet3d_ros.core.smoothing.PoseFilter`), decide which detection of
+which view feeds which identity
+(:class:`~muppet3d_ros.core.identity.IdentityManager`), triangulate all
+identities' keypoints from all views in one batch
+(:func:`~muppet3d_ros.core.triangulation.triangulate`), and fuse the result into
+each identity's filter. Pure numpy, deterministic, memory bounded by the active
+identities.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, ClassVar, Protocol
+
+import numpy as np
+import yaml
+
+from .camera import Rig
+from .detections import Detections
+from .identity import Association, IdentityConfig, IdentityManager
+from .keypoints import NUM_KEYPOINTS
+from .smoothing import PoseFilter, SmoothingConfig
+from .triangulation import DEFAULT_MIN_CONFIDENCE, DEFAULT_REPROJ_GATE_PX, triangulate
+
+STATE_TENTATIVE = 0
+STATE_CONFIRMED = 1
+STATE_COASTING = 2
+
+
+@dataclass
+class TriangulationConfig:
+    """Parameters passed to :func:`~muppet3d_ros.core.triangulation.triangulate`."""
+
+    min_views: int = 2
+    reproj_gate_px: float = DEFAULT_REPROJ_GATE_PX
+    min_confidence: float = DEFAULT_MIN_CONFIDENCE
+    refine: bool = True
+
+
+@dataclass
+class FusionConfig:
+    """All algorithm parameters of :class:`Fusion`, in sections.
+
+    Attributes:
+        identity: cross-view identity matching (:class:`IdentityConfig`).
+        triangulation: :class:`TriangulationConfig`.
+        smoothing: the 3D Kalman filter (:class:`SmoothingConfig`).
+        confirm_frames: frame sets an identity must be triangulated in before it
+            is reported confirmed rather than tentative.
+        confidence_window: frame sets over which an identity's confidence (share
+            of frame sets triangulated, exponentially weighted) is averaged.
+    """
+
+    identity: IdentityConfig = field(default_factory=IdentityConfig)
+    triangulation: TriangulationConfig = field(default_factory=TriangulationConfig)
+    smoothing: SmoothingConfig = field(default_factory=SmoothingConfig)
+    confirm_frames: int = 3
+    confidence_window: int = 30
+
+    _SECTIONS: ClassVar[dict[str, type]] = {
+        "identity": IdentityConfig,
+        "triangulation": TriangulationConfig,
+        "smoothing": SmoothingConfig,
+    }
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> FusionConfig:
+        """Build from nested sections (``{"identity": {"mode": ...}}``) or dotted keys
+        (``{"identity.mode": ...}``, as ROS parameters arrive); unknown keys are an error.
+        """
+        nested: dict[str, Any] = {}
+        for key, value in values.items():
+            section, _, name = str(key).partition(".")
+            if name:
+                nested.setdefault(section, {})[name] = value
+            elif isinstance(value, Mapping):
+                nested.setdefault(section, {}).update(value)
+            else:
+                nested[section] = value
+        kwargs: dict[str, Any] = {}
+        top = [f.name for f in fields(cls)]
+        for key, value in nested.items():
+            if key in cls._SECTIONS:
+                section_cls = cls._SECTIONS[key]
+                known = {f.name for f in fields(section_cls)}
+                unknown = sorted(set(value) - known)
+                if unknown:
+                    raise ValueError(
+                        f"fusion config section {key!r}: unknown keys {unknown}; "
+                        f"known: {sorted(known)}"
+                    )
+                kwargs[key] = section_cls(**value)
+            elif key in top:
+                kwargs[key] = value
+            else:
+                raise ValueError(f"fusion config: unknown key {key!r}; known: {sorted(top)}")
+        return cls(**kwargs)
+
+    @classmethod
+    def from_yaml(cls, path: str | Path, node: str = "fusion_node") -> FusionConfig:
+        """Read the ``algorithm`` block of a ROS parameter file's ``node`` (or ``/**``) entry.
+
+        ``<node>: {ros__parameters: {algorithm: {identity: {...}, ...}}}``.
+        """
+        data = yaml.safe_load(Path(path).read_text()) or {}
+        for key in (node, f"/{node}", "/**"):
+            params = (data.get(key) or {}).get("ros__parameters", {})
+            if "algorithm" in params:
+                return cls.from_dict(params["algorithm"])
+        raise ValueError(
+            f"{path}: no '{node}: ros__parameters: algorithm:' block; "
+            "see config/fusion.yaml for the expected layout"
+        )
+
+
+class FrameSetLike(Protocol):
+    """What :meth:`Fusion.step` needs of a frame set (:class:`~muppet3d_ros.core.sync.FrameSet`)."""
+
+    stamp_ns: int
+    views: dict[str, Detections]
+
+
+@dataclass
+class FusionOutput:
+    """Fused 3D poses of one frame set.
+
+    Attributes:
+        stamp_ns: the frame set's stamp.
+        ids: ``(M,)`` int64 global identities, ascending.
+        keypoints: ``(M, K, 3)`` filtered keypoints in metres (world), NaN where missing.
+        confidence: ``(M, K)`` mean confidence of the views used, 0 where not triangulated.
+        num_views: ``(M, K)`` views used per keypoint, 0 where not triangulated.
+        reproj_error: ``(M,)`` mean reprojection error (px) of the triangulated
+            keypoints, NaN where none.
+        state: ``(M,)`` uint8: 0 tentative, 1 confirmed, 2 coasting.
+        table: identity -> ``{"tracks": {camera: track}, "costs": {camera: px},
+            "confidence": c}``.
+        table_changed: whether the identity table changed in this step.
+        events: the table's changes, human readable.
+        problems: bad input met in this step (and skipped), human readable.
+    """
+
+    stamp_ns: int
+    ids: np.ndarray
+    keypoints: np.ndarray
+    confidence: np.ndarray
+    num_views: np.ndarray
+    reproj_error: np.ndarray
+    state: np.ndarray
+    table: dict[int, dict[str, Any]]
+    table_changed: bool
+    events: list[str]
+    problems: list[str] = field(default_factory=list)
+
+
+class Fusion:
+    """Per-frame-set fusion of tracked 2D poses of several cameras into 3D poses with identities."""
+
+    def __init__(self, rig: Rig, config: FusionConfig | None = None):
+        self.rig = rig
+        self.config = config or FusionConfig()
+        self.identity = IdentityManager(rig, self.config.identity, self.config.confidence_window)
+        self.counters: dict[str, int] = {"frame_sets": 0, "unknown_camera": 0, "bad_keypoints": 0}
+        self._filters: dict[int, PoseFilter] = {}
+
+    def reset(self) -> None:
+        """Forget all identities and filters (a restarted source); IDs are not reused."""
+        self.identity.reset()
+        self._filters.clear()
+
+    def _clean_views(
+        self, views: Mapping[str, Detections], problems: list[str]
+    ) -> dict[str, Detections]:
+        out = {}
+        for name, det in views.items():
+            if name not in self.rig.names:
+                self.counters["unknown_camera"] += 1
+                problems.append(
+                    f"view {name!r} is not a camera of the rig {self.rig.names}; skipped "
+                    "(check the calibration and the tracker namespaces)"
+                )
+                continue
+            if det.keypoints.shape[1] != NUM_KEYPOINTS:
+                self.counters["bad_keypoints"] += 1
+                problems.append(
+                    f"view {name!r} has {det.keypoints.shape[1]} keypoints per animal, "
+                    f"expected {NUM_KEYPOINTS} in canonical order; skipped"
+                )
+                continue
+            out[name] = det
+        return out
+
+    def step(self, frame_set: FrameSetLike) -> FusionOutput:
+        """Fuse one frame set (see the module docstring)."""
+        cfg = self.config
+        t = int(frame_set.stamp_ns)
+        problems: list[str] = []
+        views = self._clean_views(frame_set.views, problems)
+        self.counters["frame_sets"] += 1
+
+        ids = self.identity.ids
+        predicted = np.full((len(ids), NUM_KEYPOINTS, 3), np.nan)
+        for m, i in enumerate(ids.tolist()):
+            predicted[m] = self._filters[i].predict(t)
+        assoc = self.identity.associate(t, views, predicted)
+        for i in assoc.retired_ids:
+            del self._filters[i]
+        for i in assoc.new_ids:
+            self._filters[i] = PoseFilter(cfg.smoothing, NUM_KEYPOINTS)
+
+        pixels, conf = self._gather(assoc, views)
+        tc = cfg.triangulation
+        tri = triangulate(
+            self.rig, pixels, conf, tc.min_views, tc.reproj_gate_px, tc.min_confidence, tc.refine
+        )
+        M = len(assoc.ids)
+        triangulated = np.isfinite(tri.points).all(axis=-1)  # (M, K)
+        used_conf = np.where(tri.used, conf, 0.0).sum(axis=0)
+        nv = tri.num_views.astype(np.int64)
+        kp_conf = np.where(triangulated, used_conf / np.maximum(nv, 1), 0.0)
+        smoothed = np.full((M, NUM_KEYPOINTS, 3), np.nan)
+        for m, i in enumerate(assoc.ids.tolist()):
+            smoothed[m] = self._filters[i].update(tri.points[m], t, kp_conf[m])
+        seen = triangulated.any(axis=1)
+        self.identity.observe(assoc.ids, seen, t, tri.points)
+
+        err = np.where(triangulated, tri.reproj_error, 0.0).sum(axis=1)
+        n_tri = triangulated.sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            reproj = np.where(n_tri > 0, err / n_tri, np.nan)
+        frames = self.identity.frames_seen(assoc.ids)
+        state = np.where(
+            seen,
+            np.where(frames >= cfg.confirm_frames, STATE_CONFIRMED, STATE_TENTATIVE),
+            STATE_COASTING,
+        ).astype(np.uint8)
+        return FusionOutput(
+            stamp_ns=t,
+            ids=assoc.ids,
+            keypoints=smoothed,
+            confidence=kp_conf,
+            num_views=np.where(triangulated, nv, 0),
+            reproj_error=reproj,
+            state=state,
+            table=self.identity.table(),
+            table_changed=assoc.changed,
+            events=assoc.events,
+            problems=problems,
+        )
+
+    def _gather(self, assoc: Association, views: Mapping[str, Detections]):
+        """Pixels ``(C, M, K, 2)`` and confidences ``(C, M, K)`` of the assigned detections."""
+        C, M = assoc.det_index.shape
+        pixels = np.full((C, M, NUM_KEYPOINTS, 2), np.nan)
+        conf = np.zeros((C, M, NUM_KEYPOINTS))
+        for c, name in enumerate(self.rig.names):
+            idx = assoc.det_index[c]
+            sel = idx >= 0
+            if sel.any():
+                kp = views[name].keypoints[idx[sel]]
+                pixels[c, sel] = kp[..., :2]
+                conf[c, sel] = np.nan_to_num(kp[..., 2])
+        return pixels, conf
