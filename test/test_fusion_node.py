@@ -1,0 +1,183 @@
+"""The fusion node as a real process on loopback DDS: 4 cameras in, 3D poses and identities out."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import rclpy
+from muppet3d_msgs.msg import (
+    AnimalPose3D,
+    AnimalPose3DArray,
+    Detection2D,
+    Detection2DArray,
+    IdentityTable,
+    Keypoint2D,
+)
+from ros_process import ROOT, spin_until, start, stop
+from visualization_msgs.msg import MarkerArray
+
+from muppet3d_ros.core.calibration import load_calibration
+from muppet3d_ros.core.keypoints import KEYPOINT_NAMES
+from muppet3d_ros.nodes.common import latched_qos, ns_to_stamp, stamp_to_ns
+
+CALIBRATION = ROOT / "config" / "calibration_example.yaml"
+CAMS = ["cam0", "cam1", "cam2", "cam3"]
+TRACK_IDS = {"cam0": 10, "cam1": 11, "cam2": 12, "cam3": 13}
+FRAME_NS = 33_333_333
+T0_NS = 50 * 1_000_000_000
+MS = 1_000_000
+# A pigeon-sized pose (m) in canonical keypoint order, standing at the arena centre.
+BODY = np.array(
+    [
+        [0.15, 0.0, 0.25],
+        [0.12, 0.0, 0.27],
+        [0.11, 0.02, 0.27],
+        [0.11, -0.02, 0.27],
+        [0.03, 0.05, 0.18],
+        [0.03, -0.05, 0.18],
+        [0.05, 0.0, 0.20],
+        [0.02, 0.0, 0.10],
+        [-0.15, 0.0, 0.12],
+    ]
+)
+
+
+@pytest.fixture(autouse=True)
+def domain(monkeypatch):
+    # This module's own DDS domain, for the test process and the node it starts.
+    monkeypatch.setenv("ROS_DOMAIN_ID", "12")
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+
+def pose_at(k: int) -> np.ndarray:
+    return BODY + np.array([0.1, 0.0, 0.0]) * k * FRAME_NS * 1e-9  # 0.1 m/s along x
+
+
+def tracks_message(rig, cam: str, k: int, stamp_ns: int) -> Detection2DArray:
+    camera = rig[cam]
+    uv = camera.project(pose_at(k))
+    msg = Detection2DArray(camera_name=cam, image_width=camera.width, image_height=camera.height)
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = camera.frame_id
+    msg.keypoint_names = list(KEYPOINT_NAMES)
+    lo, hi = uv.min(axis=0) - 10, uv.max(axis=0) + 10
+    msg.detections = [
+        Detection2D(
+            x1=float(lo[0]),
+            y1=float(lo[1]),
+            x2=float(hi[0]),
+            y2=float(hi[1]),
+            score=1.0,
+            keypoints=[Keypoint2D(x=float(u), y=float(v), confidence=1.0) for u, v in uv],
+            track_id=TRACK_IDS[cam],
+            track_confirmed=True,
+        )
+    ]
+    return msg
+
+
+def test_fusion_node_fuses_four_cameras_latches_identities_and_exits_cleanly():
+    rig = load_calibration(CALIBRATION)
+    rclpy.init()
+    node = rclpy.create_node("fusion_node_test")
+    poses: list[AnimalPose3DArray] = []
+    markers: list[MarkerArray] = []
+    pubs = {c: node.create_publisher(Detection2DArray, f"/{c}/tracks", 10) for c in CAMS}
+    node.create_subscription(AnimalPose3DArray, "/muppet3d/poses", poses.append, 50)
+    node.create_subscription(MarkerArray, "/muppet3d/markers", markers.append, 50)
+    proc = start(
+        "fusion_node",
+        [
+            "--ros-args",
+            "--params-file",
+            "config/fusion.yaml",
+            "-p",
+            f"calibration:={CALIBRATION}",
+            "-p",
+            "sync.stale_timeout_s:=0.3",
+        ],
+    )
+    try:
+        assert spin_until(
+            node,
+            lambda: (
+                all(p.get_subscription_count() > 0 for p in pubs.values())
+                and node.count_publishers("/muppet3d/poses") > 0
+            ),
+        ), "fusion node never appeared"
+        expected_stamps = {}
+        n_full, n_total = 40, 55
+        for k in range(n_total):
+            t = T0_NS + k * FRAME_NS
+            # camera c's clock is c ms late: the frame-set stamp is the lower median, t + 1 ms
+            cams = CAMS if k < n_full else CAMS[:3]  # cam3 dies
+            for c, cam in enumerate(cams):
+                pubs[cam].publish(tracks_message(rig, cam, k, t + c * MS))
+            expected_stamps[t + MS] = k
+            spin_until(node, lambda: False, timeout=0.03)
+        assert spin_until(
+            node,
+            lambda: any(
+                stamp_to_ns(p.header.stamp) >= T0_NS + (n_total - 1) * FRAME_NS for p in poses
+            ),
+            timeout=5,
+        )
+
+        # a subscriber that comes late still gets the identity table
+        tables: list[IdentityTable] = []
+        node.create_subscription(
+            IdentityTable, "/muppet3d/identities", tables.append, latched_qos()
+        )
+        assert spin_until(node, lambda: bool(tables), timeout=5), "identity table not latched"
+    finally:
+        code, out = stop(proc)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    assert code == 0, out
+
+    stamps = [stamp_to_ns(p.header.stamp) for p in poses]
+    assert stamps == sorted(stamps)
+    assert set(stamps) <= set(expected_stamps), "pose stamps must be frame-set stamps"
+    assert len(poses) >= n_total - 10  # a few may be lost to discovery
+    assert all(
+        p.header.frame_id == "world" and list(p.keypoint_names) == list(KEYPOINT_NAMES)
+        for p in poses
+    )
+    full = [p for p in poses if expected_stamps[stamp_to_ns(p.header.stamp)] < n_full]
+    assert all(p.cameras == CAMS for p in full)
+    degraded = [p for p in poses if expected_stamps[stamp_to_ns(p.header.stamp)] >= n_full]
+    assert degraded and all(p.cameras == CAMS[:3] for p in degraded)
+
+    last = poses[-1]
+    assert len(last.animals) == 1
+    animal = last.animals[0]
+    assert animal.state == AnimalPose3D.STATE_CONFIRMED
+    k = expected_stamps[stamp_to_ns(last.header.stamp)]
+    got = np.array([(p.x, p.y, p.z) for p in animal.keypoints])
+    np.testing.assert_allclose(got, pose_at(k), atol=0.01)
+    assert list(animal.num_views) == [3] * 9
+
+    table = tables[-1]
+    assert table.camera_names == CAMS and len(table.identities) == 1
+    binding = table.identities[0]
+    assert binding.global_id == animal.id
+    assert list(binding.track_ids) == [TRACK_IDS[c] for c in CAMS]
+    assert any("new id" in e or "bound" in e for e in table.events)
+
+    assert markers and markers[-1].markers[0].action == 3  # DELETEALL
+    assert "marked stale" in out and "cam3" in out
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["-p", "calibration:=/nonexistent/rig.yaml"], "does not exist"),
+        (["-p", f"calibration:={CALIBRATION}", "-p", "cameras:=[cam0, cam9]"], "['cam9']"),
+        (["-p", f"calibration:={CALIBRATION}", "-p", "sync.min_views:=7"], "min_views"),
+    ],
+)
+def test_bad_start_up_exits_2_with_a_message(args, message):
+    proc = start("fusion_node", ["--ros-args", "--params-file", "config/fusion.yaml", *args])
+    out, _ = proc.communicate(timeout=20)
+    assert proc.returncode == 2, out
+    assert message in out
