@@ -1,0 +1,272 @@
+"""The whole pipeline offline: images or detections in, fused 3D poses out, no DDS.
+
+It chains the same core stages the node graph runs (pose estimator, one
+:class:`~muppet3d_ros.core.sort.CameraTracker` per camera,
+:class:`~muppet3d_ros.core.sync.FrameSynchronizer`,
+:class:`~muppet3d_ros.core.fusion.Fusion`), configured from the same YAML files,
+and rounds detections to float32 between stages as the messages do, so an
+offline run over a bag reproduces what the live graph publishes. The
+synchroniser's clock is the newest stamp seen, which makes the run
+deterministic and as fast as the machine allows.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from .core.calibration import load_calibration, rig_from_camera_infos
+from .core.camera import Rig
+from .core.detections import Detections
+from .core.fusion import Fusion, FusionConfig, FusionOutput
+from .core.images import ImageError, compressed_to_bgr, image_to_bgr
+from .core.sort import CameraTracker, SortConfig
+from .core.sync import FrameSynchronizer
+from .graph import share_dir
+
+CALIBRATION_TOPIC = "/muppet3d/calibration"
+SYNC_DEFAULTS = {
+    "slop_s": 0.010,
+    "deadline_s": 0.100,
+    "stale_timeout_s": 1.0,
+    "min_views": 2,
+    "max_buffer": 30,
+    "reset_jump_s": 1.0,
+}
+
+
+def _node_params(path: Path, node: str) -> dict[str, Any]:
+    """The ``ros__parameters`` of ``node`` (or of the ``/**`` wildcard) in a parameters YAML."""
+    with open(path, encoding="utf-8") as f:
+        doc = yaml.safe_load(f) or {}
+    for key in (node, f"/{node}", "/**"):
+        if key in doc:
+            return dict(doc[key].get("ros__parameters", {}))
+    return {}
+
+
+def synchronizer(cameras: Sequence[str], params: dict[str, Any]) -> FrameSynchronizer:
+    """A synchroniser from the fusion node's ``sync`` parameters (seconds)."""
+    s = {**SYNC_DEFAULTS, **params}
+    return FrameSynchronizer(
+        list(cameras),
+        slop_ns=int(float(s["slop_s"]) * 1e9),
+        deadline_ns=int(float(s["deadline_s"]) * 1e9),
+        stale_timeout_ns=int(float(s["stale_timeout_s"]) * 1e9),
+        min_views=int(s["min_views"]),
+        max_buffer=int(s["max_buffer"]),
+        reset_jump_ns=int(float(s["reset_jump_s"]) * 1e9),
+    )
+
+
+def as_transmitted(det: Detections) -> Detections:
+    """``det`` with its numbers rounded to float32, as a Detection2DArray carries them."""
+
+    def f32(a: np.ndarray) -> np.ndarray:
+        return a.astype(np.float32).astype(np.float64)
+
+    return Detections(
+        f32(det.boxes),
+        f32(det.scores),
+        f32(det.keypoints),
+        det.track_ids,
+        det.confirmed,
+        stamp_ns=det.stamp_ns,
+        camera=det.camera,
+        frame_id=det.frame_id,
+        image_size=det.image_size,
+    )
+
+
+@dataclass
+class PipelineConfig:
+    """Where each stage takes its settings from (the nodes' YAML files by default)."""
+
+    fusion_yaml: Path = field(default_factory=lambda: share_dir() / "config" / "fusion.yaml")
+    tracker_yaml: Path = field(default_factory=lambda: share_dir() / "config" / "tracker.yaml")
+    mode: str = ""  # identity mode override: reassociate | first_frame
+
+    def fusion(self) -> FusionConfig:
+        config = FusionConfig.from_yaml(self.fusion_yaml)
+        if self.mode:
+            config.identity = replace(config.identity, mode=self.mode)
+        return config
+
+    def sort(self) -> SortConfig:
+        params = _node_params(self.tracker_yaml, "tracker_node")
+        known = SortConfig.__dataclass_fields__
+        return SortConfig(**{k: v for k, v in params.items() if k in known})
+
+    def sync(self) -> dict[str, Any]:
+        return dict(_node_params(self.fusion_yaml, "fusion_node").get("sync", {}))
+
+
+@dataclass
+class PipelineResult:
+    """What an offline run produced."""
+
+    outputs: list[FusionOutput]
+    tracks: dict[str, list[Detections]]
+    counters: dict[str, int]
+    problems: list[str]
+
+
+class Pipeline:
+    """Per-camera tracking, synchronisation and fusion over a stream of detections."""
+
+    def __init__(self, rig: Rig, cameras: Sequence[str], config: PipelineConfig | None = None):
+        config = config or PipelineConfig()
+        self.cameras = list(cameras)
+        self.rig = rig.subset(self.cameras)
+        self.trackers = {c: CameraTracker(config.sort()) for c in self.cameras}
+        self.sync = synchronizer(self.cameras, config.sync())
+        self.fusion = Fusion(self.rig, config.fusion())
+        self.result = PipelineResult([], {c: [] for c in self.cameras}, {}, [])
+        self._clock_ns = 0
+
+    def _count(self, key: str) -> None:
+        self.result.counters[key] = self.result.counters.get(key, 0) + 1
+
+    def push(self, det: Detections) -> list[FusionOutput]:
+        """Track one camera's detections and fuse every frame set that completes."""
+        if det.camera not in self.trackers:
+            self._count("dropped/unknown_camera")
+            self.result.problems.append(f"detections of unknown camera {det.camera!r} skipped")
+            return []
+        step = self.trackers[det.camera].step(as_transmitted(det))
+        for rejection in step.rejected:
+            self._count(f"rejected/{det.camera}")
+            self.result.problems.append(str(rejection))
+        if step.tracks is None:
+            self._count(f"dropped/{det.camera}/duplicate")
+            return []
+        tracks = as_transmitted(step.tracks)
+        self.result.tracks[det.camera].append(tracks)
+        self._clock_ns = max(self._clock_ns, tracks.stamp_ns)
+        return self._fuse(self.sync.push(tracks, self._clock_ns))
+
+    def finish(self) -> list[FusionOutput]:
+        """Fuse what is still buffered, as if the deadline had passed."""
+        return self._fuse(self.sync.poll(self._clock_ns + 10**12))
+
+    def _fuse(self, frame_sets: Iterable) -> list[FusionOutput]:
+        outs = [self.fusion.step(fs) for fs in frame_sets]
+        self.result.outputs += outs
+        for out in outs:
+            self.result.problems += out.problems
+        return outs
+
+
+def image_topics(cameras: Sequence[str], compressed: bool) -> dict[str, str]:
+    """Topic -> camera for the image streams of ``cameras``."""
+    suffix = "image_raw/compressed" if compressed else "image_raw"
+    return {f"/{c}/{suffix}": c for c in cameras}
+
+
+def bag_rig(bag: Path, calibration: Path | None = None) -> Rig:
+    """The rig from a calibration file, else from the bag's latched calibration topic."""
+    if calibration:
+        return load_calibration(calibration)
+    from .bag.reader import BagReader
+
+    with BagReader(bag) as reader:
+        for message in reader.messages(topics=[CALIBRATION_TOPIC]):
+            msg = reader.decode(message)
+            return rig_from_camera_infos(msg.cameras, world_frame=msg.header.frame_id or "world")
+    raise ValueError(
+        f"bag {bag} has no {CALIBRATION_TOPIC} topic; pass the calibration file explicitly"
+    )
+
+
+def _frames(reader: Any, topics: dict[str, str]) -> Iterator[list[tuple[str, Any]]]:
+    """Messages of ``topics`` grouped by log time (the images of one capture instant)."""
+    group: list[tuple[str, Any]] = []
+    group_ns: int | None = None
+    for message in reader.messages(topics=list(topics)):
+        if group and message.stamp_ns != group_ns:
+            yield group
+            group = []
+        group_ns = message.stamp_ns
+        group.append((topics[message.topic], reader.decode(message)))
+    if group:
+        yield group
+
+
+def _meta(msg: Any, camera: str) -> dict[str, Any]:
+    stamp = msg.header.stamp
+    return {
+        "stamp_ns": int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec),
+        "camera": camera,
+        "frame_id": msg.header.frame_id,
+    }
+
+
+def run_on_bag(
+    bag: Path,
+    source: str = "images",
+    cameras: Sequence[str] | None = None,
+    calibration: Path | None = None,
+    config: PipelineConfig | None = None,
+    estimator: Any = None,
+    compressed: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+) -> PipelineResult:
+    """Run the pipeline over a bag's images (``source='images'``) or ``detections`` topics.
+
+    ``estimator`` (a :class:`~muppet3d_ros.models.base.PoseEstimator`) is needed
+    for images; the views of one instant go through it as one batch, as the
+    batching pose node does. ``progress(done, total)`` is called per instant.
+    """
+    from .bag.reader import BagReader
+    from .nodes.convert import detections_from_msg
+
+    rig = bag_rig(bag, calibration)
+    cameras = list(cameras or rig.names)
+    pipeline = Pipeline(rig, cameras, config)
+    if source == "images":
+        if estimator is None:
+            raise ValueError("source='images' needs a pose estimator")
+        topics = image_topics(cameras, compressed)
+    elif source == "detections":
+        topics = {f"/{c}/detections": c for c in cameras}
+    else:
+        raise ValueError(f"source must be 'images' or 'detections', got {source!r}")
+
+    with BagReader(bag) as reader:
+        present = set(reader.select(topics=list(topics)))
+        if not present:
+            raise ValueError(f"bag {bag} has none of the topics {sorted(topics)}")
+        total = max(reader.topics[t].message_count for t in present)
+        for done, group in enumerate(_frames(reader, topics), start=1):
+            if source == "images":
+                views, images = [], []
+                for cam, msg in group:
+                    try:
+                        images.append(compressed_to_bgr(msg) if compressed else image_to_bgr(msg))
+                        views.append((cam, msg))
+                    except ImageError as exc:
+                        pipeline._count(f"dropped/{cam}/image_{exc.reason}")
+                        pipeline.result.problems.append(f"{cam}: {exc}")
+                for (cam, msg), det in zip(views, estimator.predict(images), strict=True):
+                    meta = _meta(msg, cam)
+                    det.stamp_ns, det.camera, det.frame_id = (
+                        meta["stamp_ns"],
+                        cam,
+                        meta["frame_id"],
+                    )
+                    pipeline.push(det)
+            else:
+                for cam, msg in group:
+                    det, problems = detections_from_msg(msg)
+                    pipeline.result.problems += problems
+                    det.camera = cam
+                    pipeline.push(det)
+            if progress:
+                progress(done, total)
+    pipeline.finish()
+    return pipeline.result
