@@ -233,6 +233,53 @@ def write_tracks3d_csv(
     table.to_csv(path, index=False, na_rep="nan", float_format="%.6f")
 
 
+@dataclass
+class Tracks3D:
+    """A ``tracks3d.csv`` as slot arrays: ``frames`` ``(F,)``, ``stamps_ns`` ``(F,)``,
+    ``ids`` ``(F, M)`` (-1: empty), ``keypoints`` ``(F, M, K, 3)``, ``confidence`` and
+    ``views`` ``(F, M, K)``."""
+
+    frames: np.ndarray
+    stamps_ns: np.ndarray
+    ids: np.ndarray
+    keypoints: np.ndarray
+    confidence: np.ndarray
+    views: np.ndarray
+
+
+def read_tracks3d_csv(
+    path: str | Path, keypoint_names: tuple[str, ...] = KEYPOINT_NAMES
+) -> Tracks3D:
+    """Read a file written by :func:`write_tracks3d_csv` back into slot arrays.
+
+    Slots are the file's IDs in ascending order; a keypoint the file does not
+    list for an animal and frame is NaN.
+    """
+    path = Path(path)
+    table = pd.read_csv(path)
+    missing = [c for c in TRACKS3D_HEADER if c not in table.columns]
+    if missing:
+        raise ValueError(f"{path}: columns {missing} missing; expected {list(TRACKS3D_HEADER)}")
+    unknown = sorted(set(table["keypoint"]) - set(keypoint_names))
+    if unknown:
+        raise ValueError(f"{path}: unknown keypoints {unknown}; expected {list(keypoint_names)}")
+    frames, fi = np.unique(table["frame"].to_numpy(dtype=np.int64), return_inverse=True)
+    ids, mi = np.unique(table["id"].to_numpy(dtype=np.int64), return_inverse=True)
+    ki = table["keypoint"].map({n: k for k, n in enumerate(keypoint_names)}).to_numpy()
+    F, M, K = len(frames), len(ids), len(keypoint_names)
+    kp = np.full((F, M, K, 3), np.nan)
+    kp[fi, mi, ki] = table[["x", "y", "z"]].to_numpy(dtype=np.float64)
+    conf = np.zeros((F, M, K))
+    conf[fi, mi, ki] = table["confidence"].to_numpy(dtype=np.float64)
+    views = np.zeros((F, M, K), dtype=np.int64)
+    views[fi, mi, ki] = table["views"].to_numpy(dtype=np.int64)
+    present = np.zeros((F, M), dtype=bool)
+    present[fi, mi] = True
+    stamps = np.zeros(F, dtype=np.int64)
+    stamps[fi] = table["stamp_ns"].to_numpy(dtype=np.int64)
+    return Tracks3D(frames, stamps, np.where(present, ids[None], -1), kp, conf, views)
+
+
 def plot_error_per_keypoint(summary: Mapping[str, Any], path: str | Path) -> None:
     """Bar chart of RMSE and median error per keypoint (millimetres)."""
     names = list(summary["per_keypoint"])
