@@ -76,10 +76,17 @@
         refine: true
       smoothing:
         # Constant-velocity Kalman filter (core/smoothing.py SmoothingConfig).
+        # Process noise: std of the white acceleration (m/s^2).
         accel_std: 30.0
+        # Std of a triangulated keypoint at confidence 1 (m); divided by the confidence.
         measurement_std: 0.01
+        # Velocity std of a newly started keypoint (m/s).
         init_velocity_std: 2.0
+        # Confidences are clipped to at least this before scaling the measurement std.
         min_confidence: 0.1
+        # Chi-square probability of the 3D innovation gate (0: no gating).
         gate_probability: 0.9999
+        # Consecutive gated measurements that restart a keypoint at the measurement.
         gate_reset_after: 5
+        # Longest prediction without a measurement before a keypoint is dropped (s).
         max_coast_s: 1.0
