@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from muppet3d_ros.core.detections import Detections
 from muppet3d_ros.core.keypoints import NUM_KEYPOINTS
@@ -193,3 +195,30 @@ def test_bad_config_is_refused_with_the_field_named() -> None:
         SortConfig(iou_threshold=1.5)
     with pytest.raises(ValueError, match="max_age"):
         SortConfig(max_age=-1)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    emit=st.booleans(),
+    counts=st.lists(st.integers(0, 6), min_size=1, max_size=25),
+)
+def test_any_sequence_gives_unique_ids_and_own_rows(
+    seed: int, emit: bool, counts: list[int]
+) -> None:
+    rng = np.random.default_rng(seed)
+    sort = Sort(SortConfig(max_age=2, min_hits=1, emit_tentative=emit))
+    seen_last: dict[int, int] = {}
+    for f, n in enumerate(counts):
+        centres = rng.uniform(0.0, 300.0, (n, 2))
+        det = frame([tuple(c) for c in centres])
+        out = sort.update(det)
+        ids = out.track_ids.tolist()
+        assert len(set(ids)) == len(ids) and all(i >= 1 for i in ids)
+        assert len(out) == n or not emit
+        same = (out.boxes[:, None, :] == det.boxes[None, :, :]).all(axis=2)
+        assert (same.sum(axis=1) >= 1).all()
+        for i in ids:
+            # An ID gone for longer than max_age + 1 frames is dead and never comes back.
+            assert f - seen_last.get(i, f) <= 3
+            seen_last[i] = f
