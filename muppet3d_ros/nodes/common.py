@@ -11,6 +11,7 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.event_handler import QoSRequestedIncompatibleQoSInfo, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (
@@ -95,6 +96,43 @@ def qos_from_params(
         f"durability={durability.name.lower()} depth={depth}"
     )
     return qos
+
+
+def describe_qos(qos: QoSProfile) -> str:
+    """``reliability=..., durability=..., depth=...`` of a profile, for log lines."""
+    return (
+        f"reliability={qos.reliability.name.lower()}, "
+        f"durability={qos.durability.name.lower()}, depth={qos.depth}"
+    )
+
+
+def qos_events(
+    node: Node, topic: str, qos: QoSProfile, fix: str = ""
+) -> SubscriptionEventCallbacks:
+    """Event callbacks that say, when a publisher's QoS cannot reach a subscription, both sides.
+
+    Mismatched QoS silently drops every message, so the warning names our
+    profile, the offered profiles of the publishers on the topic, the policy
+    that failed, and ``fix`` (e.g. which parameter to change). It is counted
+    as ``qos/incompatible`` when the node has a :class:`Diagnostics` as ``diagnostics``.
+    """
+
+    def on_incompatible(event: QoSRequestedIncompatibleQoSInfo) -> None:
+        name = node.resolve_topic_name(topic)
+        offered = [
+            describe_qos(info.qos_profile) for info in node.get_publishers_info_by_topic(name)
+        ]
+        policy = getattr(event.last_policy_kind, "name", str(event.last_policy_kind))
+        node.get_logger().warning(
+            f"incompatible QoS on {name}: this subscription requests {{{describe_qos(qos)}}}, "
+            f"publishers offer {offered or ['(unknown)']}; failing policy {policy}; "
+            f"no messages flow until one side changes. {fix}".rstrip()
+        )
+        diagnostics = getattr(node, "diagnostics", None)
+        if isinstance(diagnostics, Diagnostics):
+            diagnostics.count("qos/incompatible")
+
+    return SubscriptionEventCallbacks(incompatible_qos=on_incompatible)
 
 
 def latched_qos(depth: int = 1) -> QoSProfile:
