@@ -59,3 +59,34 @@ def test_eval_command_reports_bad_input_without_a_traceback(tmp_path, capsys):
     rc = main(["eval", str(seq), "--pred", str(tmp_path / "bad.csv"), "--out", str(tmp_path)])
     assert rc == 2
     assert "columns" in capsys.readouterr().err
+
+
+def test_fusion_outputs_become_tracks3d_slots(tmp_path):
+    from muppet3d_ros.core.fusion import FusionOutput
+    from muppet3d_ros.eval.report import tracks3d_from_outputs
+
+    def out(stamp, ids):
+        n = len(ids)
+        kp = np.arange(n * K * 3, dtype=float).reshape(n, K, 3) + stamp
+        return FusionOutput(
+            stamp,
+            np.array(ids),
+            kp,
+            np.full((n, K), 0.8),
+            np.full((n, K), 2),
+            np.zeros(n),
+            np.ones(n, dtype=np.uint8),
+            {},
+            False,
+            [],
+        )
+
+    t = tracks3d_from_outputs([out(10, [3]), out(20, [1, 3])])
+    np.testing.assert_array_equal(t.ids, [[-1, 3], [1, 3]])
+    assert t.keypoints[0, 1, 0, 0] == 10 and np.isnan(t.keypoints[0, 0]).all()
+    assert t.keypoints[1, 1, 0, 0] == 20 + K * 3 and (t.views[1] == 2).all()
+    write_tracks3d_csv(
+        tmp_path / "t.csv", t.frames, t.stamps_ns, t.ids, t.keypoints, t.confidence, t.views
+    )
+    back = read_tracks3d_csv(tmp_path / "t.csv")
+    np.testing.assert_array_equal(back.ids, t.ids)

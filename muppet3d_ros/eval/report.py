@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -278,6 +278,31 @@ def read_tracks3d_csv(
     stamps = np.zeros(F, dtype=np.int64)
     stamps[fi] = table["stamp_ns"].to_numpy(dtype=np.int64)
     return Tracks3D(frames, stamps, np.where(present, ids[None], -1), kp, conf, views)
+
+
+def tracks3d_from_outputs(outputs: Sequence[Any], frames: np.ndarray | None = None) -> Tracks3D:
+    """Slot arrays from the fusion's outputs (``FusionOutput``: ``stamp_ns, ids, keypoints,
+    confidence, num_views``), one frame per output; slots are the IDs in ascending order.
+
+    ``frames`` gives each output's frame index (default ``arange(len(outputs))``).
+    """
+    F = len(outputs)
+    all_ids = np.unique(np.concatenate([np.asarray(o.ids, dtype=np.int64) for o in outputs]))
+    K = outputs[0].keypoints.shape[1] if F and len(all_ids) else len(KEYPOINT_NAMES)
+    M = len(all_ids)
+    kp = np.full((F, M, K, 3), np.nan)
+    conf = np.zeros((F, M, K))
+    views = np.zeros((F, M, K), dtype=np.int64)
+    ids = np.full((F, M), -1, dtype=np.int64)
+    for f, o in enumerate(outputs):
+        m = np.searchsorted(all_ids, np.asarray(o.ids, dtype=np.int64))
+        ids[f, m] = all_ids[m]
+        kp[f, m] = o.keypoints
+        conf[f, m] = o.confidence
+        views[f, m] = o.num_views
+    stamps = np.array([o.stamp_ns for o in outputs], dtype=np.int64)
+    frames = np.arange(F) if frames is None else np.asarray(frames, dtype=np.int64)
+    return Tracks3D(frames, stamps, ids, kp, conf, views)
 
 
 def plot_error_per_keypoint(summary: Mapping[str, Any], path: str | Path) -> None:
