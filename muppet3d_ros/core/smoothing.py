@@ -12,7 +12,7 @@ piecewise-constant white acceleration noise of
 The three axes of a keypoint share ``F``, ``Q`` and ``R``, so they share the
 covariance: one 2x2 covariance per keypoint, the filter for all K x 3 channels
 runs as a few numpy operations (a 54-state filterpy ``KalmanFilter`` gives the
-same numbers at many times the cost; ``muppet3d bench smoothing`` measures both).
+same numbers at about twice the cost; ``muppet3d bench smoothing`` measures both).
 
 Each keypoint is gated on the Mahalanobis distance of its 3D innovation
 (chi-square, 3 degrees of freedom): a jump no plausible motion explains is
