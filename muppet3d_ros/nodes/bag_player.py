@@ -1,7 +1,8 @@
 """bag_player: replay a rosbag2 bag with its original timing, QoS and CDR payloads.
 
 Parameters: ``bag`` (path), ``rate`` (speed factor), ``loop``, ``start_offset``
-(s), ``topics`` / ``exclude`` (lists), ``remap`` (``"from:=to"`` list),
+(s), ``topics`` / ``exclude`` (lists), ``remap`` (``"from:=to"`` list; quote
+each entry on the command line: ``-p "remap:=['/a:=/b']"``),
 ``publish_clock`` (``/clock`` for ``use_sim_time`` nodes), ``wait_for_subscribers``
 (matched subscriptions each non-latched topic waits for, at most
 ``wait_timeout`` s, so discovery does not eat the first messages).
@@ -144,6 +145,8 @@ class BagPlayer(Node):
                 break
             if due > now:
                 time.sleep(due - now)
+            if not self.context.ok():  # SIGINT/SIGTERM arrived during the sleep
+                return
             self._publish(self._pending)
             self._pending = next(self._messages, None)
         elapsed = time.monotonic() - self._t0
