@@ -2,8 +2,8 @@
 
 The arena floor is the rectangle ``|x| <= ARENA_HALF[0]``, ``|y| <= ARENA_HALF[1]``
 at ``z = 0`` (2 m x 1.5 m, world frame REP-103, metres, z up). Cameras stand on
-a larger rectangle around it at about 1.5 m height and look inward and down at
-the arena centre. Focal length 0.62 x image width (about 78 degrees horizontal
+a larger rectangle around it at about 1.45 m height and look inward and down at
+the arena centre. Focal length 0.7 x image width (about 71 degrees horizontal
 field of view, the same at any resolution, so a 640x360 rig is a scaled 4K rig),
 with small OpenCV distortion ``(k1, k2, p1, p2, k3)``.
 
@@ -21,10 +21,10 @@ from muppet3d_ros.core.camera import Camera, Rig
 #: Half extents (x, y) of the arena floor, metres.
 ARENA_HALF = np.array([1.0, 0.75])
 #: Half extents (x, y) of the rectangle the cameras stand on, metres.
-CAMERA_HALF = np.array([1.8, 1.4])
-CAMERA_HEIGHT = 1.5
+CAMERA_HALF = np.array([1.6, 1.25])
+CAMERA_HEIGHT = 1.45
 LOOK_AT = np.array([0.0, 0.0, 0.1])
-FOCAL_PER_WIDTH = 0.62
+FOCAL_PER_WIDTH = 0.7
 #: Nominal distortion (k1, k2, p1, p2, k3); each camera varies it by up to 25 %.
 NOMINAL_DIST = np.array([-0.08, 0.03, 3e-4, -2e-4, -0.005])
 
