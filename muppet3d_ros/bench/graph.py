@@ -1,0 +1,161 @@
+"""End-to-end latency over DDS and the fastest offline replay.
+
+Latency: a camera stand-in in this process publishes simulated frames stamped
+with the wall clock at the camera rate; the real graph (separate processes)
+processes them; a subscriber here receives ``/muppet3d/poses`` and takes
+``receive time - header stamp``. Two entry points: detections (tracker +
+fusion + DDS only) and JPEG images (the pose model in front). Throughput: the
+offline pipeline over the same frames, as fast as the machine allows.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..core.calibration import save_calibration
+from ..graph import LocalGraph, node_specs
+from ..pipeline import Pipeline
+from ..sim.noise import noisy_sequence
+from ..sim.scenario import Scenario
+from ..sim.sequence import generate
+
+
+def _percentiles(samples: list[float]) -> dict[str, float]:
+    if not samples:
+        return {"latency_ms_median": float("nan"), "latency_ms_p99": float("nan")}
+    arr = np.asarray(samples) * 1e3
+    return {
+        "latency_ms_median": float(np.median(arr)),
+        "latency_ms_p99": float(np.percentile(arr, 99)),
+    }
+
+
+def _offline_fps(seq, frames) -> float:
+    pipeline = Pipeline(seq.rig, seq.rig.names)
+    start = time.perf_counter()
+    for views in frames:
+        for det in views:
+            pipeline.push(det)
+    pipeline.finish()
+    return len(frames) / (time.perf_counter() - start)
+
+
+def _latency_run(
+    seq, frames, source: str, rate_hz: float, workdir: Path, jpegs=None
+) -> dict[str, float]:
+    """Publish ``frames`` at ``rate_hz`` into a fresh graph; latency of what comes out."""
+    import rclpy
+    from muppet3d_msgs.msg import AnimalPose3DArray, Detection2DArray
+    from rclpy.qos import QoSProfile, qos_profile_sensor_data
+    from sensor_msgs.msg import CompressedImage
+    from std_msgs.msg import Header
+
+    from ..nodes.common import ns_to_stamp, stamp_to_ns
+    from ..nodes.convert import detections_to_msg
+
+    calibration = workdir / "rig.yaml"
+    save_calibration(seq.rig, calibration)
+    cameras = seq.rig.names
+    env = {
+        "ROS_DOMAIN_ID": str(random.Random(os.getpid() + int(rate_hz)).randint(110, 160)),
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+    }
+    specs = [
+        s
+        for s in node_specs(cameras=cameras, calibration=str(calibration))
+        if source == "images" or s.executable != "pose_node"
+    ]
+    graph = LocalGraph(workdir / f"logs_{source}_{rate_hz:g}", env)
+    graph.start_all(specs)
+    previous = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("latency_bench", context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    latencies: list[float] = []
+    node.create_subscription(
+        AnimalPose3DArray,
+        "/muppet3d/poses",
+        lambda m: latencies.append((time.time_ns() - stamp_to_ns(m.header.stamp)) * 1e-9),
+        QoSProfile(depth=100),
+    )
+    if source == "images":
+        pubs = {
+            c: node.create_publisher(
+                CompressedImage, f"/{c}/image_raw/compressed", qos_profile_sensor_data
+            )
+            for c in cameras
+        }
+    else:
+        pubs = {c: node.create_publisher(Detection2DArray, f"/{c}/detections", 10) for c in cameras}
+    try:
+        missing = graph.wait_joined([s.fqn for s in specs], timeout=90)
+        if missing:
+            raise RuntimeError(f"graph nodes did not start: {missing}; logs in {graph.log_dir}")
+        time.sleep(2.0)  # discovery between the stand-in camera and the graph
+        period = 1.0 / rate_hz
+        t0 = time.monotonic()
+        for t, views in enumerate(frames):
+            while time.monotonic() < t0 + t * period:
+                executor.spin_once(timeout_sec=max(0.0, t0 + t * period - time.monotonic()))
+            stamp = ns_to_stamp(time.time_ns())
+            for c, cam in enumerate(cameras):
+                header = Header(stamp=stamp, frame_id=seq.rig[c].frame_id)
+                if source == "images":
+                    msg = CompressedImage(header=header, format="jpeg", data=jpegs[t][c])
+                else:
+                    msg = detections_to_msg(views[c], header)
+                pubs[cam].publish(msg)
+        end = time.monotonic() + 3.0
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+        graph.stop_all()
+        for k, v in previous.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    return {
+        **_percentiles(latencies[5:]),  # the first sets wait out discovery and start-up
+        "frames_in": len(frames),
+        "poses_out": len(latencies),
+    }
+
+
+def run_bench(quick: bool) -> list[dict]:
+    seq = generate(Scenario(n_animals=10, duration_s=4.0 if quick else 10.0, seed=11))
+    frames = noisy_sequence(seq)
+    rows = [
+        {
+            "what": "offline replay, detections -> 3D (no DDS)",
+            "frames_per_s": _offline_fps(seq, frames),
+        }
+    ]
+    with tempfile.TemporaryDirectory() as tmp:
+        for rate in (30.0,):
+            res = _latency_run(seq, frames, "detections", rate, Path(tmp))
+            rows.append({"what": f"DDS graph, detections at {rate:g} Hz -> 3D", **res})
+        from ..sim.render import Renderer
+
+        renderer = Renderer(seq.rig, len(seq.ids), seed=0)
+        n = min(len(frames), 60 if quick else 150)
+        jpegs = [
+            [cv2.imencode(".jpg", renderer.render(seq, t, c))[1].tobytes() for c in range(4)]
+            for t in range(n)
+        ]
+        for rate in (5.0, 30.0):
+            res = _latency_run(seq, frames[:n], "images", rate, Path(tmp), jpegs)
+            rows.append({"what": f"DDS graph, 4 JPEG cameras at {rate:g} Hz -> 3D", **res})
+    return rows
