@@ -43,6 +43,11 @@ def message_class(msgtype: str) -> type:
     return getattr(importlib.import_module(pkg.replace("/", ".")), name)
 
 
+def string_list(value: list[str] | None) -> list[str]:
+    """A string-list parameter without empty entries (``[""]`` stands for an empty list in YAML)."""
+    return [v for v in value or [] if v]
+
+
 def playback_profile(recorded: list[Qos], depth: int = STREAM_DEPTH) -> QoSProfile:
     """The profile a player offers for a topic recorded with these publisher profiles.
 

@@ -23,7 +23,7 @@ from rosgraph_msgs.msg import Clock
 
 from muppet3d_ros.bag.playback import Timeline, latched_before, parse_remaps
 from muppet3d_ros.bag.qos import is_latched
-from muppet3d_ros.bag.rclpy_interop import message_class, playback_profile
+from muppet3d_ros.bag.rclpy_interop import message_class, playback_profile, string_list
 from muppet3d_ros.bag.reader import BagError, BagMessage, BagReader
 from muppet3d_ros.nodes.common import Diagnostics, StartupError, ns_to_stamp, run
 
@@ -43,9 +43,9 @@ class BagPlayer(Node):
         rate = float(self.declare_parameter("rate", 1.0).value)
         self._loop = bool(self.declare_parameter("loop", False).value)
         offset = float(self.declare_parameter("start_offset", 0.0).value)
-        include = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY).value or []
-        exclude = self.declare_parameter("exclude", Parameter.Type.STRING_ARRAY).value or []
-        remap = self.declare_parameter("remap", Parameter.Type.STRING_ARRAY).value or []
+        include = string_list(self.declare_parameter("topics", Parameter.Type.STRING_ARRAY).value)
+        exclude = string_list(self.declare_parameter("exclude", Parameter.Type.STRING_ARRAY).value)
+        remap = string_list(self.declare_parameter("remap", Parameter.Type.STRING_ARRAY).value)
         self._publish_clock = bool(self.declare_parameter("publish_clock", False).value)
         self._wait_n = int(self.declare_parameter("wait_for_subscribers", 0).value)
         self._wait_timeout = float(self.declare_parameter("wait_timeout", 10.0).value)

@@ -24,7 +24,12 @@ from pathlib import Path
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from muppet3d_ros.bag.rclpy_interop import message_class, subscription_profile, to_bag_qos
+from muppet3d_ros.bag.rclpy_interop import (
+    message_class,
+    string_list,
+    subscription_profile,
+    to_bag_qos,
+)
 from muppet3d_ros.bag.split_writer import SplitBagWriter
 from muppet3d_ros.bag.typestore import make_typestore
 from muppet3d_ros.nodes.common import Diagnostics, StartupError, run
@@ -40,11 +45,11 @@ class BagRecorder(Node):
         super().__init__("bag_recorder")
         default_out = time.strftime("bag_%Y%m%d_%H%M%S")
         output = Path(self.declare_parameter("output", default_out).value or default_out)
-        self._wanted = list(
-            self.declare_parameter("topics", Parameter.Type.STRING_ARRAY).value or []
+        self._wanted = string_list(
+            self.declare_parameter("topics", Parameter.Type.STRING_ARRAY).value
         )
         exclude = self.declare_parameter("exclude", Parameter.Type.STRING_ARRAY).value
-        self._exclude = set(_DEFAULT_EXCLUDE if exclude is None else exclude)
+        self._exclude = set(_DEFAULT_EXCLUDE if exclude is None else string_list(exclude))
         period = float(self.declare_parameter("discovery_period", 1.0).value)
         self._depth = int(self.declare_parameter("queue_depth", 1000).value)
         max_size = int(self.declare_parameter("max_bag_size", 0).value)
