@@ -67,16 +67,18 @@ def source(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def _record(out: Path, topics: str) -> subprocess.Popen:
+def _record(out: Path, topics: str, *params: str) -> subprocess.Popen:
     """A recorder; it subscribes once the player's publishers appear, the player waits for it."""
-    return _node("bag_recorder", f"output:={out}", f"topics:={topics}", "discovery_period:=0.2")
+    return _node(
+        "bag_recorder", f"output:={out}", f"topics:={topics}", "discovery_period:=0.2", *params
+    )
 
 
 def test_round_trip_is_byte_identical_and_sigint_loses_nothing(
     source: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "rec"
-    rec = _record(out, "[/text,/hdr,/calib]")
+    rec = _record(out, "[/text,/hdr,/calib]", "max_bag_size:=400")
     player = _node("bag_player", f"bag:={source}", "wait_for_subscribers:=1", "rate:=2.0")
     _, perr = player.communicate(timeout=30)
     assert player.returncode == 0, perr
@@ -86,6 +88,7 @@ def test_round_trip_is_byte_identical_and_sigint_loses_nothing(
     assert rec.returncode == 0, rerr
     counts = json.loads((out / "counts.json").read_text())
     assert counts["topics"] == {"/calib": 1, "/hdr": N, "/text": N}
+    assert len(counts["files"]) > 2, "max_bag_size splits the bag into several files"
     with BagReader(source) as a, BagReader(out) as b:
         for topic in a.topics:
             assert [m.data for m in b.messages([topic])] == [m.data for m in a.messages([topic])]
