@@ -19,11 +19,10 @@ from __future__ import annotations
 import time
 from dataclasses import asdict, replace
 
+from muppet3d_msgs.msg import Detection2DArray
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-
-from muppet3d_msgs.msg import Detection2DArray
 
 from ..core.sort import CameraTracker, SortConfig
 from .common import Diagnostics, StartupError, qos_from_params, run
