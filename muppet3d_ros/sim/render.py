@@ -212,27 +212,42 @@ class Renderer:
         cam = view.camera
         c, R, ax = parts.centers[a], parts.rotations[a], parts.axes[a]  # (P, 3), (P, 3, 3), (P, 3)
         corners = c[:, None, :] + np.einsum("pij,pkj->pki", R, _SIGNS[None] * ax[:, None, :])
-        win = self._bbox(view, corners.reshape(-1, 3))
-        if win is None:
+        px = cam.project(corners)  # (P, 8, 2)
+        if not np.isfinite(px).all():
             return
+        lo = np.maximum(np.floor(px.min(1)).astype(int) - 2, 0)
+        hi = np.minimum(np.ceil(px.max(1)).astype(int) + 2, [cam.width, cam.height])
+        x0, y0 = lo.min(0)
+        x1, y1 = hi.max(0)
+        if x0 >= x1 or y0 >= y1:
+            return
+        win = slice(y0, y1), slice(x0, x1)
         Rc = cam.R @ R  # part -> camera
         cc = c @ cam.R.T + cam.t
         M = (Rc / ax[:, None, :] ** 2) @ np.swapaxes(Rc, 1, 2)
+        Mc = np.einsum("pij,pj->pi", M, cc)
+        qc = np.einsum("pi,pi->p", cc, Mc) - 1.0
+        s = np.full((len(c), y1 - y0, x1 - x0), np.inf)
+        for p in range(len(c)):
+            if lo[p, 0] >= hi[p, 0] or lo[p, 1] >= hi[p, 1]:
+                continue
+            sub = slice(lo[p, 1], hi[p, 1]), slice(lo[p, 0], hi[p, 0])
+            x, y = view.rx[sub], view.ry[sub]
+            m = M[p]
+            qa = (
+                m[0, 0] * x * x
+                + m[1, 1] * y * y
+                + m[2, 2]
+                + 2 * (m[0, 1] * x * y + m[0, 2] * x + m[1, 2] * y)
+            )
+            qb = Mc[p, 0] * x + Mc[p, 1] * y + Mc[p, 2]
+            disc = qb * qb - qa * qc[p]
+            hit = disc > 0
+            depth_p = (qb - np.sqrt(np.where(hit, disc, 0.0))) / qa
+            s[p, sub[0].start - y0 : sub[0].stop - y0, sub[1].start - x0 : sub[1].stop - x0] = (
+                np.where(hit & (depth_p > 0), depth_p, np.inf)
+            )
         x, y = view.rx[win][None], view.ry[win][None]
-        m = M[:, :, :, None, None]
-        qa = (
-            m[:, 0, 0] * x * x
-            + m[:, 1, 1] * y * y
-            + m[:, 2, 2]
-            + 2 * (m[:, 0, 1] * x * y + m[:, 0, 2] * x + m[:, 1, 2] * y)
-        )
-        Mc = np.einsum("pij,pj->pi", M, cc)[:, :, None, None]
-        qb = Mc[:, 0] * x + Mc[:, 1] * y + Mc[:, 2]
-        qc = np.einsum("pi,pi->p", cc, Mc[:, :, 0, 0])[:, None, None] - 1.0
-        disc = qb * qb - qa * qc
-        hit = disc > 0
-        s = np.where(hit, (qb - np.sqrt(np.where(hit, disc, 0.0))) / qa, np.inf)
-        s[s <= 0] = np.inf
         part = np.argmin(s, axis=0)
         sd = np.take_along_axis(s, part[None], 0)[0]
         zwin = depth[win]

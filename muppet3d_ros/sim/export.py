@@ -1,0 +1,405 @@
+"""Write a simulated sequence to disk: calibration, MOT ground truth, a rosbag2 bag, 3D-POP files.
+
+:func:`export` writes into an output directory::
+
+    calibration.yaml            our calibration schema (metres)
+    calibration.toml            the same rig as an Anipose calibration.toml (mm)
+    ground_truth.npz            every SimSequence array (stamps_ns, camera_stamps_ns,
+                                ids, present, poses3d, keypoints2d, visibility,
+                                boxes, camera_active), see :mod:`.sequence`
+    gt/<cam>/gt.txt             MOTChallenge 2D GT: frame,id,x,y,w,h,1,1,1
+    gt/<cam>/seqinfo.ini        (1-based frames; no rows while the camera is dropped)
+    gt/3d/gt.txt                3D GT of the bottom keel: frame,id,x,y,z (metres)
+    bag/                        rosbag2 MCAP bag (metadata v9), unless bag=False
+
+Bag topics (header stamp = the frame's camera stamp, frame_id = the camera's
+optical frame; message log time = header stamp):
+
+- ``/<cam>/image_raw/compressed`` sensor_msgs/CompressedImage JPEG, or
+  ``/<cam>/image_raw`` sensor_msgs/Image bgr8 with ``raw_images=True``;
+  no image topics with ``images=False``;
+- ``/<cam>/camera_info`` sensor_msgs/CameraInfo (latched, once);
+- ``/muppet3d/calibration`` muppet3d_msgs/RigCalibration (latched, once);
+- ``/tf_static`` tf2_msgs/TFMessage (latched): world -> every optical frame;
+- ``/<cam>/ground_truth/detections`` muppet3d_msgs/Detection2DArray: track_id
+  = animal id, keypoint confidence 1 visible / 0 occluded, NaN x, y outside
+  the image, score 1;
+- ``/ground_truth/poses`` muppet3d_msgs/AnimalPose3DArray at the nominal frame
+  stamp, frame_id world: one entry per present animal, id = animal id,
+  confidence 1, num_views = cameras where the keypoint is visible;
+- with ``detections=True`` also ``/<cam>/detections`` Detection2DArray from
+  :mod:`.noise` (track_id -1).
+
+During a camera dropout that camera's image and detection topics are silent.
+The same sequence and options give byte-identical files.
+
+:func:`export_pop3d` writes the 3D-POP layout (see
+:mod:`muppet3d_ros.eval.pop3d`) for reader tests.
+"""
+
+from __future__ import annotations
+
+import csv
+import pickle
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from muppet3d_ros.bag.typestore import make_typestore
+from muppet3d_ros.bag.writer import BagWriter
+from muppet3d_ros.core.calibration import save_calibration
+from muppet3d_ros.core.camera import Camera
+from muppet3d_ros.core.detections import Detections
+from muppet3d_ros.core.keypoints import BOTTOM_KEEL, KEYPOINT_NAMES
+from muppet3d_ros.sim.noise import DetectionNoise, frame_rng, noisy_detections
+from muppet3d_ros.sim.render import Renderer
+from muppet3d_ros.sim.sequence import SimSequence
+from muppet3d_ros.sim.visibility import VISIBLE
+
+CALIBRATION_TOPIC = "/muppet3d/calibration"
+GT_POSES_TOPIC = "/ground_truth/poses"
+JPEG_QUALITY = 90
+
+
+def image_topic(cam: str, raw: bool) -> str:
+    return f"/{cam}/image_raw" if raw else f"/{cam}/image_raw/compressed"
+
+
+class _Messages:
+    """Builds rosbags message objects of our typestore."""
+
+    def __init__(self) -> None:
+        self.ts = make_typestore()
+        self.T = self.ts.types
+
+    def header(self, stamp_ns: int, frame_id: str) -> Any:
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        return self.T["std_msgs/msg/Header"](
+            stamp=self.T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=frame_id
+        )
+
+    def compressed(self, stamp_ns: int, cam: Camera, image: np.ndarray) -> Any:
+        ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+        if not ok:
+            raise RuntimeError(f"JPEG encoding failed for {cam.name}")
+        return self.T["sensor_msgs/msg/CompressedImage"](
+            header=self.header(stamp_ns, cam.frame_id), format="jpeg", data=jpeg.ravel()
+        )
+
+    def raw(self, stamp_ns: int, cam: Camera, image: np.ndarray) -> Any:
+        h, w = image.shape[:2]
+        return self.T["sensor_msgs/msg/Image"](
+            header=self.header(stamp_ns, cam.frame_id),
+            height=h,
+            width=w,
+            encoding="bgr8",
+            is_bigendian=0,
+            step=3 * w,
+            data=np.ascontiguousarray(image).ravel(),
+        )
+
+    def camera_info(self, stamp_ns: int, cam: Camera) -> Any:
+        P = np.hstack([cam.K, np.zeros((3, 1))])
+        roi = self.T["sensor_msgs/msg/RegionOfInterest"](
+            x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
+        )
+        dist = cam.dist if np.any(cam.dist[5:]) else cam.dist[:5]
+        return self.T["sensor_msgs/msg/CameraInfo"](
+            header=self.header(stamp_ns, cam.frame_id),
+            height=cam.height,
+            width=cam.width,
+            distortion_model="rational_polynomial" if len(dist) == 8 else "plumb_bob",
+            d=dist.copy(),
+            k=cam.K.ravel().copy(),
+            r=np.eye(3).ravel(),
+            p=P.ravel(),
+            binning_x=0,
+            binning_y=0,
+            roi=roi,
+        )
+
+    def rig_calibration(self, stamp_ns: int, seq: SimSequence) -> Any:
+        cams = [
+            self.T["muppet3d_msgs/msg/CameraCalibration"](
+                name=c.name,
+                frame_id=c.frame_id,
+                width=c.width,
+                height=c.height,
+                k=c.K.ravel().copy(),
+                d=c.dist[:5].copy() if not np.any(c.dist[5:]) else c.dist.copy(),
+                r=c.R.ravel().copy(),
+                t=c.t.copy(),
+            )
+            for c in seq.rig
+        ]
+        return self.T["muppet3d_msgs/msg/RigCalibration"](
+            header=self.header(stamp_ns, seq.rig.world_frame), cameras=cams
+        )
+
+    def tf_static(self, stamp_ns: int, seq: SimSequence) -> Any:
+        transforms = []
+        for c in seq.rig:
+            # Pose of the optical frame in the world: rotation camera -> world.
+            x, y, z, w = Rotation.from_matrix(c.R.T).as_quat()
+            tx, ty, tz = c.center
+            transforms.append(
+                self.T["geometry_msgs/msg/TransformStamped"](
+                    header=self.header(stamp_ns, seq.rig.world_frame),
+                    child_frame_id=c.frame_id,
+                    transform=self.T["geometry_msgs/msg/Transform"](
+                        translation=self.T["geometry_msgs/msg/Vector3"](x=tx, y=ty, z=tz),
+                        rotation=self.T["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w),
+                    ),
+                )
+            )
+        return self.T["tf2_msgs/msg/TFMessage"](transforms=transforms)
+
+    def detections(self, det: Detections) -> Any:
+        kp_t, d_t = self.T["muppet3d_msgs/msg/Keypoint2D"], self.T["muppet3d_msgs/msg/Detection2D"]
+        items = [
+            d_t(
+                x1=float(b[0]),
+                y1=float(b[1]),
+                x2=float(b[2]),
+                y2=float(b[3]),
+                score=float(s),
+                keypoints=[kp_t(x=float(x), y=float(y), confidence=float(c)) for x, y, c in k],
+                track_id=int(i),
+                track_confirmed=bool(ok),
+            )
+            for b, s, k, i, ok in zip(
+                det.boxes, det.scores, det.keypoints, det.track_ids, det.confirmed, strict=True
+            )
+        ]
+        return self.T["muppet3d_msgs/msg/Detection2DArray"](
+            header=self.header(det.stamp_ns, det.frame_id),
+            camera_name=det.camera,
+            image_width=det.image_size[0],
+            image_height=det.image_size[1],
+            keypoint_names=list(det.keypoint_names),
+            detections=items,
+        )
+
+    def poses(self, seq: SimSequence, t: int) -> Any:
+        pt, ap = self.T["geometry_msgs/msg/Point"], self.T["muppet3d_msgs/msg/AnimalPose3D"]
+        views = (seq.visibility[t] == VISIBLE) & seq.camera_active[t][:, None, None]
+        n_views = views.sum(axis=0).astype(np.uint8)  # (A, 9)
+        animals = [
+            ap(
+                id=int(seq.ids[a]),
+                state=1,
+                keypoints=[pt(x=float(x), y=float(y), z=float(z)) for x, y, z in seq.poses3d[t, a]],
+                confidence=np.ones(len(KEYPOINT_NAMES), np.float32),
+                num_views=n_views[a].copy(),
+                reprojection_error=0.0,
+            )
+            for a in np.flatnonzero(seq.present[t])
+        ]
+        return self.T["muppet3d_msgs/msg/AnimalPose3DArray"](
+            header=self.header(seq.stamps_ns[t], seq.rig.world_frame),
+            keypoint_names=list(KEYPOINT_NAMES),
+            cameras=[c for c, on in zip(seq.rig.names, seq.camera_active[t], strict=True) if on],
+            animals=animals,
+        )
+
+
+def write_bag(
+    seq: SimSequence,
+    path: str | Path,
+    images: bool = True,
+    raw_images: bool = False,
+    detections: bool = False,
+    noise: DetectionNoise | None = None,
+    noise_seed: int | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, int]:
+    """Write the bag described in the module docstring; returns message counts per topic."""
+    msgs = _Messages()
+    renderer = Renderer(seq.rig, len(seq.ids), seq.scenario.seed) if images else None
+    noise_seed = seq.scenario.seed if noise_seed is None else noise_seed
+    t0 = int(seq.stamps_ns[0])
+    img_type = "sensor_msgs/msg/Image" if raw_images else "sensor_msgs/msg/CompressedImage"
+    det_type = "muppet3d_msgs/msg/Detection2DArray"
+    with BagWriter(path, msgs.ts) as bag:
+        bag.add_topic("/tf_static", "tf2_msgs/msg/TFMessage", latched=True)
+        bag.add_topic(CALIBRATION_TOPIC, "muppet3d_msgs/msg/RigCalibration", latched=True)
+        for cam in seq.rig:
+            bag.add_topic(f"/{cam.name}/camera_info", "sensor_msgs/msg/CameraInfo", latched=True)
+            if images:
+                bag.add_topic(image_topic(cam.name, raw_images), img_type)
+            bag.add_topic(f"/{cam.name}/ground_truth/detections", det_type)
+            if detections:
+                bag.add_topic(f"/{cam.name}/detections", det_type)
+        bag.add_topic(GT_POSES_TOPIC, "muppet3d_msgs/msg/AnimalPose3DArray")
+
+        bag.write("/tf_static", t0, msgs.tf_static(t0, seq))
+        bag.write(CALIBRATION_TOPIC, t0, msgs.rig_calibration(t0, seq))
+        for cam in seq.rig:
+            bag.write(f"/{cam.name}/camera_info", t0, msgs.camera_info(t0, cam))
+        for t in range(seq.n_frames):
+            for c, cam in enumerate(seq.rig):
+                if not seq.camera_active[t, c]:
+                    continue
+                stamp = int(seq.camera_stamps_ns[t, c])
+                if renderer is not None:
+                    image = renderer.render(seq, t, c)
+                    msg = (msgs.raw if raw_images else msgs.compressed)(stamp, cam, image)
+                    bag.write(image_topic(cam.name, raw_images), stamp, msg)
+                gt = msgs.detections(seq.gt_detections(t, c))
+                bag.write(f"/{cam.name}/ground_truth/detections", stamp, gt)
+                if detections:
+                    det = noisy_detections(seq, t, c, frame_rng(noise_seed, t, c), noise)
+                    bag.write(f"/{cam.name}/detections", stamp, msgs.detections(det))
+            bag.write(GT_POSES_TOPIC, int(seq.stamps_ns[t]), msgs.poses(seq, t))
+            if progress is not None:
+                progress(t)
+        return dict(bag.counts)
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.6f}"
+
+
+def write_mot_ground_truth(seq: SimSequence, out: Path) -> None:
+    """MOTChallenge-style 2D GT per camera and 3D bottom-keel GT (see the module docstring)."""
+    T = seq.n_frames
+    for c, cam in enumerate(seq.rig):
+        d = out / "gt" / cam.name
+        d.mkdir(parents=True, exist_ok=True)
+        rows = []
+        for t in range(T):
+            if not seq.camera_active[t, c]:
+                continue
+            for a in np.flatnonzero(np.isfinite(seq.boxes[t, c, :, 0])):
+                x1, y1, x2, y2 = seq.boxes[t, c, a]
+                xywh = ",".join(_fmt(v) for v in (x1, y1, x2 - x1, y2 - y1))
+                rows.append(f"{t + 1},{seq.ids[a]},{xywh},1,1,1")
+        (d / "gt.txt").write_text("".join(r + "\n" for r in rows))
+        (d / "seqinfo.ini").write_text(
+            "[Sequence]\n"
+            f"name={cam.name}\nimDir=img1\nframeRate={seq.scenario.fps:g}\nseqLength={T}\n"
+            f"imWidth={cam.width}\nimHeight={cam.height}\nimExt=.jpg\n"
+        )
+    d3 = out / "gt" / "3d"
+    d3.mkdir(parents=True, exist_ok=True)
+    rows = [
+        f"{t + 1},{seq.ids[a]},{','.join(_fmt(v) for v in seq.poses3d[t, a, BOTTOM_KEEL])}"
+        for t in range(T)
+        for a in np.flatnonzero(seq.present[t])
+    ]
+    (d3 / "gt.txt").write_text("".join(r + "\n" for r in rows))
+
+
+def save_ground_truth(seq: SimSequence, path: Path) -> None:
+    """Every ground-truth array of ``seq`` in one ``.npz``."""
+    with path.open("wb") as f:
+        np.savez_compressed(
+            f,
+            stamps_ns=seq.stamps_ns,
+            camera_stamps_ns=seq.camera_stamps_ns,
+            ids=seq.ids,
+            present=seq.present,
+            poses3d=seq.poses3d,
+            keypoints2d=seq.keypoints2d,
+            visibility=seq.visibility,
+            boxes=seq.boxes,
+            camera_active=seq.camera_active,
+            camera_names=np.array(seq.rig.names),
+        )
+
+
+def export(
+    seq: SimSequence,
+    out: str | Path,
+    bag: bool = True,
+    images: bool = True,
+    raw_images: bool = False,
+    detections: bool = False,
+    noise: DetectionNoise | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, int]:
+    """Write everything listed in the module docstring under ``out``; returns bag message counts."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    save_calibration(seq.rig, out / "calibration.yaml")
+    save_calibration(seq.rig, out / "calibration.toml")
+    save_ground_truth(seq, out / "ground_truth.npz")
+    write_mot_ground_truth(seq, out)
+    if not bag:
+        return {}
+    return write_bag(seq, out / "bag", images, raw_images, detections, noise, progress=progress)
+
+
+def export_pop3d(
+    seq: SimSequence,
+    root: str | Path,
+    sequence: int = 1,
+    date: str = "20260101",
+    videos: bool = False,
+) -> Path:
+    """Write ``seq`` in the 3D-POP layout under ``root``; returns the sequence directory.
+
+    Cameras ``cam{k}`` become ``Cam{k+1}`` as in 3D-POP; birds are named
+    ``B{id}``; calibration pickles and 3D keypoints are in millimetres;
+    CSV ``frame`` numbers are 0-based video frames; empty cells where
+    missing (absent animal, keypoint outside the image). Videos (mp4v) are
+    rendered only with ``videos=True``. The trial name is the sequence
+    directory's name.
+    """
+    root = Path(root)
+    n = len(seq.ids)
+    name = f"Sequence{sequence}_n{n:02d}_{date}"
+    seq_dir = root / f"Pigeon{n:02d}" / name
+    for sub in ("Annotation", "CalibrationInfo", "Videos"):
+        (seq_dir / sub).mkdir(parents=True, exist_ok=True)
+    birds = [f"B{i}" for i in seq.ids]
+    with (root / "Pop3DMetadata.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["Sequence", "ViconTrial", "SonyVideoName", "IndividualNum", "Date", "Subjects"])
+        w.writerow([sequence, name, name, n, date, ";".join(birds)])
+
+    def cell(v: float) -> str:
+        return "" if not np.isfinite(v) else f"{v:.4f}"
+
+    def write_csv(path: Path, columns: list[str], values: np.ndarray) -> None:
+        with path.open("w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["frame", *columns])
+            for t, row in enumerate(values):
+                w.writerow([t, *(cell(v) for v in row)])
+
+    T = seq.n_frames
+    kp3_cols = [f"{b}_{k}_{ax}" for b in birds for k in KEYPOINT_NAMES for ax in "xyz"]
+    kp2_cols = [f"{b}_{k}_{ax}" for b in birds for k in KEYPOINT_NAMES for ax in "xy"]
+    box_cols = [f"{b}_BBox_{ax}" for b in birds for ax in ("x", "y", "w", "h")]
+    renderer = Renderer(seq.rig, n, seq.scenario.seed) if videos else None
+    for c, cam in enumerate(seq.rig):
+        stem = seq_dir / "CalibrationInfo" / f"{name}-Cam{c + 1}"
+        with open(f"{stem}-Intrinsics.p", "wb") as f:
+            pickle.dump((cam.K.copy(), cam.dist[:5].reshape(1, 5).copy()), f, protocol=2)
+        with open(f"{stem}-Extrinsics.p", "wb") as f:
+            pickle.dump((cam.rvec.reshape(3, 1), (cam.t * 1000.0).reshape(3, 1)), f, protocol=2)
+        ann = seq_dir / "Annotation" / f"{name}-Cam{c + 1}"
+        write_csv(Path(f"{ann}-Keypoint3D.csv"), kp3_cols, seq.poses3d.reshape(T, -1) * 1000.0)
+        inside = seq.visibility[:, c] != 0
+        kp2 = np.where(inside[..., None], seq.keypoints2d[:, c], np.nan)
+        write_csv(Path(f"{ann}-Keypoint2D.csv"), kp2_cols, kp2.reshape(T, -1))
+        write_csv(Path(f"{ann}-Keypoint2DFiltered.csv"), kp2_cols, kp2.reshape(T, -1))
+        b = seq.boxes[:, c]
+        xywh = np.concatenate([b[..., :2], b[..., 2:] - b[..., :2]], axis=-1)
+        write_csv(Path(f"{ann}-BBox.csv"), box_cols, xywh.reshape(T, -1))
+        if renderer is not None:
+            vw = cv2.VideoWriter(
+                str(seq_dir / "Videos" / f"{name}-Cam{c + 1}.mp4"),
+                cv2.VideoWriter_fourcc(*"mp4v"),
+                seq.scenario.fps,
+                (cam.width, cam.height),
+            )
+            for t in range(T):
+                vw.write(renderer.render(seq, t, c))
+            vw.release()
+    return seq_dir
