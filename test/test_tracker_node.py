@@ -10,6 +10,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from muppet3d_msgs.msg import Detection2D, Detection2DArray, Keypoint2D
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
+from rclpy.qos import qos_profile_sensor_data
 from ros_process import spin_until, start, stop
 
 from muppet3d_ros.core.keypoints import KEYPOINT_NAMES
@@ -70,6 +71,8 @@ def test_tracker_node_tracks_keeps_headers_survives_bad_input_and_exits_cleanly(
 
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
     pub = node.create_publisher(Detection2DArray, f"{NS}/detections", 10)
+    # A best-effort publisher cannot reach the node's reliable subscription: it must say so.
+    node.create_publisher(Detection2DArray, f"{NS}/detections", qos_profile_sensor_data)
     node.create_subscription(Detection2DArray, f"{NS}/tracks", received.append, 10)
     proc = start(
         "tracker_node", ["--ros-args", "-r", f"__ns:={NS}", "--params-file", "config/tracker.yaml"]
@@ -112,6 +115,8 @@ def test_tracker_node_tracks_keeps_headers_survives_bad_input_and_exits_cleanly(
     assert "tracker reset" in out
     assert counters["rejected/boxes"] == "1" and counters["rejected/structure"] == "1"
     assert counters["dropped/duplicate_stamp"] == "1" and counters["resets/stamp_backwards"] == "1"
+    assert int(counters["qos/incompatible"]) >= 1
+    assert f"incompatible QoS on {NS}/detections" in out and "input_reliability" in out
 
     for msg_in, msg_out in zip(sent, received, strict=False):
         assert msg_out.header.stamp == msg_in.header.stamp
