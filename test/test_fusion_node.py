@@ -8,12 +8,15 @@ import rclpy
 from muppet3d_msgs.msg import (
     AnimalPose3D,
     AnimalPose3DArray,
+    CameraCalibration,
     Detection2D,
     Detection2DArray,
     IdentityTable,
     Keypoint2D,
+    RigCalibration,
 )
 from ros_process import ROOT, spin_until, start, stop
+from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 from muppet3d_ros.core.calibration import load_calibration
@@ -104,6 +107,7 @@ def test_fusion_node_fuses_four_cameras_latches_identities_and_exits_cleanly():
                 all(p.get_subscription_count() > 0 for p in pubs.values())
                 and node.count_publishers("/muppet3d/poses") > 0
             ),
+            timeout=40,
         ), "fusion node never appeared"
         expected_stamps = {}
         n_full, n_total = 40, 55
@@ -181,3 +185,60 @@ def test_bad_start_up_exits_2_with_a_message(args, message):
     out, _ = proc.communicate(timeout=20)
     assert proc.returncode == 2, out
     assert message in out
+
+
+def rig_message(rig) -> RigCalibration:
+    msg = RigCalibration(header=Header(frame_id=rig.world_frame))
+    msg.cameras = [
+        CameraCalibration(
+            name=c.name,
+            frame_id=c.frame_id,
+            width=c.width,
+            height=c.height,
+            k=c.K.ravel().tolist(),
+            d=c.dist[:5].tolist(),
+            r=c.R.ravel().tolist(),
+            t=c.t.tolist(),
+        )
+        for c in rig
+    ]
+    return msg
+
+
+def test_calibration_from_the_latched_topic():
+    rig = load_calibration(CALIBRATION)
+    rclpy.init()
+    node = rclpy.create_node("fusion_node_calib_test")
+    poses: list[AnimalPose3DArray] = []
+    pubs = {c: node.create_publisher(Detection2DArray, f"/{c}/tracks", 10) for c in CAMS}
+    node.create_subscription(AnimalPose3DArray, "/muppet3d/poses", poses.append, 50)
+    proc = start("fusion_node", ["--ros-args", "--params-file", "config/fusion.yaml"])
+    try:
+        assert spin_until(
+            node,
+            lambda: all(p.get_subscription_count() > 0 for p in pubs.values()),
+            timeout=40,
+        ), "fusion node never appeared"
+        for cam in CAMS:  # before the calibration: dropped, and said so
+            pubs[cam].publish(tracks_message(rig, cam, 0, T0_NS))
+        spin_until(node, lambda: False, timeout=0.3)
+        calib_pub = node.create_publisher(RigCalibration, "/muppet3d/calibration", latched_qos())
+        calib_pub.publish(rig_message(rig))
+        for k in range(1, 12):
+            for cam in CAMS:
+                pubs[cam].publish(tracks_message(rig, cam, k, T0_NS + k * FRAME_NS))
+            spin_until(node, lambda: False, timeout=0.05)
+        assert spin_until(node, lambda: any(p.animals for p in poses), timeout=5)
+    finally:
+        code, out = stop(proc)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    assert code == 0, out
+    assert "waiting for the rig calibration" in out
+    assert "no rig calibration yet" in out
+    assert "rig calibration from topic /muppet3d/calibration" in out
+    np.testing.assert_allclose(
+        [(p.x, p.y, p.z) for p in poses[-1].animals[0].keypoints],
+        pose_at(11),
+        atol=0.01,
+    )

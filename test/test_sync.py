@@ -107,6 +107,13 @@ def test_dead_camera_goes_stale_then_others_flow_then_rejoins():
     assert sync.staleness_s(t)["cam3"] == 0.0
 
 
+def test_status_before_any_message():
+    sync = make()
+    assert sync.live_cameras(now_ns=0) == CAMS
+    assert sync.staleness_s(now_ns=0)["cam0"] == float("inf")
+    assert sync.live_cameras(now_ns=600 * MS) == []
+
+
 def test_below_min_views_is_dropped_and_counted():
     sync = make(min_views=3)
     sync.push(det("cam0", 0), now_ns=0)

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
-from scipy.stats import chi2
+from scipy.special import chdtri
 
 from .keypoints import NUM_KEYPOINTS
 
@@ -88,7 +88,9 @@ class SmoothingConfig:
     @property
     def gate_d2(self) -> float:
         """Squared Mahalanobis distance beyond which a 3D innovation is rejected."""
-        return float(chi2.ppf(self.gate_probability, 3)) if self.gate_probability > 0 else np.inf
+        if self.gate_probability == 0:
+            return np.inf
+        return float(chdtri(3, 1.0 - self.gate_probability))  # chi-square quantile, 3 dof
 
 
 @dataclass

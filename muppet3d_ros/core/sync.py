@@ -202,6 +202,7 @@ class FrameSynchronizer:
 
     def live_cameras(self, now_ns: int) -> list[str]:
         """Cameras that are not stale at ``now_ns``."""
+        self._start(now_ns)
         self._update_stale(now_ns)
         return [c for c in self.cameras if not self._stale[c]]
 
