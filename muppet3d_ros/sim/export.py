@@ -380,9 +380,9 @@ def export_pop3d(
     for c, cam in enumerate(seq.rig):
         stem = seq_dir / "CalibrationInfo" / f"{name}-Cam{c + 1}"
         with open(f"{stem}-Intrinsics.p", "wb") as f:
-            pickle.dump((cam.K.copy(), cam.dist[:5].reshape(1, 5).copy()), f, protocol=2)
+            pickle.dump((cam.K.copy(), cam.dist[:5].reshape(1, 5).copy()), f)
         with open(f"{stem}-Extrinsics.p", "wb") as f:
-            pickle.dump((cam.rvec.reshape(3, 1), (cam.t * 1000.0).reshape(3, 1)), f, protocol=2)
+            pickle.dump((cam.rvec.reshape(3, 1), (cam.t * 1000.0).reshape(3, 1)), f)
         ann = seq_dir / "Annotation" / f"{name}-Cam{c + 1}"
         write_csv(Path(f"{ann}-Keypoint3D.csv"), kp3_cols, seq.poses3d.reshape(T, -1) * 1000.0)
         inside = seq.visibility[:, c] != 0
