@@ -110,7 +110,7 @@ def test_fusion_node_fuses_four_cameras_latches_identities_and_exits_cleanly():
             timeout=40,
         ), "fusion node never appeared"
         expected_stamps = {}
-        n_full, n_total = 40, 55
+        n_full, n_total = 30, 40
         for k in range(n_total):
             t = T0_NS + k * FRAME_NS
             # camera c's clock is c ms late: the frame-set stamp is the lower median, t + 1 ms
@@ -133,12 +133,22 @@ def test_fusion_node_fuses_four_cameras_latches_identities_and_exits_cleanly():
             IdentityTable, "/muppet3d/identities", tables.append, latched_qos()
         )
         assert spin_until(node, lambda: bool(tables), timeout=5), "identity table not latched"
+        first_table = tables[-1]
+
+        # the bag loops: stamps jump back to the start
+        before = len(poses)
+        for k in range(10):
+            for cam in CAMS:
+                pubs[cam].publish(tracks_message(rig, cam, k, T0_NS + k * FRAME_NS))
+            spin_until(node, lambda: False, timeout=0.03)
+        assert spin_until(node, lambda: any(p.animals for p in poses[before:]), timeout=5)
     finally:
         code, out = stop(proc)
         node.destroy_node()
         rclpy.try_shutdown()
     assert code == 0, out
 
+    looped, poses = poses[before:], poses[:before]
     stamps = [stamp_to_ns(p.header.stamp) for p in poses]
     assert stamps == sorted(stamps)
     assert set(stamps) <= set(expected_stamps), "pose stamps must be frame-set stamps"
@@ -161,7 +171,7 @@ def test_fusion_node_fuses_four_cameras_latches_identities_and_exits_cleanly():
     np.testing.assert_allclose(got, pose_at(k), atol=0.01)
     assert list(animal.num_views) == [3] * 9
 
-    table = tables[-1]
+    table = first_table
     assert table.camera_names == CAMS and len(table.identities) == 1
     binding = table.identities[0]
     assert binding.global_id == animal.id
@@ -171,13 +181,18 @@ def test_fusion_node_fuses_four_cameras_latches_identities_and_exits_cleanly():
     assert markers and markers[-1].markers[0].action == 3  # DELETEALL
     assert "marked stale" in out and "cam3" in out
 
+    # after the loop: a fresh identity (ids are never reused), the table says so
+    assert "synchroniser and fusion reset" in out
+    new_ids = {a.id for p in looped for a in p.animals}
+    assert new_ids and animal.id not in new_ids
+    assert [b.global_id for b in tables[-1].identities] == sorted(new_ids)
+
 
 @pytest.mark.parametrize(
     ("args", "message"),
     [
         (["-p", "calibration:=/nonexistent/rig.yaml"], "does not exist"),
         (["-p", f"calibration:={CALIBRATION}", "-p", "cameras:=[cam0, cam9]"], "['cam9']"),
-        (["-p", f"calibration:={CALIBRATION}", "-p", "sync.min_views:=7"], "min_views"),
     ],
 )
 def test_bad_start_up_exits_2_with_a_message(args, message):

@@ -212,7 +212,13 @@ class FusionNode(Node):
             self._warn("nocal", "tracks arrive but no rig calibration yet: dropped")
             return
         self.diagnostics.tick(f"received/{cam}")
-        self._publish(self.sync.push(det, self._now_ns()))
+        resets = self.sync.counters["resets"]
+        frame_sets = self.sync.push(det, self._now_ns())
+        if self.sync.counters["resets"] != resets:
+            # The source restarted (a bag loop): identities and filters start afresh too.
+            self.fusion.reset()
+            self.get_logger().info("stamps jumped back: synchroniser and fusion reset")
+        self._publish(frame_sets)
 
     def _on_timer(self) -> None:
         if self.fusion is not None:
