@@ -1,8 +1,12 @@
-"""Score 3D tracks against a 3D-POP sequence: pose accuracy and tracking metrics, with a report.
+"""Evaluate the pipeline on a bag with ground truth or a 3D-POP sequence: pose and tracking metrics.
 
-Predictions are a ``tracks3d.csv`` (``frame,stamp_ns,id,keypoint,x,y,z,confidence,views``,
-metres, world frame) whose ``frame`` column holds the sequence's frame numbers.
-Writes ``metrics.json``, ``report.md`` and plots into ``--out``.
+Inputs:
+  a rosbag2 bag with images      --source images (the full pipeline, pose model included)
+  a rosbag2 bag with detections  --source detections (pose stage skipped: tracking and
+                                 fusion on any detector's recorded output)
+  a 3D-POP sequence directory    pose model on its videos, or --pred tracks3d.csv to
+                                 score tracks made elsewhere
+Writes tracks3d.csv, mot/, metrics.json, report.md and plots into --out.
 """
 
 from __future__ import annotations
@@ -13,16 +17,34 @@ from pathlib import Path
 
 import numpy as np
 
+from muppet3d_ros.bag.reader import BagError
 from muppet3d_ros.core.calibration import CalibrationError
 from muppet3d_ros.eval.mot import GATE_3D_M
 from muppet3d_ros.eval.pop3d import Pop3DError, load_sequence
 from muppet3d_ros.eval.report import evaluate, read_tracks3d_csv
+from muppet3d_ros.models.base import KINDS, WeightsError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("sequence", type=Path, help="3D-POP sequence directory")
-    parser.add_argument("--pred", type=Path, required=True, help="predicted tracks3d.csv")
+    parser.add_argument("input", type=Path, help="bag directory / .mcap, or 3D-POP sequence dir")
     parser.add_argument("--out", type=Path, required=True, help="report directory")
+    parser.add_argument(
+        "--source",
+        choices=("images", "detections"),
+        default="images",
+        help="for a bag: run the pose model on its images, or use its detections topics",
+    )
+    parser.add_argument(
+        "--mode",
+        choices=("reassociate", "first_frame"),
+        default=None,
+        help="identity mode (default: config/fusion.yaml's)",
+    )
+    parser.add_argument("--model", choices=KINDS, default="fast", help="pose model")
+    parser.add_argument("--weights", default="", help="pose weights (default: shipped)")
+    parser.add_argument("--device", default="auto", help="auto | cpu | cuda")
+    parser.add_argument("--pred", type=Path, help="3D-POP only: score this tracks3d.csv")
+    parser.add_argument("--max-frames", type=int, help="3D-POP only: stop after this many")
     parser.add_argument(
         "--match",
         choices=("assignment", "identity"),
@@ -34,13 +56,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def run(args: argparse.Namespace) -> int:
-    try:
-        seq = load_sequence(args.sequence)
-        pred = read_tracks3d_csv(args.pred)
-    except (Pop3DError, CalibrationError, ValueError, FileNotFoundError) as exc:
-        print(f"muppet3d eval: {exc}", file=sys.stderr)
-        return 2
+def _is_bag(path: Path) -> bool:
+    return path.suffix == ".mcap" or (path / "metadata.yaml").exists()
+
+
+def _score_csv(args: argparse.Namespace) -> dict:
+    seq = load_sequence(args.input)
+    pred = read_tracks3d_csv(args.pred)
     # Place predictions on the GT frames; frames only one side has count as misses or
     # false positives through the NaN / -1 slots.
     pos = np.searchsorted(seq.frames, pred.frames)
@@ -58,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     ids = np.full((F, M), -1, dtype=np.int64)
     kp[pos[on_gt]] = pred.keypoints[on_gt]
     ids[pos[on_gt]] = pred.ids[on_gt]
-    metrics = evaluate(
+    return evaluate(
         args.out,
         gt3d=seq.keypoints3d,
         gt_ids=np.arange(len(seq.subjects)),
@@ -70,10 +92,43 @@ def run(args: argparse.Namespace) -> int:
         gate=args.gate_mm / 1000,
         meta={"sequence": seq.path.name, "predictions": str(args.pred)},
     )
+
+
+def run(args: argparse.Namespace) -> int:
+    from muppet3d_ros.eval.offline import evaluate_bag, evaluate_pop3d
+    from muppet3d_ros.pipeline import PipelineConfig
+
+    config = PipelineConfig(mode=args.mode or "")
+    try:
+        needs_model = not (args.pred or (_is_bag(args.input) and args.source == "detections"))
+        estimator = None
+        if needs_model:
+            from muppet3d_ros.models.base import load_estimator
+
+            estimator = load_estimator(args.model, args.weights or None, device=args.device)
+        if _is_bag(args.input):
+            metrics = evaluate_bag(args.input, args.out, args.source, config, estimator, args.match)
+        elif args.pred:
+            metrics = _score_csv(args)
+        else:
+            metrics = evaluate_pop3d(
+                args.input, args.out, estimator, config, args.match, args.max_frames
+            )
+    except (
+        Pop3DError,
+        CalibrationError,
+        BagError,
+        WeightsError,
+        ValueError,
+        FileNotFoundError,
+    ) as exc:
+        print(f"muppet3d eval: {exc}", file=sys.stderr)
+        return 2
     o, t = metrics["pose3d"]["overall"], metrics["track3d"]
     print(
         f"RMSE {1000 * o['rmse']:.1f} mm, median {1000 * o['median']:.1f} mm, "
         f"PCK05 {100 * o['pck05']:.1f} %, PCK10 {100 * o['pck10']:.1f} %; "
-        f"3D MOTA {t['MOTA']:.3f}, IDS {t['IDS']}, HOTA {t['HOTA']:.3f} -> {args.out}/report.md"
+        f"3D MOTA {t['MOTA']:.3f}, IDF1 {t['IDF1']:.3f}, IDS {t['IDS']}, HOTA {t['HOTA']:.3f} "
+        f"-> {args.out}/report.md"
     )
     return 0
