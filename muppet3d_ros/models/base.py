@@ -42,8 +42,8 @@ def load_checkpoint(path: str | Path) -> object:
         return torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:
         raise WeightsError(
-            f"weights file {str(path)!r} cannot be read as a torch checkpoint ({exc}); "
-            "it is corrupt or not a checkpoint: re-copy or re-train it"
+            f"weights file {str(path)!r} is corrupt or not a torch checkpoint "
+            f"({str(exc).splitlines()[0][:120]}); re-copy or re-train it"
         ) from exc
 
 

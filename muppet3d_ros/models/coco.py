@@ -132,3 +132,55 @@ def read_image(path: Path) -> np.ndarray:
     if image is None:
         raise ValueError(f"image {str(path)!r} is missing or not readable by OpenCV")
     return image
+
+
+def export_coco(seq: object, out_dir: str | Path, every: int = 1, prefix: str = "") -> list[Record]:
+    """Render every ``every``-th frame of a simulated sequence into ``out_dir/images``.
+
+    Returns the COCO records (see :func:`write_coco`) with the simulator's
+    visibility as COCO v (0 outside the image, 1 occluded, 2 visible); frames
+    of a camera in dropout are skipped.
+    """
+    from ..sim.render import Renderer
+
+    images_dir = Path(out_dir) / "images"
+    images_dir.mkdir(parents=True, exist_ok=True)
+    renderer = Renderer(seq.rig, len(seq.ids), seed=seq.scenario.seed)
+    records: list[Record] = []
+    for t in range(0, seq.n_frames, every):
+        for cam, camera in enumerate(seq.rig):
+            if not seq.camera_active[t, cam]:
+                continue
+            keep = np.isfinite(seq.boxes[t, cam, :, 0])
+            kp = np.concatenate(
+                [seq.keypoints2d[t, cam, keep], seq.visibility[t, cam, keep, :, None]], axis=-1
+            )
+            name = f"{prefix}{camera.name}_{t:05d}.jpg"
+            cv2.imwrite(
+                str(images_dir / name), renderer.render(seq, t, cam), [cv2.IMWRITE_JPEG_QUALITY, 92]
+            )
+            records.append((name, camera.width, camera.height, seq.boxes[t, cam, keep], kp))
+    return records
+
+
+def export_sim(
+    out_dir: str | Path,
+    seeds: range,
+    animals: range,
+    duration_s: float = 2.0,
+    every: int = 5,
+    log: object = print,
+) -> int:
+    """Simulate one scene per seed (birds cycling through ``animals``), render and write
+    ``out_dir/annotations.json``; returns the number of images."""
+    from ..sim.scenario import Scenario
+    from ..sim.sequence import generate
+
+    records: list[Record] = []
+    for seed in seeds:
+        n = animals[seed % len(animals)]
+        seq = generate(Scenario(n_animals=n, duration_s=duration_s, seed=seed))
+        records += export_coco(seq, out_dir, every, prefix=f"s{seed:03d}_")
+        log(f"seed {seed}: {n} birds, {len(records)} images so far")  # type: ignore[operator]
+    write_coco(records, Path(out_dir) / "annotations.json")
+    return len(records)

@@ -22,7 +22,7 @@ from .base import PoseEstimator, WeightsError, load_checkpoint, resolve_device
 from .fast_pose_net import STRIDE, FastPoseNet
 
 CHECKPOINT_FORMAT = "muppet3d_fast_pose"
-DEFAULT_INPUT_SIZE = (384, 224)  # (width, height): 640x360 scaled by 0.6, padded to /32
+DEFAULT_INPUT_SIZE = (512, 288)  # (width, height): 640x360 scaled by 0.8
 PIXEL_MEAN = 0.45
 PIXEL_STD = 0.25
 KP_SIGMA = 1.0  # keypoint-heatmap Gaussian sigma, in output cells
@@ -62,7 +62,7 @@ def encode_targets(
 
     Returns float32 maps ``center (1,H,W)``, ``reg (4+2K,H,W)`` (centre offset, log
     size, keypoint offsets), ``reg_mask (4+2K,H,W)``, ``kp_heat (K,H,W)``,
-    ``kp_sub (2,H,W)``, ``kp_sub_mask (1,H,W)``.
+    ``kp_sub (2K,H,W)``, ``kp_sub_mask (2K,H,W)``.
     """
     H, W = out_hw
     K = keypoints.shape[1] if len(keypoints) else NUM_KEYPOINTS
@@ -70,8 +70,8 @@ def encode_targets(
     reg = np.zeros((4 + 2 * K, H, W), np.float32)
     reg_mask = np.zeros_like(reg)
     kp_heat = np.zeros((K, H, W), np.float32)
-    kp_sub = np.zeros((2, H, W), np.float32)
-    kp_sub_mask = np.zeros((1, H, W), np.float32)
+    kp_sub = np.zeros((2 * K, H, W), np.float32)
+    kp_sub_mask = np.zeros((2 * K, H, W), np.float32)
     out = {
         "center": center,
         "reg": reg,
@@ -127,9 +127,10 @@ def encode_targets(
             sel = k_idx == k
             if sel.any():
                 kp_heat[k] = gk[sel].max(0)
-        kp_sub[0, pi[:, 1], pi[:, 0]] = p[:, 0] - pi[:, 0]
-        kp_sub[1, pi[:, 1], pi[:, 0]] = p[:, 1] - pi[:, 1]
-        kp_sub_mask[0, pi[:, 1], pi[:, 0]] = 1
+        kp_sub[2 * k_idx, pi[:, 1], pi[:, 0]] = p[:, 0] - pi[:, 0]
+        kp_sub[2 * k_idx + 1, pi[:, 1], pi[:, 0]] = p[:, 1] - pi[:, 1]
+        kp_sub_mask[2 * k_idx, pi[:, 1], pi[:, 0]] = 1
+        kp_sub_mask[2 * k_idx + 1, pi[:, 1], pi[:, 0]] = 1
     return out
 
 
@@ -215,7 +216,8 @@ def decode(
     kp_heat = torch.sigmoid(out["kp_heat"])
     P = 2 * max_animals
     ps, px, py = _peaks(kp_heat, P)  # (B, K, P)
-    sub = _gather(out["kp_sub"], px.view(B, -1), py.view(B, -1)).view(B, K, -1, 2)
+    sub = _gather(out["kp_sub"], px.view(B, -1), py.view(B, -1)).view(B, K, -1, K, 2)
+    sub = sub[:, torch.arange(K), :, torch.arange(K)].permute(1, 0, 2, 3)  # own channels
     peak_xy = torch.stack([px, py], -1).float() + sub  # (B, K, P, 2)
     # Nearest peak to each regressed keypoint, if inside the animal's box (grown by a
     # quarter of its size) and within half its larger side.

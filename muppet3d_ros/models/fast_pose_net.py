@@ -7,7 +7,7 @@ One stride-4 feature map predicts, per cell:
 - ``size`` (2): box width, height (in output cells, log-encoded);
 - ``kp_offset`` (2K): each keypoint relative to the centre (in cells);
 - ``kp_heat`` (K): heatmaps of every keypoint of every animal;
-- ``kp_sub`` (2): sub-cell position of a keypoint peak (shared by all keypoints).
+- ``kp_sub`` (2K): sub-cell position of each keypoint's heatmap peaks.
 
 Decoding takes the centre peaks (3x3 max-pool NMS), regresses the keypoints
 from them, then snaps each regressed keypoint to the nearest keypoint-heatmap
@@ -72,7 +72,7 @@ class FastPoseNet(nn.Module):
 
     @property
     def out_channels(self) -> int:
-        return 1 + 2 + 2 + 2 * self.num_keypoints + self.num_keypoints + 2
+        return 1 + 2 + 2 + 2 * self.num_keypoints + self.num_keypoints + 2 * self.num_keypoints
 
     @property
     def kp_heat_slice(self) -> slice:
@@ -97,5 +97,5 @@ class FastPoseNet(nn.Module):
             "size": out[:, 3:5],
             "kp_offset": out[:, 5 : 5 + 2 * k],
             "kp_heat": out[:, self.kp_heat_slice],
-            "kp_sub": out[:, 5 + 3 * k : 7 + 3 * k],
+            "kp_sub": out[:, 5 + 3 * k : 5 + 5 * k],
         }

@@ -108,7 +108,7 @@ def train(
     epochs: int = 30,
     batch_size: int = 16,
     lr: float = 2e-3,
-    width: int = 32,
+    width: int = 16,
     input_size: tuple[int, int] = DEFAULT_INPUT_SIZE,
     val_fraction: float = 0.1,
     time_limit_s: float | None = None,
@@ -145,9 +145,7 @@ def train(
     opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=1e-4)
     steps_per_epoch = max(1, len(train_set) // batch_size)
     total_steps = epochs * steps_per_epoch
-    sched = torch.optim.lr_scheduler.OneCycleLR(
-        opt, max_lr=lr, total_steps=total_steps, pct_start=0.1
-    )
+    _set_lr(opt, lr, 0, total_steps, 0.0, time_limit_s)
     meta_base = {
         "width": width,
         "input_size": list(input_size),
@@ -173,9 +171,9 @@ def train(
                 terms["total"].backward()
                 torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
                 opt.step()
-                sched.step()
                 step += 1
-                running.append(float(terms["total"]))
+                _set_lr(opt, lr, step, total_steps, time.monotonic() - start, time_limit_s)
+                running.append(float(terms["total"].detach()))
                 elapsed = time.monotonic() - start
                 if step % 20 == 0 or b == steps_per_epoch - 1:
                     rate = step * batch_size / elapsed
@@ -218,6 +216,25 @@ def train(
         "interrupted": interrupted,
         "best_path": str(out_dir / "best.pt"),
     }
+
+
+def _set_lr(
+    opt: torch.optim.Optimizer,
+    peak: float,
+    step: int,
+    total_steps: int,
+    elapsed_s: float,
+    time_limit_s: float | None,
+) -> None:
+    """Linear warm-up, then cosine decay over the run's progress: steps done, or time
+    spent where a time limit ends the run sooner, so the rate anneals either way."""
+    progress = step / total_steps
+    if time_limit_s:
+        progress = max(progress, elapsed_s / time_limit_s)
+    warm = min(1.0, progress / 0.05)
+    lr = peak * warm * 0.5 * (1 + math.cos(math.pi * min(progress, 1.0)))
+    for group in opt.param_groups:
+        group["lr"] = max(lr, peak * 1e-3)
 
 
 def _validate(net: FastPoseNet, batches: list) -> float:

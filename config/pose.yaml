@@ -1,0 +1,24 @@
+# Pose node (pose_node): camera images -> detections (boxes, scores, 9 keypoints).
+/**:
+  ros__parameters:
+    # 'fast' (our compact network, CPU-friendly) or 'keypoint_rcnn' (the paper's model).
+    model: fast
+    # Checkpoint path; empty = the fast model's shipped weights. keypoint_rcnn needs a path
+    # (an upstream 3D-MuPPET checkpoint).
+    weights: ""
+    # auto (CUDA when present, else CPU) | cpu | cuda
+    device: auto
+    # Detections below this score are not published.
+    score_threshold: 0.3
+    # At most this many animals per image.
+    max_animals: 10
+    # Subscribe image_raw/compressed (CompressedImage) if true, else image_raw (Image).
+    compressed: true
+    # Cameras served by this node, batched through one forward pass: [""] = the node's own
+    # namespace; else e.g. [cam0, cam1, cam2, cam3] (topics /<cam>/image_raw...).
+    cameras: [""]
+    # How long a batch waits for the other cameras' frames once one has arrived (seconds).
+    batch_wait_s: 0.02
+    # QoS: images with sensor-data QoS (depth 1, only the latest frame), detections reliable.
+    input_reliability: sensor_data
+    output_reliability: reliable
