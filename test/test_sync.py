@@ -154,6 +154,20 @@ def test_bag_loop_resets():
     assert any("jumped back" in e for e in sync.pop_events())
 
 
+def test_camera_with_an_offset_clock_is_late_not_a_restart():
+    sync = make()
+    for f in range(5):
+        t = 5000 * MS + f * 33 * MS
+        for cam in CAMS[:3]:
+            sync.push(det(cam, t), now_ns=t)
+        sync.push(det("cam3", t - 2000 * MS), now_ns=t)  # 2 s behind the others
+    sync.poll(now_ns=6000 * MS)
+    c = sync.counters
+    assert c["resets"] == 0 and c["emitted"] == 5
+    # every cam3 message is accounted for: too late, or alone in its window
+    assert c["dropped_late"] + c["dropped_incomplete"] == 5 and c["dropped_late"] >= 3
+
+
 def test_two_messages_in_one_window_keep_the_first():
     sync = make()
     sync.push(det("cam0", 0), now_ns=0)

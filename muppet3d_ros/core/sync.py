@@ -95,8 +95,8 @@ class FrameSynchronizer:
             others back until it publishes again.
         min_views: fewest views a set needs; smaller sets are dropped (counted).
         max_buffer: messages buffered per camera; the oldest is dropped beyond it.
-        reset_jump_ns: a stamp this far behind the newest stamp seen means the
-            source restarted (a bag loop): buffers and history are cleared.
+        reset_jump_ns: a stamp this far behind the newest stamp of the same camera
+            means the source restarted (a bag loop): buffers and history are cleared.
     """
 
     def __init__(
@@ -139,7 +139,9 @@ class FrameSynchronizer:
         self._stale: dict[str, bool] = dict.fromkeys(self.cameras, False)
         # Stamps at or before the horizon belong to windows already emitted.
         self._horizon_ns: int | None = None
-        self._newest_ns: int | None = None
+        # Newest stamp per camera: a camera jumping back past its own history is a
+        # restart, while a camera whose clock is merely offset is not.
+        self._newest_ns: dict[str, int | None] = dict.fromkeys(self.cameras)
 
     # ------------------------------------------------------------------ input
 
@@ -156,7 +158,8 @@ class FrameSynchronizer:
                 "and the camera_name of the publisher",
             )
             return []
-        if self._newest_ns is not None and stamp < self._newest_ns - self.reset_jump_ns:
+        newest = self._newest_ns[cam]
+        if newest is not None and stamp < newest - self.reset_jump_ns:
             self._reset(cam, stamp)
         # A late message still shows the camera is alive.
         self._last_arrival[cam] = now_ns
@@ -171,7 +174,8 @@ class FrameSynchronizer:
                 "if this camera is often slower than the others",
             )
             return []
-        self._newest_ns = stamp if self._newest_ns is None else max(self._newest_ns, stamp)
+        newest = self._newest_ns[cam]
+        self._newest_ns[cam] = stamp if newest is None else max(newest, stamp)
         buf = self._buffers[cam]
         keys = [p.stamp_ns for p in buf]
         pos = bisect.bisect_right(keys, stamp)
@@ -230,7 +234,7 @@ class FrameSynchronizer:
     def _reset(self, cam: str, stamp: int) -> None:
         pending = sum(len(b) for b in self._buffers.values())
         self._events.append(
-            f"stamp of {cam} jumped back from {self._newest_ns} to {stamp} ns "
+            f"stamp of {cam} jumped back from {self._newest_ns[cam]} to {stamp} ns "
             f"(more than {self.reset_jump_ns * 1e-9:g} s): source restarted, "
             f"synchroniser reset, {pending} buffered messages dropped"
         )
