@@ -15,6 +15,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from muppet3d_ros.core.camera import Rig
 from muppet3d_ros.core.detections import Detections
 from muppet3d_ros.core.fusion import (
     STATE_TENTATIVE,
@@ -22,6 +23,7 @@ from muppet3d_ros.core.fusion import (
     FusionConfig,
     FusionOutput,
 )
+from muppet3d_ros.core.identity import MODES
 from muppet3d_ros.core.keypoints import BOTTOM_KEEL
 from muppet3d_ros.core.sort import Sort, SortConfig
 from muppet3d_ros.core.sync import FrameSet
@@ -151,32 +153,87 @@ def score_run(run: SimRun, frames: slice = slice(None)) -> dict:
     }
 
 
-def _timing(run: SimRun, skip: int = 5) -> dict:
-    ms = run.step_ms[skip:]
+def _percentiles(ms: np.ndarray) -> dict:
     return {"median_ms": float(np.median(ms)), "p99_ms": float(np.percentile(ms, 99))}
 
 
+def timing_frames(n_animals: int, n_frames: int, seed: int = 0) -> tuple[Rig, list[FrameSet]]:
+    """Frame sets of ``n_animals`` birds flying on a lattice through the simulator's rig.
+
+    The simulated arena floor holds about 30 birds, so for timing larger groups
+    the birds fill the volume above it as well: a 3D lattice 0.35 m apart,
+    drifting slowly, each with the simulator's bird shape, seen through the
+    simulator's four cameras with 1 px keypoint noise and perfect track ids.
+    """
+    seq = generate(Scenario(n_animals=1, duration_s=0.1, seed=seed))
+    rig = seq.rig
+    shape = seq.poses3d[0, 0] - np.nanmean(seq.poses3d[0, 0], axis=0)
+    side = int(np.ceil(n_animals ** (1 / 3)))
+    grid = np.stack(np.meshgrid(*[np.arange(side)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    start = (grid[:n_animals] - (side - 1) / 2) * 0.35 + [0.0, 0.0, 0.6]
+    rng = np.random.default_rng(seed)
+    velocity = rng.normal(0, 0.05, (n_animals, 3))
+    frames = []
+    for f in range(n_frames):
+        stamp = int(f * 1e9 / 30)
+        pose = (start + velocity * f / 30)[:, None] + shape[None]
+        views = {}
+        for cam in rig:
+            uv = cam.project(pose) + rng.normal(0, 1.0, (n_animals, len(shape), 2))
+            seen = cam.in_image(uv).all(axis=1)
+            kp = np.concatenate([uv, np.full((*uv.shape[:-1], 1), 0.9)], axis=-1)[seen]
+            boxes = np.concatenate([kp[..., :2].min(1) - 4, kp[..., :2].max(1) + 4], axis=1)
+            views[cam.name] = Detections(
+                boxes,
+                np.ones(len(kp)),
+                kp,
+                np.nonzero(seen)[0] + 1,
+                np.ones(len(kp), bool),
+                stamp_ns=stamp,
+                camera=cam.name,
+            )
+        frames.append(FrameSet(stamp, views))
+    return rig, frames
+
+
+def time_steps(rig: Rig, frames: list[FrameSet], config: FusionConfig, skip: int = 10) -> dict:
+    """Median and p99 of :meth:`Fusion.step` over ``frames`` after the first ``skip``."""
+    fusion = Fusion(rig, config)
+    times = []
+    for fs in frames:
+        t0 = time.perf_counter()
+        fusion.step(fs)
+        times.append(time.perf_counter() - t0)
+    return _percentiles(np.array(times[skip:]) * 1e3)
+
+
 def run_bench(quick: bool) -> list[dict]:
-    """Step time for 1..50 animals x 4 views (re-association), then both modes on one scene."""
+    """Step time for 1..50 animals x 4 views in both modes, then both modes on a simulated run."""
     rows = []
-    duration = 2.0 if quick else 5.0
+    n_frames = 60 if quick else 300
     sizes = (1, 10, 50) if quick else (1, 2, 5, 10, 30, 50)
     base = FusionConfig()
+    modes = {m: replace(base, identity=replace(base.identity, mode=m)) for m in MODES}
     for n in sizes:
-        sc = Scenario(n_animals=n, duration_s=duration, seed=1)
-        run = run_scenario(sc, base)
-        rows.append({"case": f"step, {n} animals x 4 views", "mode": "reassociate", **_timing(run)})
-    sc = Scenario(n_animals=10, duration_s=10.0 if quick else 60.0, seed=2)
+        rig, frames = timing_frames(n, n_frames)
+        for mode, cfg in modes.items():
+            rows.append(
+                {
+                    "case": f"step, {n} animals x 4 views",
+                    "mode": mode,
+                    **time_steps(rig, frames, cfg),
+                }
+            )
+    sc = Scenario(n_animals=10, duration_s=10.0 if quick else 60.0, seed=0)
     seq = generate(sc)
     tracked = tracked_views(seq)
-    for mode in ("first_frame", "reassociate"):
-        cfg = replace(base, identity=replace(base.identity, mode=mode))
+    for mode, cfg in modes.items():
         run = run_scenario(sc, cfg, seq=seq, tracked=tracked)
         rows.append(
             {
-                "case": f"10 animals, {sc.duration_s:g} s, 4 views",
+                "case": f"sim 10 birds, {sc.duration_s:g} s, 4 views",
                 "mode": mode,
-                **_timing(run),
+                **_percentiles(run.step_ms[10:]),
                 **score_run(run),
             }
         )

@@ -229,16 +229,16 @@ def cluster_detections(
             all by default.
     """
     names = [n for n in rig.names if n in views and len(views[n])]
+    if allowed is not None:
+        names = [n for n in names if np.asarray(allowed[n], bool).any()]
+    if len(names) < config.min_views_new:
+        return []
     rays = {}
     index = {}
     for n in names:
         mask = np.ones(len(views[n]), bool) if allowed is None else np.asarray(allowed[n], bool)
-        if mask.any():
-            index[n] = np.nonzero(mask)[0]
-            rays[n] = _keypoint_rays(
-                rig, n, views[n].select(index[n]), config.min_keypoint_confidence
-            )
-    names = [n for n in names if n in rays]
+        index[n] = np.nonzero(mask)[0]
+        rays[n] = _keypoint_rays(rig, n, views[n].select(index[n]), config.min_keypoint_confidence)
     cand_members: list[tuple[str, int, str, int]] = []
     cand_points = []
     for ia, a in enumerate(names):
