@@ -164,3 +164,19 @@ def test_pop3d_layout_reads_back(tmp_path):
     )
     rig = load_calibration(seq_dir)
     assert np.allclose(rig.project(seq.poses3d), seq.rig.project(seq.poses3d), atol=1e-6)
+
+
+def test_contact_sheet_draws_every_view(exported):
+    from muppet3d_ros.tools.contact_sheet import contact_sheet
+
+    seq, out, _ = exported
+    sheet = contact_sheet(out, frame=0)
+    assert sheet.shape == (2 * 180, 2 * 320, 3)
+    # Annotations are drawn: the sheet differs from the bare render where the birds are.
+    from muppet3d_ros.sim.render import Renderer
+
+    bare = Renderer(seq.rig, len(seq.ids), seq.scenario.seed).render(seq, 0, 0)
+    assert np.abs(sheet[:180, :320].astype(int) - bare).max() > 100
+    # Frame 7 falls in cam2's dropout: its tile is black apart from the label.
+    dropped = contact_sheet(out, frame=7)[180:, :320]
+    assert (dropped[40:] == 0).all()

@@ -62,7 +62,7 @@ from muppet3d_ros.sim.visibility import VISIBLE
 
 CALIBRATION_TOPIC = "/muppet3d/calibration"
 GT_POSES_TOPIC = "/ground_truth/poses"
-JPEG_QUALITY = 90
+JPEG_QUALITY = 85
 
 
 def image_topic(cam: str, raw: bool) -> str:
@@ -72,7 +72,8 @@ def image_topic(cam: str, raw: bool) -> str:
 class _Messages:
     """Builds rosbags message objects of our typestore."""
 
-    def __init__(self) -> None:
+    def __init__(self, jpeg_quality: int = JPEG_QUALITY) -> None:
+        self.jpeg_quality = jpeg_quality
         self.ts = make_typestore()
         self.T = self.ts.types
 
@@ -83,7 +84,7 @@ class _Messages:
         )
 
     def compressed(self, stamp_ns: int, cam: Camera, image: np.ndarray) -> Any:
-        ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+        ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
         if not ok:
             raise RuntimeError(f"JPEG encoding failed for {cam.name}")
         return self.T["sensor_msgs/msg/CompressedImage"](
@@ -216,9 +217,10 @@ def write_bag(
     noise: DetectionNoise | None = None,
     noise_seed: int | None = None,
     progress: Callable[[int], None] | None = None,
+    jpeg_quality: int = JPEG_QUALITY,
 ) -> dict[str, int]:
     """Write the bag described in the module docstring; returns message counts per topic."""
-    msgs = _Messages()
+    msgs = _Messages(jpeg_quality)
     renderer = Renderer(seq.rig, len(seq.ids), seq.scenario.seed) if images else None
     noise_seed = seq.scenario.seed if noise_seed is None else noise_seed
     t0 = int(seq.stamps_ns[0])
@@ -321,6 +323,7 @@ def export(
     detections: bool = False,
     noise: DetectionNoise | None = None,
     progress: Callable[[int], None] | None = None,
+    jpeg_quality: int = JPEG_QUALITY,
 ) -> dict[str, int]:
     """Write everything listed in the module docstring under ``out``; returns bag message counts."""
     out = Path(out)

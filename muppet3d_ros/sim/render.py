@@ -46,16 +46,19 @@ def _floor_texture(seed: int) -> np.ndarray:
     """World-anchored floor texture (BGR float), :data:`_TEXTURE_M_PER_PX` per pixel."""
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0xF100]))
     h, w = (2 * _TEXTURE_HALF[::-1] / _TEXTURE_M_PER_PX).astype(int)
-    fine = cv2.GaussianBlur(rng.normal(0, 1, (h, w)), (0, 0), 1.0)
+    fine = cv2.GaussianBlur(rng.normal(0, 1, (h, w)), (0, 0), 2.5)
     coarse = cv2.GaussianBlur(rng.normal(0, 1, (h, w)), (0, 0), 25.0)
     coarse /= coarse.std()
-    shade = 1 + 0.06 * fine / fine.std() + 0.05 * coarse
+    shade = 1 + 0.05 * coarse
     ys, xs = np.mgrid[0:h, 0:w]
     wx = (xs + 0.5) * _TEXTURE_M_PER_PX - _TEXTURE_HALF[0]
     wy = _TEXTURE_HALF[1] - (ys + 0.5) * _TEXTURE_M_PER_PX
     arena = (np.abs(wx) <= ARENA_HALF[0]) & (np.abs(wy) <= ARENA_HALF[1])
     sawdust = np.array([150.0, 178.0, 196.0])
     concrete = np.array([118.0, 120.0, 122.0])
+    # Fine grain only on the sawdust: it gives texture where the birds are and
+    # keeps the JPEG frames small.
+    shade = shade + np.where(arena, 0.03 * fine / fine.std(), 0.0)
     tex = np.where(arena[..., None], sawdust, concrete) * shade[..., None]
     edge = arena & ((np.abs(wx) > ARENA_HALF[0] - 0.02) | (np.abs(wy) > ARENA_HALF[1] - 0.02))
     tex[edge] = [70, 80, 90]

@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from muppet3d_ros.sim.export import export, export_pop3d
+from muppet3d_ros.sim.export import JPEG_QUALITY, export, export_pop3d
 from muppet3d_ros.sim.noise import DetectionNoise
 from muppet3d_ros.sim.scenario import Scenario
 from muppet3d_ros.sim.sequence import generate
@@ -68,6 +68,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="camera CAM delivers nothing from START to END seconds (repeatable)",
     )
     parser.add_argument("--raw-images", action="store_true", help="sensor_msgs/Image bgr8")
+    parser.add_argument(
+        "--jpeg-quality", type=int, default=JPEG_QUALITY, help="JPEG quality of compressed images"
+    )
     parser.add_argument("--no-images", action="store_true", help="no image topics")
     parser.add_argument("--no-bag", action="store_true", help="calibration and GT files only")
     parser.add_argument(
@@ -111,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
         raw_images=args.raw_images,
         detections=args.detections,
         noise=DetectionNoise(),
+        jpeg_quality=args.jpeg_quality,
     )
     t2 = time.perf_counter()
     if args.pop3d:
