@@ -103,3 +103,18 @@ def test_config_from_nested_or_dotted_keys_and_yaml():
         FusionConfig.from_dict({"identity.mode": "paper"})
     # The shipped parameter file states every default explicitly.
     assert FusionConfig.from_yaml(CONFIG_YAML) == FusionConfig()
+
+
+def test_garbage_detections_are_not_used_and_do_not_crash():
+    p = poses(CENTRES)
+    fusion = Fusion(RIG, FusionConfig())
+    for f in range(3):
+        fusion.step(frame(f, p))
+    fs = frame(3, p)
+    bad = fs.views["cam1"]
+    bad.boxes[:] = np.nan
+    bad.keypoints[..., :2] = np.inf
+    fs.views["cam3"] = fs.views["cam3"].select(np.zeros(3, bool))
+    out = fusion.step(fs)
+    assert (out.num_views == 2).all() and (out.state == STATE_CONFIRMED).all()
+    assert list(out.ids) == [1, 2, 3] and not out.table_changed
