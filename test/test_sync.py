@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from muppet3d_ros.core.detections import Detections
-from muppet3d_ros.core.sync import FrameSynchronizer
+from muppet3d_ros.core.sync import MAX_EVENTS, FrameSynchronizer
 
 MS = 1_000_000
 CAMS = ["cam0", "cam1", "cam2", "cam3"]
@@ -64,7 +64,7 @@ def test_missing_view_waits_for_deadline_then_emits_partial():
     # the late view of that frame is dropped and counted, not emitted
     assert sync.push(det("cam3", 1 * MS), now_ns=60 * MS) == []
     assert sync.counters["dropped_late"] == 1
-    assert any("late cam3" in e for e in sync.pop_events())
+    assert any(k == "dropped_late" and "late cam3" in e for k, e in sync.pop_events())
 
 
 def test_newer_message_decides_a_missing_view_without_waiting():
@@ -131,11 +131,15 @@ def test_bounded_buffer_drops_oldest():
     assert sync.counters["dropped_overflow"] == 15
 
 
-def test_unknown_camera_counted():
+def test_unknown_camera_counted_and_events_bounded():
     sync = make()
     assert sync.push(det("camX", 0), now_ns=0) == []
     assert sync.counters["dropped_unknown_camera"] == 1
-    assert "camX" in sync.pop_events()[0]
+    kind, text = sync.pop_events()[0]
+    assert kind == "dropped_unknown_camera" and "camX" in text
+    for _ in range(500):
+        sync.push(det("camX", 0), now_ns=0)
+    assert len(sync.pop_events()) == MAX_EVENTS and sync.pop_events() == []
 
 
 def test_bag_loop_resets():
@@ -151,7 +155,7 @@ def test_bag_loop_resets():
         out += sync.push(det(cam, 0), now_ns=300 * MS)
     assert sync.counters["resets"] == 1 and sync.counters["dropped_reset"] == 1
     assert len(out) == 1 and out[0].stamp_ns == 0
-    assert any("jumped back" in e for e in sync.pop_events())
+    assert any(k == "resets" and "jumped back" in e for k, e in sync.pop_events())
 
 
 def test_camera_with_an_offset_clock_is_late_not_a_restart():

@@ -23,6 +23,7 @@ also queued as a human-readable event (:meth:`FrameSynchronizer.pop_events`).
 from __future__ import annotations
 
 import bisect
+import collections
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -65,6 +66,8 @@ class _Pending:
     arrival_ns: int
     det: Detections
 
+
+MAX_EVENTS = 100
 
 COUNTER_NAMES = (
     "received",
@@ -129,7 +132,8 @@ class FrameSynchronizer:
         self.max_buffer = int(max_buffer)
         self.reset_jump_ns = int(reset_jump_ns)
         self.counters: dict[str, int] = dict.fromkeys(COUNTER_NAMES, 0)
-        self._events: list[str] = []
+        # Bounded, so an owner that never reads them cannot make memory grow.
+        self._events: collections.deque[tuple[str, str]] = collections.deque(maxlen=MAX_EVENTS)
         self._start_ns: int | None = None
         self._clear()
 
@@ -199,9 +203,11 @@ class FrameSynchronizer:
 
     # ----------------------------------------------------------------- status
 
-    def pop_events(self) -> list[str]:
-        """Human-readable reasons for every drop, reset and stale/rejoin since the last call."""
-        events, self._events = self._events, []
+    def pop_events(self) -> list[tuple[str, str]]:
+        """``(counter name, human-readable reason)`` of every drop, reset and stale/rejoin
+        since the last call (the latest :data:`MAX_EVENTS` of them)."""
+        events = list(self._events)
+        self._events.clear()
         return events
 
     def live_cameras(self, now_ns: int) -> list[str]:
@@ -211,7 +217,7 @@ class FrameSynchronizer:
         return [c for c in self.cameras if not self._stale[c]]
 
     def staleness_s(self, now_ns: int) -> dict[str, float]:
-        """Seconds since each camera's last accepted message (inf if none yet)."""
+        """Seconds since each camera's last message, late ones included (inf if none yet)."""
         return {
             c: float("inf") if t is None else (now_ns - t) * 1e-9
             for c, t in self._last_arrival.items()
@@ -229,14 +235,17 @@ class FrameSynchronizer:
 
     def _count(self, name: str, event: str, n: int = 1) -> None:
         self.counters[name] += n
-        self._events.append(event)
+        self._events.append((name, event))
 
     def _reset(self, cam: str, stamp: int) -> None:
         pending = sum(len(b) for b in self._buffers.values())
         self._events.append(
-            f"stamp of {cam} jumped back from {self._newest_ns[cam]} to {stamp} ns "
-            f"(more than {self.reset_jump_ns * 1e-9:g} s): source restarted, "
-            f"synchroniser reset, {pending} buffered messages dropped"
+            (
+                "resets",
+                f"stamp of {cam} jumped back from {self._newest_ns[cam]} to {stamp} ns "
+                f"(more than {self.reset_jump_ns * 1e-9:g} s): source restarted, "
+                f"synchroniser reset, {pending} buffered messages dropped",
+            )
         )
         self.counters["resets"] += 1
         self.counters["dropped_reset"] += pending

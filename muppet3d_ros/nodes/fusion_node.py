@@ -266,11 +266,11 @@ class FusionNode(Node):
         for cam, age in self.sync.staleness_s(now).items():
             self.diagnostics.set(f"staleness_s/{cam}", f"{age:.3f}")
             self.diagnostics.set(f"live/{cam}", cam in live)
-        for event in self.sync.pop_events():
-            if "stale" in event or "rejoins" in event or "reset" in event:
+        for kind, event in self.sync.pop_events():
+            if kind in ("went_stale", "rejoined", "resets"):
                 self.get_logger().info(f"sync: {event}")
             else:
-                self._warn(f"sync/{event.split(' ')[1]}", f"sync: {event}")
+                self._warn(f"sync/{kind}", f"sync: {event}")
         if len(live) < self.sync.min_views:
             self.diagnostics.status(DiagnosticStatus.WARN, f"only {sorted(live)} publishing")
         else:
