@@ -39,22 +39,14 @@ from visualization_msgs.msg import MarkerArray
 from ..core.calibration import CalibrationError, load_calibration, rig_from_camera_infos
 from ..core.camera import Rig
 from ..core.fusion import Fusion, FusionConfig
-from ..core.sync import FrameSet, FrameSynchronizer
-from .common import Diagnostics, StartupError, latched_qos, qos_from_params, run
+from ..core.sync import FrameSet
+from ..pipeline import SYNC_DEFAULTS, synchronizer
+from .common import Diagnostics, StartupError, latched_qos, qos_events, qos_from_params, run
 from .convert import detections_from_msg
 from .fusion_msgs import identity_table_to_msg, markers_to_msg, poses_to_msg
 
 LOG_THROTTLE_S = 5.0
 STATE_NAMES = {0: "tentative", 1: "confirmed", 2: "coasting"}
-SYNC_DEFAULTS = {
-    "slop_s": 0.010,
-    "deadline_s": 0.100,
-    "stale_timeout_s": 1.0,
-    "min_views": 2,
-    "max_buffer": 30,
-    "reset_jump_s": 1.0,
-    "poll_period_s": 0.010,
-}
 
 
 def flat_fields(config: Any, prefix: str) -> dict[str, Any]:
@@ -88,6 +80,7 @@ class FusionNode(Node):
         self.world_frame = p("world_frame", "world", "frame of the published poses")
         mode = p("mode", "", "identity mode (reassociate | first_frame); empty: algorithm's")
         sync = {k: p(f"sync.{k}", v, "frame synchroniser") for k, v in SYNC_DEFAULTS.items()}
+        poll_period_s = float(p("sync.poll_period_s", 0.010, "deadline check period (s)"))
         self.marker_lifetime_s = float(p("marker_lifetime_s", 0.5, "marker lifetime (s)"))
         depth = int(p("queue_depth", 10, "subscription queue depth per camera"))
 
@@ -100,15 +93,7 @@ class FusionNode(Node):
             algorithm["identity.mode"] = mode
         try:
             self.config = FusionConfig.from_dict(algorithm)
-            self.sync = FrameSynchronizer(
-                self.cameras,
-                slop_ns=int(float(sync["slop_s"]) * 1e9),
-                deadline_ns=int(float(sync["deadline_s"]) * 1e9),
-                stale_timeout_ns=int(float(sync["stale_timeout_s"]) * 1e9),
-                min_views=int(sync["min_views"]),
-                max_buffer=int(sync["max_buffer"]),
-                reset_jump_ns=int(float(sync["reset_jump_s"]) * 1e9),
-            )
+            self.sync = synchronizer(self.cameras, sync)
         except ValueError as exc:
             raise StartupError(f"fusion_node parameters: {exc}") from exc
 
@@ -126,7 +111,16 @@ class FusionNode(Node):
                 raise StartupError(f"parameter calibration: {exc}") from exc
         else:
             self.calibration_sub = self.create_subscription(
-                RigCalibration, "muppet3d/calibration", self._on_calibration, latched_qos()
+                RigCalibration,
+                "muppet3d/calibration",
+                self._on_calibration,
+                latched_qos(),
+                event_callbacks=qos_events(
+                    self,
+                    "muppet3d/calibration",
+                    latched_qos(),
+                    "Publish the calibration reliable and transient_local (latched).",
+                ),
             )
             self.get_logger().info(
                 f"waiting for the rig calibration on {self.calibration_sub.topic_name}"
@@ -138,10 +132,16 @@ class FusionNode(Node):
                 f"{cam}/tracks",
                 lambda msg, cam=cam: self._on_tracks(cam, msg),
                 qos,
+                event_callbacks=qos_events(
+                    self,
+                    f"{cam}/tracks",
+                    qos,
+                    "Set tracks_reliability to match the trackers (best_effort accepts both).",
+                ),
             )
             for cam in self.cameras
         ]
-        self.timer = self.create_timer(float(sync["poll_period_s"]), self._on_timer)
+        self.timer = self.create_timer(poll_period_s, self._on_timer)
         self.get_logger().info(
             f"fusing {[s.topic_name for s in self.subs]} -> {self.poses_pub.topic_name}; "
             f"mode={self.config.identity.mode}, sync {sync}"
