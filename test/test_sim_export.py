@@ -180,3 +180,21 @@ def test_contact_sheet_draws_every_view(exported):
     # Frame 7 falls in cam2's dropout: its tile is black apart from the label.
     dropped = contact_sheet(out, frame=7)[180:, :320]
     assert (dropped[40:] == 0).all()
+
+
+def test_sim_command(tmp_path, capsys):
+    from muppet3d_ros.cli import main
+
+    rc = main(
+        ["sim", "--out", str(tmp_path / "s"), "--animals", "2", "--duration", "0.2",
+         "--cameras", "2", "--no-images", "--enter", "2:0.1:inf", "--dropout", "cam1:0:0.1"]
+    )  # fmt: skip
+    assert rc == 0
+    assert "simulated 6 frames x 2 cameras x 2 animals" in capsys.readouterr().out
+    gt = np.load(tmp_path / "s" / "ground_truth.npz")
+    assert gt["present"][:, 1].tolist() == [False, False, False, True, True, True]
+    assert gt["camera_active"][:, 1].tolist() == [False, False, False, True, True, True]
+    assert main(["sim", "--out", str(tmp_path / "t"), "--animals", "2", "--dropout", "cam7:0:1",
+                 "--no-bag"]) == 2  # fmt: skip
+    with pytest.raises(SystemExit):
+        main(["sim", "--out", str(tmp_path / "u"), "--enter", "two:0:1"])
