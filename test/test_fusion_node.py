@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from muppet3d_msgs.msg import (
     AnimalPose3D,
     AnimalPose3DArray,
@@ -79,6 +80,10 @@ def tracks_message(rig, cam: str, k: int, stamp_ns: int) -> Detection2DArray:
     return msg
 
 
+def fusion_diag(msg: DiagnosticArray) -> dict[str, str]:
+    return {kv.key: kv.value for st in msg.status if st.name == "/fusion_node" for kv in st.values}
+
+
 def test_fusion_node_fuses_four_cameras_latches_identities_and_exits_cleanly():
     rig = load_calibration(CALIBRATION)
     rclpy.init()
@@ -88,6 +93,8 @@ def test_fusion_node_fuses_four_cameras_latches_identities_and_exits_cleanly():
     pubs = {c: node.create_publisher(Detection2DArray, f"/{c}/tracks", 10) for c in CAMS}
     node.create_subscription(AnimalPose3DArray, "/muppet3d/poses", poses.append, 50)
     node.create_subscription(MarkerArray, "/muppet3d/markers", markers.append, 50)
+    diagnostics: list[DiagnosticArray] = []
+    node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 50)
     proc = start(
         "fusion_node",
         [
@@ -109,15 +116,15 @@ def test_fusion_node_fuses_four_cameras_latches_identities_and_exits_cleanly():
             ),
             timeout=40,
         ), "fusion node never appeared"
-        expected_stamps = {}
+        frame_of = {}  # stamp of every published view -> its frame
         n_full, n_total = 30, 40
         for k in range(n_total):
             t = T0_NS + k * FRAME_NS
-            # camera c's clock is c ms late: the frame-set stamp is the lower median, t + 1 ms
+            # camera c's clock is c ms late, so a set's stamp shows which views it took
             cams = CAMS if k < n_full else CAMS[:3]  # cam3 dies
             for c, cam in enumerate(cams):
                 pubs[cam].publish(tracks_message(rig, cam, k, t + c * MS))
-            expected_stamps[t + MS] = k
+                frame_of[t + c * MS] = k
             spin_until(node, lambda: False, timeout=0.03)
         assert spin_until(
             node,
@@ -134,6 +141,13 @@ def test_fusion_node_fuses_four_cameras_latches_identities_and_exits_cleanly():
         )
         assert spin_until(node, lambda: bool(tables), timeout=5), "identity table not latched"
         first_table = tables[-1]
+        # cam3 has been silent past the stale timeout: diagnostics say so
+        assert spin_until(
+            node, lambda: any(fusion_diag(d).get("live/cam3") == "False" for d in diagnostics), 5
+        )
+        values = next(
+            fusion_diag(d) for d in diagnostics if fusion_diag(d).get("live/cam3") == "False"
+        )
 
         # the bag loops: stamps jump back to the start
         before = len(poses)
@@ -151,22 +165,27 @@ def test_fusion_node_fuses_four_cameras_latches_identities_and_exits_cleanly():
     looped, poses = poses[before:], poses[:before]
     stamps = [stamp_to_ns(p.header.stamp) for p in poses]
     assert stamps == sorted(stamps)
-    assert set(stamps) <= set(expected_stamps), "pose stamps must be frame-set stamps"
+    assert set(stamps) <= set(frame_of), "pose stamps must be source image stamps"
+    for p in poses:  # the frame-set stamp is the lower median of its views' stamps
+        k = frame_of[stamp_to_ns(p.header.stamp)]
+        view_stamps = sorted(T0_NS + k * FRAME_NS + CAMS.index(c) * MS for c in p.cameras)
+        assert stamp_to_ns(p.header.stamp) == view_stamps[(len(view_stamps) - 1) // 2]
     assert len(poses) >= n_total - 10  # a few may be lost to discovery
     assert all(
         p.header.frame_id == "world" and list(p.keypoint_names) == list(KEYPOINT_NAMES)
         for p in poses
     )
-    full = [p for p in poses if expected_stamps[stamp_to_ns(p.header.stamp)] < n_full]
-    assert all(p.cameras == CAMS for p in full)
-    degraded = [p for p in poses if expected_stamps[stamp_to_ns(p.header.stamp)] >= n_full]
+    full = [p for p in poses if frame_of[stamp_to_ns(p.header.stamp)] < n_full]
+    # all four views, but for a first frame or two lost to discovery
+    assert sum(p.cameras == CAMS for p in full) >= n_full - 5
+    degraded = [p for p in poses if frame_of[stamp_to_ns(p.header.stamp)] >= n_full]
     assert degraded and all(p.cameras == CAMS[:3] for p in degraded)
 
     last = poses[-1]
     assert len(last.animals) == 1
     animal = last.animals[0]
     assert animal.state == AnimalPose3D.STATE_CONFIRMED
-    k = expected_stamps[stamp_to_ns(last.header.stamp)]
+    k = frame_of[stamp_to_ns(last.header.stamp)]
     got = np.array([(p.x, p.y, p.z) for p in animal.keypoints])
     np.testing.assert_allclose(got, pose_at(k), atol=0.01)
     assert list(animal.num_views) == [3] * 9
@@ -180,6 +199,11 @@ def test_fusion_node_fuses_four_cameras_latches_identities_and_exits_cleanly():
 
     assert markers and markers[-1].markers[0].action == 3  # DELETEALL
     assert "marked stale" in out and "cam3" in out
+
+    # diagnostics: staleness per camera, sync counters, state per identity
+    assert float(values["staleness_s/cam3"]) > 0.3 and values["live/cam3"] == "False"
+    assert int(values["sync/emitted_partial"]) >= 1 and "sync/dropped_late" in values
+    assert any(k.startswith("identity/") and v == "confirmed" for k, v in values.items())
 
     # after the loop: a fresh identity (ids are never reused), the table says so
     assert "synchroniser and fusion reset" in out
