@@ -151,14 +151,18 @@ class PoseFilter:
         when no keypoint is left.
         """
         self._advance(int(stamp_ns))
-        return np.where(self.known[:, None], self.x, np.nan)
+        return self.x.copy()
 
     def _advance(self, stamp_ns: int) -> None:
         if self.stamp_ns is not None and stamp_ns < self.stamp_ns:
             self.reset()
         if self.stamp_ns is not None and stamp_ns > self.stamp_ns:
             self._predict((stamp_ns - self.stamp_ns) * 1e-9)
-            self.known &= stamp_ns - self.last_measured_ns <= self.config.max_coast_s * 1e9
+            expired = self.known & (
+                stamp_ns - self.last_measured_ns > self.config.max_coast_s * 1e9
+            )
+            if expired.any():
+                self._forget(expired)
             if self.known.any():
                 self.state = FilterState.COASTING
             elif self.state != FilterState.EMPTY:
@@ -203,8 +207,10 @@ class PoseFilter:
         if confidence is None:
             r = np.full(k, cfg.measurement_std**2)
         else:
-            c = np.nan_to_num(np.asarray(confidence, dtype=np.float64).reshape(k), nan=0.0)
-            r = (cfg.measurement_std / np.clip(c, cfg.min_confidence, 1.0)) ** 2
+            c = np.asarray(confidence, dtype=np.float64).reshape(k)
+            # fmax also maps NaN to the floor
+            c = np.minimum(np.fmax(c, cfg.min_confidence), 1.0)
+            r = (cfg.measurement_std / c) ** 2
 
         y = z - self.x
         S = self.P00 + r
@@ -240,16 +246,24 @@ class PoseFilter:
         if updated.any():
             self.last_measured_ns[updated] = self.stamp_ns
             self.state = FilterState.TRACKING
-        mask = self.known[:, None]
         self.last = FilterOutput(
-            keypoints=np.where(mask, self.x, np.nan),
-            velocity=np.where(mask, self.v, np.nan),
-            position_std=np.where(self.known, np.sqrt(self.P00), np.nan),
+            keypoints=self.x.copy(),
+            velocity=self.v.copy(),
+            position_std=np.sqrt(self.P00),
             updated=updated,
             gated=gated,
             state=self.state,
         )
         return self.last
+
+    def _forget(self, which: np.ndarray) -> None:
+        # Unknown keypoints hold NaN state, so outputs need no masking.
+        self.known &= ~which
+        self.x[which] = np.nan
+        self.v[which] = np.nan
+        self.P00[which] = np.nan
+        self.P01[which] = np.nan
+        self.P11[which] = np.nan
 
     def _predict(self, dt: float) -> None:
         if dt <= 0.0:
