@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from muppet3d_ros.core.detections import Detections
 from muppet3d_ros.core.sync import MAX_EVENTS, FrameSynchronizer
@@ -188,3 +192,38 @@ def test_bad_arguments():
         make(min_views=5)
     with pytest.raises(ValueError, match="unique"):
         FrameSynchronizer(["a", "a"], 1, 1, 1)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.integers(0, 4),  # camera (4 = unknown)
+            st.integers(0, 60),  # frame
+            st.integers(-3, 3),  # stamp jitter (ms)
+            st.integers(0, 80),  # arrival delay (ms)
+        ),
+        max_size=120,
+    ),
+    st.integers(1, 4),
+)
+def test_every_message_is_emitted_once_or_counted(msgs, min_views):
+    sync = make(min_views=min_views, max_buffer=8)
+    names = [*CAMS, "camX"]
+    arrivals = sorted(
+        (f * 33 * MS + delay * MS, names[c], f * 33 * MS + 1000 * MS + j * MS)
+        for c, f, j, delay in msgs
+    )
+    out = []
+    for now, cam, stamp in arrivals:
+        out += sync.push(det(cam, stamp), now_ns=now)
+        out += sync.poll(now_ns=now + 5 * MS)
+    stamps = [fs.stamp_ns for fs in out]
+    assert all(a < b for a, b in itertools.pairwise(stamps))
+    assert all(len(fs.views) >= min_views for fs in out)
+    assert all(fs.spread_ns <= sync.slop_ns for fs in out)
+    c = sync.counters
+    drops = sum(v for k, v in c.items() if k.startswith("dropped_"))
+    emitted_views = sum(len(fs.views) for fs in out)
+    assert c["received"] == len(arrivals)
+    assert c["received"] == emitted_views + drops + sum(sync.buffered().values())
