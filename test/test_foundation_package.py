@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import importlib.metadata
 import os
 import shutil
 import subprocess
@@ -17,14 +18,9 @@ NODES = ["pose_node", "tracker_node", "fusion_node", "bag_player", "bag_recorder
 
 
 def console_scripts() -> dict[str, str]:
-    tree = ast.parse((ROOT / "setup.py").read_text())
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Dict):
-            for key, value in zip(node.keys, node.values, strict=True):
-                if isinstance(key, ast.Constant) and key.value == "console_scripts":
-                    entries = [ast.unparse(e).strip("f'\"") for e in value.elts]  # type: ignore[attr-defined]
-                    return {e.split("=")[0].strip(): e.split("=")[1].strip() for e in entries}
-    raise AssertionError("setup.py declares no console_scripts")
+    """Console script name -> ``module:function``, as the installed package declares them."""
+    dist = importlib.metadata.distribution("muppet3d_ros")
+    return {ep.name: ep.value for ep in dist.entry_points if ep.group == "console_scripts"}
 
 
 def test_layout_and_manifests() -> None:
@@ -106,6 +102,7 @@ def test_colcon_builds_both_packages_and_installs_every_node(tmp_path: Path) -> 
     env = {
         **os.environ,
         "CMAKE_PREFIX_PATH": str(venv),
+        "AMENT_PREFIX_PATH": str(venv),
         "PATH": f"{venv / 'bin'}:{os.environ['PATH']}",
     }
     cmd = [
