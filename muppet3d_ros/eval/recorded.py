@@ -1,0 +1,61 @@
+"""Fused 3D poses read back from a recorded bag (``/muppet3d/poses``), as arrays."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..bag.reader import BagReader
+from ..core.keypoints import NUM_KEYPOINTS, reorder_index
+
+POSES_TOPIC = "/muppet3d/poses"
+
+
+@dataclass
+class RecordedPoses:
+    """One ``AnimalPose3DArray`` as arrays (the fields :func:`tracks3d_from_outputs` reads)."""
+
+    stamp_ns: int
+    ids: np.ndarray  # (M,)
+    keypoints: np.ndarray  # (M, K, 3) metres
+    confidence: np.ndarray  # (M, K)
+    num_views: np.ndarray  # (M, K)
+    state: np.ndarray  # (M,)
+    reproj_error: np.ndarray  # (M,)
+
+
+def read_recorded_poses(bag: Path, topic: str = POSES_TOPIC) -> list[RecordedPoses]:
+    """Every pose message of ``topic`` in ``bag``, in header-stamp order."""
+    out: list[RecordedPoses] = []
+    with BagReader(bag) as reader:
+        if topic not in reader.topics:
+            raise ValueError(f"bag {bag} has no {topic} topic (was the fusion node running?)")
+        for message in reader.messages(topics=[topic]):
+            msg = reader.decode(message)
+            index = reorder_index(list(msg.keypoint_names))
+            animals = msg.animals
+            kp = np.array(
+                [[(p.x, p.y, p.z) for p in a.keypoints] for a in animals], dtype=np.float64
+            ).reshape(len(animals), NUM_KEYPOINTS, 3)
+            conf = np.array([a.confidence for a in animals], dtype=np.float64).reshape(
+                len(animals), NUM_KEYPOINTS
+            )
+            views = np.array([a.num_views for a in animals], dtype=np.int64).reshape(
+                len(animals), NUM_KEYPOINTS
+            )
+            stamp = msg.header.stamp
+            out.append(
+                RecordedPoses(
+                    stamp_ns=int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec),
+                    ids=np.array([a.id for a in animals], dtype=np.int64),
+                    keypoints=kp[:, index],
+                    confidence=conf[:, index],
+                    num_views=views[:, index],
+                    state=np.array([a.state for a in animals], dtype=np.uint8),
+                    reproj_error=np.array([a.reprojection_error for a in animals], dtype=float),
+                )
+            )
+    out.sort(key=lambda p: p.stamp_ns)
+    return out
