@@ -31,7 +31,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import CompressedImage, Image
 
 from ..models.base import KINDS, WeightsError, load_estimator
-from .common import Diagnostics, StartupError, qos_from_params, run, stamp_to_ns
+from .common import Diagnostics, StartupError, qos_events, qos_from_params, run, stamp_to_ns
 from .convert import detections_to_msg
 
 LOG_THROTTLE_S = 5.0
@@ -140,17 +140,26 @@ class PoseNode(Node):
         own = [c for c in cameras if c] or [""]
         self._pending: dict[str, object] = {}
         self._lock = threading.Condition()
-        self._publishers = {}
-        self._subscriptions = []
+        self._outputs = {}
+        self._inputs = []
         for cam in own:
             prefix = f"/{cam.strip('/')}/" if cam else ""
             name = cam.strip("/") or self.get_namespace().strip("/").split("/")[-1]
-            self._publishers[name] = self.create_publisher(
+            self._outputs[name] = self.create_publisher(
                 Detection2DArray, f"{prefix}detections", out_qos
             )
-            self._subscriptions.append(
+            self._inputs.append(
                 self.create_subscription(
-                    msg_type, f"{prefix}{suffix}", lambda m, n=name: self._on_image(n, m), in_qos
+                    msg_type,
+                    f"{prefix}{suffix}",
+                    lambda m, n=name: self._on_image(n, m),
+                    in_qos,
+                    event_callbacks=qos_events(
+                        self,
+                        f"{prefix}{suffix}",
+                        in_qos,
+                        "Set input_reliability to match the camera (best_effort accepts both).",
+                    ),
                 )
             )
         self._stop = threading.Event()
@@ -162,7 +171,7 @@ class PoseNode(Node):
             f"max_animals={est.max_animals}); "
             + ", ".join(
                 f"{s.topic_name} -> {pub.topic_name}"
-                for s, pub in zip(self._subscriptions, self._publishers.values(), strict=True)
+                for s, pub in zip(self._inputs, self._outputs.values(), strict=True)
             )
         )
 
@@ -180,7 +189,7 @@ class PoseNode(Node):
             while not self._pending and not self._stop.is_set():
                 self._lock.wait(0.1)
             deadline = time.monotonic() + self.batch_wait_s
-            while len(self._pending) < len(self._publishers) and not self._stop.is_set():
+            while len(self._pending) < len(self._outputs) and not self._stop.is_set():
                 left = deadline - time.monotonic()
                 if left <= 0:
                     break
@@ -227,7 +236,7 @@ class PoseNode(Node):
             det.camera = cam
             det.frame_id = header.frame_id
             det.stamp_ns = stamp_to_ns(header.stamp)
-            self._publishers[cam].publish(detections_to_msg(det, header))
+            self._outputs[cam].publish(detections_to_msg(det, header))
             diag.count("detections", len(det))
         diag.count("frames_published", len(results))
 

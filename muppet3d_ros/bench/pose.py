@@ -1,0 +1,81 @@
+"""Pose-model speed: the fast model at batch 1 and 4, KeypointRCNN default vs tuned settings.
+
+Images are rendered simulator frames (640x360). The fast model runs with the
+shipped weights; KeypointRCNN with seeded random weights in the upstream
+layout (no checkpoint ships; speed does not depend on the weight values, and
+a random model's low scores are why its score threshold is lowered here).
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..models.base import default_weights, load_estimator
+from ..models.keypoint_rcnn import build_keypoint_rcnn, save_upstream_checkpoint
+
+
+def _images(n: int) -> list[np.ndarray]:
+    from ..sim.render import Renderer
+    from ..sim.scenario import Scenario
+    from ..sim.sequence import generate
+
+    seq = generate(Scenario(n_animals=10, duration_s=0.2, seed=7))
+    renderer = Renderer(seq.rig, len(seq.ids), seed=7)
+    return [renderer.render(seq, t % seq.n_frames, t % len(seq.rig)) for t in range(n)]
+
+
+def _time(estimator, images: list[np.ndarray], batch: int, repeats: int) -> float:
+    """Seconds per image, best of ``repeats`` passes over ``images`` in batches of ``batch``."""
+    estimator.predict(images[:batch])  # warm-up
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for i in range(0, len(images), batch):
+            estimator.predict(images[i : i + batch])
+        best = min(best, (time.perf_counter() - t0) / len(images))
+    return best
+
+
+def _row(name: str, settings: str, batch: int, seconds: float, **extra: object) -> dict:
+    return {
+        "stage": name,
+        "settings": settings,
+        "batch": batch,
+        "ms/image": seconds * 1e3,
+        "images/s": 1.0 / seconds,
+        **extra,
+    }
+
+
+def run_bench(quick: bool) -> list[dict]:
+    rows = []
+    images = _images(8)
+    fast = load_estimator("fast", default_weights("fast"), device="cpu")
+    size = "x".join(str(v) for v in fast.input_size)
+    for batch in (1, 4):
+        s = _time(fast, images, batch, 2 if quick else 5)
+        rows.append(_row("fast", f"input {size}, threads {torch.get_num_threads()}", batch, s))
+
+    n = 1 if quick else 2
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "keypointrcnn.pth"
+        torch.manual_seed(0)
+        save_upstream_checkpoint(build_keypoint_rcnn(), path)
+        common = {"device": "cpu", "score_threshold": 0.3, "max_animals": 10}
+        default = load_estimator("keypoint_rcnn", path, preset="default", **common)
+        base = _time(default, images[:n], 1, 1)
+        rows.append(_row("keypoint_rcnn", "default (short side 800)", 1, base, speedup=1.0))
+        tuned = load_estimator("keypoint_rcnn", path, preset="tuned", **common)
+        s = _time(tuned, images[:n], n, 1)
+        rows.append(_row("keypoint_rcnn", "tuned (short side 800)", n, s, speedup=base / s))
+        native = load_estimator(
+            "keypoint_rcnn", path, preset="tuned", min_size=360, max_size=640, **common
+        )
+        s = _time(native, images[: 2 * n], 2 * n, 1)
+        rows.append(_row("keypoint_rcnn", "tuned, native 640x360", 2 * n, s, speedup=base / s))
+    return rows
