@@ -47,7 +47,9 @@ def _floor_texture(seed: int) -> np.ndarray:
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0xF100]))
     h, w = (2 * _TEXTURE_HALF[::-1] / _TEXTURE_M_PER_PX).astype(int)
     fine = cv2.GaussianBlur(rng.normal(0, 1, (h, w)), (0, 0), 2.5)
-    coarse = cv2.GaussianBlur(rng.normal(0, 1, (h, w)), (0, 0), 25.0)
+    # Blotches ~25 cm across: blur at 1/16 resolution, then upsample (cheap).
+    low = cv2.GaussianBlur(rng.normal(0, 1, (h // 16 + 1, w // 16 + 1)), (0, 0), 25.0 / 16)
+    coarse = cv2.resize(low, (w, h), interpolation=cv2.INTER_CUBIC)
     coarse /= coarse.std()
     shade = 1 + 0.05 * coarse
     ys, xs = np.mgrid[0:h, 0:w]
