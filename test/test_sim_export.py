@@ -198,3 +198,26 @@ def test_sim_command(tmp_path, capsys):
                  "--no-bag"]) == 2  # fmt: skip
     with pytest.raises(SystemExit):
         main(["sim", "--out", str(tmp_path / "u"), "--enter", "two:0:1"])
+
+
+def test_raw_images_and_stamp_jitter(tmp_path):
+    from muppet3d_ros.sim.export import write_bag
+    from muppet3d_ros.sim.render import Renderer
+
+    seq = generate(Scenario(n_animals=2, duration_s=0.1, n_cameras=2, width=160, height=90,
+                            stamp_jitter_s=0.003, seed=9))  # fmt: skip
+    write_bag(seq, tmp_path / "bag", raw_images=True)
+    msgs = defaultdict(list)
+    for m in read_ros2_messages(str(next((tmp_path / "bag").glob("*.mcap")))):
+        msgs[m.channel.topic].append(m.ros_msg)
+    assert "/cam0/image_raw/compressed" not in msgs
+    img = msgs["/cam1/image_raw"][2]
+    assert (img.encoding, img.width, img.height, img.step) == ("bgr8", 160, 90, 480)
+    expected = Renderer(seq.rig, 2, seq.scenario.seed).render(seq, 2, 1)
+    assert np.array_equal(np.frombuffer(bytes(img.data), np.uint8).reshape(90, 160, 3), expected)
+    for c in range(2):
+        for topic in ("image_raw", "ground_truth/detections"):
+            st = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                  for m in msgs[f"/cam{c}/{topic}"]]  # fmt: skip
+            assert st == seq.camera_stamps_ns[:, c].tolist()
+    assert not np.array_equal(seq.camera_stamps_ns[:, 0], seq.camera_stamps_ns[:, 1])
