@@ -35,7 +35,7 @@ def node_cases(tmp: Path) -> dict[str, tuple[str, list[str]]]:
         ),
         "bag_player": (
             "/bag_player",
-            ["-p", f"bag:={ROOT / 'bags' / 'sample'}", "-p", "loop:=true", "-p", "rate:=0.1"],
+            ["-p", f"bag:={ROOT / 'bags/sample/bag'}", "-p", "loop:=true", "-p", "rate:=0.1"],
         ),
         "bag_recorder": ("/bag_recorder", ["-p", f"output:={tmp / 'recorded'}"]),
         "pose_follower": ("/pose_follower", []),

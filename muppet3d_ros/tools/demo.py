@@ -11,7 +11,7 @@ from muppet3d_ros.graph import share_dir
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--bag", type=Path, default=share_dir() / "bags" / "sample", help="bag to replay"
+        "--bag", type=Path, default=share_dir() / "bags" / "sample" / "bag", help="bag to replay"
     )
     parser.add_argument("--out", type=Path, default=Path("out/demo"), help="output directory")
     parser.add_argument(

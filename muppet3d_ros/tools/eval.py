@@ -57,7 +57,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _is_bag(path: Path) -> bool:
-    return path.suffix == ".mcap" or (path / "metadata.yaml").exists()
+    return path.suffix == ".mcap" or (path / "metadata.yaml").exists() or any(path.glob("*.mcap"))
 
 
 def _score_csv(args: argparse.Namespace) -> dict:
