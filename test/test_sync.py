@@ -227,3 +227,16 @@ def test_every_message_is_emitted_once_or_counted(msgs, min_views):
     emitted_views = sum(len(fs.views) for fs in out)
     assert c["received"] == len(arrivals)
     assert c["received"] == emitted_views + drops + sum(sync.buffered().values())
+
+
+def test_after_a_silence_the_first_camera_back_waits_for_the_others():
+    sync = make()
+    t = 5000 * MS
+    sync.poll(now_ns=0)
+    sync.poll(now_ns=t)  # every camera silent for 5 s: all stale
+    assert sync.push(det("cam0", t), now_ns=t) == []
+    out = []
+    for cam in CAMS[1:]:
+        out += sync.push(det(cam, t), now_ns=t + 2 * MS)
+    assert len(out) == 1 and sorted(out[0].views) == CAMS
+    assert sync.counters["dropped_incomplete"] == 0 and sync.counters["dropped_late"] == 0

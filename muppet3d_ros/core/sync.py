@@ -146,6 +146,7 @@ class FrameSynchronizer:
         # Newest stamp per camera: a camera jumping back past its own history is a
         # restart, while a camera whose clock is merely offset is not.
         self._newest_ns: dict[str, int | None] = dict.fromkeys(self.cameras)
+        self._grace_until_ns = -1
 
     # ------------------------------------------------------------------ input
 
@@ -165,6 +166,12 @@ class FrameSynchronizer:
         newest = self._newest_ns[cam]
         if newest is not None and stamp < newest - self.reset_jump_ns:
             self._reset(cam, stamp)
+        arrivals = [t for t in self._last_arrival.values() if t is not None]
+        if not arrivals or now_ns - max(arrivals) > self.stale_timeout_ns:
+            # Every camera was silent (start-up, a paused source): none of them is
+            # stale, so the first one back waits for the others up to the deadline.
+            self._grace_until_ns = now_ns + self.deadline_ns
+            self._stale = dict.fromkeys(self.cameras, False)
         # A late message still shows the camera is alive.
         self._last_arrival[cam] = now_ns
         if self._stale[cam]:
@@ -253,6 +260,8 @@ class FrameSynchronizer:
 
     def _update_stale(self, now_ns: int) -> None:
         assert self._start_ns is not None
+        if now_ns < self._grace_until_ns:
+            return
         for c in self.cameras:
             last = self._last_arrival[c]
             since = self._start_ns if last is None else last

@@ -1,0 +1,81 @@
+"""The live DDS graph and the offline pipeline give the same 3D output on the sample bag.
+
+The bag's recorded detections are played into real tracker and fusion node
+processes, and the offline pipeline runs over the same bag. Under load the
+live graph can emit a frame set with a view missing (the synchroniser's
+deadline is wall-clock time); the test bounds how often that may happen and
+requires every frame set before the first such divergence to be identical.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from muppet3d_ros.eval.recorded import read_recorded_poses
+from muppet3d_ros.graph import LocalGraph, NodeSpec, node_specs
+from muppet3d_ros.pipeline import run_on_bag
+
+ROOT = Path(__file__).resolve().parents[1]
+BAG = ROOT / "bags" / "sample" / "bag"
+CAMERAS = ["cam0", "cam1", "cam2", "cam3"]
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("live")
+    graph = LocalGraph(out / "logs", {"ROS_DOMAIN_ID": os.environ["ROS_DOMAIN_ID"]})
+    # The calibration file (not the latched topic, whose arrival races the first
+    # tracks) and a pause after start-up let DDS match every link before frame 0.
+    calibration = str(BAG.parent / "calibration.yaml")
+    specs = [
+        s
+        for s in node_specs(cameras=CAMERAS, calibration=calibration)
+        if s.executable != "pose_node"
+    ]
+    recorder = NodeSpec(
+        "bag_recorder",
+        "bag_recorder",
+        params={"output": str(out / "rec"), "topics": ["/muppet3d/poses"], "discovery_period": 0.2},
+    )
+    graph.start_all([*specs, recorder])
+    try:
+        assert not graph.wait_joined([s.fqn for s in [*specs, recorder]], timeout=60)
+        time.sleep(3.0)
+        topics = [f"/{c}/detections" for c in CAMERAS]
+        player = graph.start(
+            NodeSpec(
+                "bag_player",
+                "bag_player",
+                params={"bag": str(BAG), "rate": 0.5, "topics": topics, "wait_for_subscribers": 1},
+            )
+        )
+        assert player.wait(timeout=120) == 0, graph.log_text("/bag_player")[-2000:]
+        time.sleep(2.0)
+        assert graph.stop("/bag_recorder") == 0
+    finally:
+        codes = graph.stop_all()
+    assert all(c == 0 for c in codes.values()), str(codes)
+    return out / "rec"
+
+
+def test_live_graph_equals_offline_pipeline(live: Path) -> None:
+    offline = {o.stamp_ns: o for o in run_on_bag(BAG, source="detections").outputs}
+    recorded = read_recorded_poses(live)
+    assert len(recorded) >= 0.95 * len(offline), (len(recorded), len(offline))
+    same = 0
+    for rec in recorded:
+        off = offline.get(rec.stamp_ns)
+        assert off is not None, f"live frame set {rec.stamp_ns} has no offline counterpart"
+        if not np.array_equal(rec.ids, off.ids):
+            break
+        np.testing.assert_allclose(rec.keypoints, off.keypoints, atol=1e-9, equal_nan=True)
+        np.testing.assert_array_equal(rec.num_views, off.num_views)
+        np.testing.assert_allclose(rec.confidence, off.confidence, atol=1e-6)
+        same += 1
+    print(f"live {len(recorded)} frame sets, offline {len(offline)}, identical: {same}")
+    assert same >= 0.95 * len(offline)
