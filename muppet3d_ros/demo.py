@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import random
+import shutil
 import time
 from pathlib import Path
 
@@ -46,7 +47,9 @@ def _player_progress(graph: LocalGraph) -> str:
     return lines[-1].strip() if lines else "starting"
 
 
-def run_graph(bag: Path, out: Path, rate: float, mode: str, compressed: bool) -> Path:
+def run_graph(
+    bag: Path, out: Path, rate: float, mode: str, compressed: bool, weights: str = ""
+) -> Path:
     """Replay ``bag`` through the graph; returns the recorded output bag."""
     rig = bag_rig(bag)
     cameras = rig.names
@@ -55,7 +58,12 @@ def run_graph(bag: Path, out: Path, rate: float, mode: str, compressed: bool) ->
         "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
     }
     recorded = out / "output_bag"
-    overrides = {"fusion_node": {"mode": mode}} if mode else {}
+    if recorded.exists():
+        say(f"replacing the output bag of an earlier run in {recorded}")
+        shutil.rmtree(recorded)
+    overrides: dict[str, dict[str, object]] = {"fusion_node": {"mode": mode}} if mode else {}
+    if weights:
+        overrides["pose_node"] = {"weights": weights}
     specs = node_specs(cameras=cameras, calibration="", compressed=compressed, overrides=overrides)
     topics = RECORDED + [f"/{c}/{kind}" for c in cameras for kind in ("detections", "tracks")]
     specs += [
@@ -248,10 +256,17 @@ def report(bag: Path, out: Path, recorded: Path) -> dict | None:
     return metrics
 
 
-def run_demo(bag: Path, out: Path, rate: float, mode: str = "", compressed: bool = True) -> int:
+def run_demo(
+    bag: Path,
+    out: Path,
+    rate: float,
+    mode: str = "",
+    compressed: bool = True,
+    weights: str = "",
+) -> int:
     out.mkdir(parents=True, exist_ok=True)
     start = time.monotonic()
-    recorded = run_graph(bag, out, rate, mode, compressed)
+    recorded = run_graph(bag, out, rate, mode, compressed, weights)
     say(f"graph finished in {time.monotonic() - start:.0f} s; writing the report")
     metrics = report(bag, out, recorded)
     say(f"report:      {out / 'report.md'}")

@@ -176,7 +176,8 @@ class LocalGraph:
 
         wanted = set(names)
         context = rclpy.Context()
-        rclpy.init(context=context)
+        domain = self.env.get("ROS_DOMAIN_ID")
+        rclpy.init(context=context, domain_id=int(domain) if domain else None)
         probe = rclpy.create_node("graph_probe", context=context)
         try:
             deadline = time.monotonic() + timeout
@@ -191,10 +192,14 @@ class LocalGraph:
             probe.destroy_node()
             rclpy.shutdown(context=context)
 
-    def stop(self, fqn: str, timeout: float = 20.0) -> int:
-        """SIGINT one node and wait for it; returns its exit code (-9 if it had to be killed)."""
+    def stop(self, fqn: str, timeout: float = 20.0, signal_it: bool = True) -> int:
+        """SIGINT one node and wait for it; returns its exit code (-9 if it had to be killed).
+
+        A second SIGINT would interrupt the node's own shutdown, so ``signal_it``
+        is False for a node that has been signalled already.
+        """
         proc = self.procs[fqn]
-        if proc.poll() is None:
+        if signal_it and proc.poll() is None:
             proc.send_signal(signal.SIGINT)
         try:
             code = proc.wait(timeout=timeout)
@@ -207,7 +212,7 @@ class LocalGraph:
 
     def stop_all(self) -> dict[str, int]:
         """Stop every node still running, newest first; returns exit codes."""
-        for proc in self.procs.values():
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-        return {k: self.stop(k) for k in reversed(list(self.procs))}
+        running = [k for k, p in self.procs.items() if p.poll() is None]
+        for key in running:
+            self.procs[key].send_signal(signal.SIGINT)
+        return {k: self.stop(k, signal_it=False) for k in reversed(list(self.procs))}

@@ -63,15 +63,20 @@ class BagPlayer(Node):
                 f"no topics to play from {bag} (topics={include}, exclude={exclude})"
             )
         self._pubs = {}
+        skipped = []
         for topic in self._topics:
             info = self._reader.topics[topic]
             try:
                 cls = message_class(info.msgtype)
             except (ImportError, AttributeError) as exc:
-                raise StartupError(
-                    f"message type {info.msgtype} of {topic} is not installed ({exc}); "
-                    f"install its package or add {topic} to 'exclude'"
-                ) from exc
+                # One topic of an uninstalled type (tf2_msgs where only the rclpy
+                # wheels are installed) must not keep the rest of the bag from playing.
+                self.get_logger().warning(
+                    f"not playing {topic}: message type {info.msgtype} is not installed "
+                    f"({exc}); install its package, or add {topic} to 'exclude' to silence this"
+                )
+                skipped.append(topic)
+                continue
             qos = playback_profile(info.qos)
             self._pubs[topic] = self.create_publisher(cls, remaps.get(topic, topic), qos)
             self.get_logger().info(
@@ -79,11 +84,18 @@ class BagPlayer(Node):
                 f"{info.message_count} msgs, reliability={qos.reliability.name.lower()} "
                 f"durability={qos.durability.name.lower()}"
             )
+        self._topics = [t for t in self._topics if t not in skipped]
+        if not self._topics:
+            raise StartupError(
+                f"none of the selected topics of {bag} has an installed message type: {skipped}"
+            )
         self._latched = [t for t in self._topics if is_latched(self._reader.topics[t].qos)]
         self._clock_pub = (
             self.create_publisher(Clock, "/clock", 10) if self._publish_clock else None
         )
         self._diag = Diagnostics(self)
+        if skipped:
+            self._diag.set("skipped_topics/uninstalled_type", ",".join(skipped))
         self._count = 0
         self._loops = 0
         self._wait_until = time.monotonic() + self._wait_timeout

@@ -27,6 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="identity mode (default: config/fusion.yaml's)",
     )
     parser.add_argument("--raw-images", action="store_true", help="play image_raw, not compressed")
+    parser.add_argument("--weights", default="", help="pose model weights (default: shipped)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -38,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
         )
         return 2
     try:
-        return run_demo(args.bag, args.out, args.rate, args.mode, not args.raw_images)
+        return run_demo(args.bag, args.out, args.rate, args.mode, not args.raw_images, args.weights)
     except RuntimeError as exc:
         print(f"muppet3d demo: {exc}", file=sys.stderr)
         return 1
