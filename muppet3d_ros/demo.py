@@ -25,15 +25,15 @@ import numpy as np
 from .bag.reader import BagReader
 from .core.camera import Rig
 from .core.detections import Detections
-from .core.images import compressed_to_bgr, image_to_bgr
+from .core.images import decode_image
 from .core.keypoints import BOTTOM_KEEL, KEYPOINT_NAMES, NUM_KEYPOINTS
+from .draw import draw_detections
 from .eval.bag_truth import GT_POSES_TOPIC, place_tracks3d, read_bag_truth
 from .eval.offline import write_outputs
 from .eval.recorded import POSES_TOPIC, RecordedPoses, read_recorded_poses
 from .eval.report import evaluate, tracks3d_from_outputs
 from .graph import LocalGraph, NodeSpec, node_specs
 from .pipeline import CALIBRATION_TOPIC, PipelineResult, bag_rig, image_topics
-from .tools.contact_sheet import draw_detections
 
 RECORDED = [POSES_TOPIC, "/muppet3d/identities", "/muppet3d/markers", "/pose_follower/head_pose"]
 
@@ -157,8 +157,7 @@ def reprojection_sheet(bag: Path, rig: Rig, poses: list[RecordedPoses], path: Pa
         ):
             cam = m.topic.split("/")[1]
             msg = reader.decode(m)
-            decode = compressed_to_bgr if m.topic.endswith("compressed") else image_to_bgr
-            images.setdefault(cam, decode(msg))
+            images.setdefault(cam, decode_image(msg, m.msgtype))
     tiles = []
     for cam in rig:
         img = images.get(cam.name, np.zeros((cam.height, cam.width, 3), np.uint8))

@@ -65,3 +65,8 @@ def compressed_to_bgr(msg: Any) -> np.ndarray:
             "decodable by OpenCV (corrupt, truncated or an unsupported format)",
         )
     return image
+
+
+def decode_image(msg: Any, msgtype: str) -> np.ndarray:
+    """BGR array of an image message of ``msgtype`` (``.../CompressedImage`` or ``.../Image``)."""
+    return compressed_to_bgr(msg) if msgtype.endswith("CompressedImage") else image_to_bgr(msg)

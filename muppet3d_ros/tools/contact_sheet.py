@@ -19,14 +19,9 @@ import cv2
 import numpy as np
 
 from muppet3d_ros.bag.reader import BagError, BagReader
-from muppet3d_ros.core.detections import Detections
-from muppet3d_ros.core.keypoints import SKELETON
+from muppet3d_ros.core.images import decode_image
+from muppet3d_ros.draw import draw_detections
 from muppet3d_ros.nodes.convert import detections_from_msg
-
-_COLORS = np.array(
-    [[60, 180, 255], [255, 120, 40], [90, 220, 90], [230, 80, 230], [40, 40, 230],
-     [230, 230, 40], [160, 100, 40], [40, 160, 160], [200, 200, 200], [120, 40, 160]]
-)  # fmt: skip
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -37,45 +32,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _bag_path(path: Path) -> Path:
     return path / "bag" if (path / "bag").is_dir() else path
-
-
-def _image(reader: BagReader, msg, msgtype: str) -> np.ndarray:
-    if msgtype.endswith("CompressedImage"):
-        return cv2.imdecode(np.asarray(msg.data, np.uint8), cv2.IMREAD_COLOR)
-    data = np.asarray(msg.data, np.uint8)
-    channels = {"bgr8": 3, "rgb8": 3, "mono8": 1}.get(msg.encoding)
-    if channels is None:
-        raise BagError(f"image encoding {msg.encoding!r} not supported; use bgr8, rgb8 or mono8")
-    img = data.reshape(msg.height, msg.step)[:, : msg.width * channels]
-    img = img.reshape(msg.height, msg.width, channels)
-    if msg.encoding == "rgb8":
-        return img[..., ::-1].copy()
-    return cv2.cvtColor(img, cv2.COLOR_GRAY2BGR) if channels == 1 else img.copy()
-
-
-def draw_detections(image: np.ndarray, det: Detections) -> np.ndarray:
-    """``image`` with the detections drawn on it (a copy)."""
-    out = image.copy()
-    scale = max(1, round(out.shape[1] / 640))
-    for k in range(len(det)):
-        tid = int(det.track_ids[k])
-        color = tuple(int(v) for v in _COLORS[tid % len(_COLORS)]) if tid >= 0 else (255, 255, 255)
-        kp = det.keypoints[k]
-        for a, b in SKELETON:
-            if np.isfinite(kp[[a, b], :2]).all():
-                pa = tuple(np.round(kp[a, :2]).astype(int))
-                pb = tuple(np.round(kp[b, :2]).astype(int))
-                cv2.line(out, pa, pb, color, scale, cv2.LINE_AA)
-        for x, y, conf in kp:
-            if np.isfinite(x) and np.isfinite(y):
-                p = (round(x), round(y))
-                cv2.circle(out, p, 2 * scale, color, -1 if conf >= 0.5 else scale, cv2.LINE_AA)
-        x1, y1, x2, y2 = np.round(det.boxes[k]).astype(int)
-        cv2.rectangle(out, (x1, y1), (x2, y2), color, 1)
-        if tid >= 0:
-            cv2.putText(out, str(tid), (x1, max(y1 - 3, 10)), cv2.FONT_HERSHEY_SIMPLEX,
-                        0.4 * scale, color, scale, cv2.LINE_AA)  # fmt: skip
-    return out
 
 
 def contact_sheet(bag: Path, frame: int) -> np.ndarray:
@@ -106,7 +62,7 @@ def contact_sheet(bag: Path, frame: int) -> np.ndarray:
             cam = m.topic.split("/")[1]
             msg = reader.decode(m)
             if m.topic in image_topics:
-                images.setdefault(cam, (abs(m.stamp_ns - stamp), _image(reader, msg, m.msgtype)))
+                images.setdefault(cam, (abs(m.stamp_ns - stamp), decode_image(msg, m.msgtype)))
             elif m.topic == ann_topics.get(cam):
                 dets.setdefault(cam, detections_from_msg(msg)[0])
     tiles = []
