@@ -46,6 +46,8 @@ from .convert import detections_from_msg
 from .fusion_msgs import identity_table_to_msg, markers_to_msg, poses_to_msg
 
 LOG_THROTTLE_S = 5.0
+# How often the graph is scanned for tracks topics of cameras this node does not fuse.
+UNKNOWN_TOPICS_PERIOD_S = 2.0
 STATE_NAMES = {0: "tentative", 1: "confirmed", 2: "coasting"}
 
 
@@ -142,6 +144,8 @@ class FusionNode(Node):
             for cam in self.cameras
         ]
         self.timer = self.create_timer(poll_period_s, self._on_timer)
+        self._unknown_topics: set[str] = set()
+        self.graph_timer = self.create_timer(UNKNOWN_TOPICS_PERIOD_S, self._check_unknown_tracks)
         self.get_logger().info(
             f"fusing {[s.topic_name for s in self.subs]} -> {self.poses_pub.topic_name}; "
             f"mode={self.config.identity.mode}, sync {sync}"
@@ -249,6 +253,26 @@ class FusionNode(Node):
                     self.get_logger().info(f"identity: {event}")
             self.diagnostics.tick("frame_sets")
             self._report_identities(out)
+
+    def _check_unknown_tracks(self) -> None:
+        """Warn (once per topic) and count tracks published under a namespace not in ``cameras``."""
+        known = {s.topic_name for s in self.subs}
+        for name, types in self.get_topic_names_and_types():
+            if (
+                name in known
+                or name in self._unknown_topics
+                or not name.endswith("/tracks")
+                or "muppet3d_msgs/msg/Detection2DArray" not in types
+                or not self.get_publishers_info_by_topic(name)
+            ):
+                continue
+            self._unknown_topics.add(name)
+            self.diagnostics.count("unknown_tracks_topics")
+            self.get_logger().warning(
+                f"{name} has a tracks publisher but its camera is not fused (cameras="
+                f"{self.cameras}): its messages are ignored; add the camera to the cameras "
+                "parameter and the calibration, or fix the tracker's namespace"
+            )
 
     def _report_identities(self, out: Any) -> None:
         keys = {f"identity/{i}" for i in out.ids.tolist()}
