@@ -19,7 +19,7 @@ from rclpy.node import Node
 
 from ..core.head import head_pose
 from ..core.keypoints import reorder_index
-from .common import Diagnostics, latched_qos, qos_from_params, run, stamp_to_ns
+from .common import Diagnostics, latched_qos, qos_events, qos_from_params, run, stamp_to_ns
 
 
 class PoseFollower(Node):
@@ -27,13 +27,25 @@ class PoseFollower(Node):
         super().__init__("pose_follower")
         # -1: follow the lowest confirmed id present, switching only when it disappears.
         self.follow_id = int(self.declare_parameter("follow_id", -1).value)
-        self.diag = Diagnostics(self)
+        self.diagnostics = Diagnostics(self)
         self.table: IdentityTable | None = None
         self.current = self.follow_id
         qos = qos_from_params(self, "poses", "reliable")
-        self.create_subscription(AnimalPose3DArray, "/muppet3d/poses", self.on_poses, qos)
         self.create_subscription(
-            IdentityTable, "/muppet3d/identities", self.on_table, latched_qos()
+            AnimalPose3DArray,
+            "/muppet3d/poses",
+            self.on_poses,
+            qos,
+            event_callbacks=qos_events(
+                self, "/muppet3d/poses", qos, "Set poses_reliability to match the fusion node."
+            ),
+        )
+        self.create_subscription(
+            IdentityTable,
+            "/muppet3d/identities",
+            self.on_table,
+            latched_qos(),
+            event_callbacks=qos_events(self, "/muppet3d/identities", latched_qos()),
         )
         self.pub = self.create_publisher(PoseStamped, "~/head_pose", 10)
         self.get_logger().info(f"following id {self.follow_id} (-1: lowest confirmed)")
@@ -59,17 +71,17 @@ class PoseFollower(Node):
 
     def on_poses(self, msg: AnimalPose3DArray) -> None:
         latency = (self.get_clock().now().nanoseconds - stamp_to_ns(msg.header.stamp)) * 1e-9
-        self.diag.latency("image_to_follower", latency)
-        self.diag.tick("poses")
+        self.diagnostics.latency("image_to_follower", latency)
+        self.diagnostics.tick("poses")
         animal = self.pick(msg)
         if animal is None:
-            self.diag.count("not_seen")
+            self.diagnostics.count("not_seen")
             return
         order = reorder_index(msg.keypoint_names)
         kp = np.array([(p.x, p.y, p.z) for p in animal.keypoints], dtype=np.float64)[order]
         head = head_pose(kp)
         if head is None:
-            self.diag.count("head_not_triangulated")
+            self.diagnostics.count("head_not_triangulated")
             return
         out = PoseStamped()
         out.header = msg.header
@@ -78,8 +90,8 @@ class PoseFollower(Node):
         out.pose.orientation.x, out.pose.orientation.y = q[0], q[1]
         out.pose.orientation.z, out.pose.orientation.w = q[2], q[3]
         self.pub.publish(out)
-        self.diag.set("following", animal.id)
-        self.diag.set("latency_ms_last", f"{latency * 1e3:.1f}")
+        self.diagnostics.set("following", animal.id)
+        self.diagnostics.set("latency_ms_last", f"{latency * 1e3:.1f}")
 
 
 def main(args: list[str] | None = None) -> None:
