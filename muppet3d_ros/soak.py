@@ -1,0 +1,439 @@
+"""The detection-level graph as separate processes, driven and observed from one process.
+
+:class:`DetectionGraph` starts one ``tracker_node`` per camera, the
+``fusion_node`` (calibration from the latched topic) and a ``bag_recorder``
+(``/muppet3d/poses``, ``/muppet3d/identities`` and every ``/<cam>/detections``),
+then lets a ``bag_player`` (or this process) feed ``/<cam>/detections``. A
+reliable subscriber here keeps every pose and identity message with its
+receive time, and the latest ``/diagnostics`` of each node, so fault scenarios
+can count losses and measure recovery. :func:`rewrite_bag` copies a bag with
+chosen detection messages changed (skewed stamps, emptied frames).
+
+:func:`soak` replays a simulated detection stream for a long time at a fixed
+rate into the graph and reports each node's resident memory (start, end,
+slope in MB per 10 minutes) and the end-to-end latency of the first and last
+decile, to show that neither grows.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .bag.qos import is_latched
+from .bag.reader import BagReader
+from .bag.writer import BagWriter
+from .core.calibration import save_calibration
+from .graph import LocalGraph, NodeSpec, node_specs
+
+POSES = "/muppet3d/poses"
+IDENTITIES = "/muppet3d/identities"
+CALIBRATION = "/muppet3d/calibration"
+
+
+def detections_topic(cam: str) -> str:
+    return f"/{cam}/detections"
+
+
+@dataclass
+class PoseRecord:
+    """One received ``AnimalPose3DArray``: receive time, stamp, ids with states, views."""
+
+    recv_ns: int
+    stamp_ns: int
+    ids: tuple[int, ...]
+    states: tuple[int, ...]
+    cameras: tuple[str, ...]
+
+    def confirmed(self) -> frozenset[int]:
+        return frozenset(i for i, s in zip(self.ids, self.states, strict=True) if s == 1)
+
+
+@dataclass
+class GraphResult:
+    """What a run left behind: exit codes, recorder counts, received messages, diagnostics."""
+
+    exit_codes: dict[str, int]
+    counts: dict[str, int]
+    poses: list[PoseRecord]
+    tables: list[Any]
+    diagnostics: dict[str, dict[str, str]]
+    logs: dict[str, str] = field(default_factory=dict)
+
+    def counter(self, node: str, key: str) -> int:
+        return int(self.diagnostics.get(node, {}).get(key, 0))
+
+
+def rss_mb(pid: int) -> float:
+    """Resident set size of a process, MB (NaN when it is gone)."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return float("nan")
+
+
+class DetectionGraph:
+    """Trackers, fusion and recorder as processes; a probe node in this process observes them.
+
+    Use as a context manager; :meth:`finish` stops the nodes (SIGINT, trackers
+    and fusion before the recorder so it keeps their last messages) and
+    returns a :class:`GraphResult`.
+    """
+
+    def __init__(
+        self,
+        workdir: Path,
+        cameras: Sequence[str],
+        tracker_params: dict[str, object] | None = None,
+        fusion_params: dict[str, object] | None = None,
+        record: bool = True,
+        calibration: str = "",
+    ) -> None:
+        self.workdir = Path(workdir)
+        self.cameras = list(cameras)
+        overrides = {
+            "tracker_node": dict(tracker_params or {}),
+            "fusion_node": dict(fusion_params or {}),
+        }
+        self.specs = [
+            s
+            for s in node_specs(cameras=self.cameras, calibration=calibration, overrides=overrides)
+            if s.executable != "pose_node"
+        ]
+        self.record_dir = self.workdir / "recorded"
+        if record:
+            topics = [POSES, IDENTITIES, *(detections_topic(c) for c in self.cameras)]
+            self.specs.append(
+                NodeSpec(
+                    "bag_recorder",
+                    "bag_recorder",
+                    params={"output": str(self.record_dir), "topics": topics},
+                )
+            )
+        self.graph = LocalGraph(self.workdir / "logs")
+        self.poses: list[PoseRecord] = []
+        self.tables: list[Any] = []
+        self.diagnostics: dict[str, dict[str, str]] = {}
+        self.player: NodeSpec | None = None
+
+    # ----------------------------------------------------------- lifecycle
+
+    def __enter__(self) -> DetectionGraph:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from muppet3d_msgs.msg import AnimalPose3DArray, IdentityTable
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import QoSProfile
+
+        from .nodes.common import latched_qos
+
+        self.graph.start_all(self.specs)
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("graph_observer", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.node.create_subscription(
+            AnimalPose3DArray, POSES, self._on_poses, QoSProfile(depth=1000)
+        )
+        self.node.create_subscription(
+            IdentityTable, IDENTITIES, self.tables.append, latched_qos(100)
+        )
+        self.node.create_subscription(
+            DiagnosticArray, "/diagnostics", self._on_diagnostics, QoSProfile(depth=100)
+        )
+        missing = self.graph.wait_joined([s.fqn for s in self.specs], timeout=90)
+        if missing or self.graph.dead():
+            self._close_probe()
+            codes = self.graph.stop_all()
+            raise RuntimeError(
+                f"graph did not start: missing {missing}, exited {codes}; "
+                f"logs in {self.graph.log_dir}"
+            )
+        # The recorder subscribes once it sees the publishers; wait for it and for this probe.
+        want_poses = 2 if any(s.executable == "bag_recorder" for s in self.specs) else 1
+        ready = self.spin_until(
+            lambda: (
+                self.node.count_publishers(POSES) >= 1
+                and self.node.count_subscribers(POSES) >= want_poses
+            ),
+            timeout=30,
+        )
+        if not ready:
+            raise RuntimeError(f"fusion outputs never matched; logs in {self.graph.log_dir}")
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if hasattr(self, "node"):
+            self.finish()
+
+    def _close_probe(self) -> None:
+        import rclpy
+
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+        del self.node
+
+    # ------------------------------------------------------------- driving
+
+    def _on_poses(self, msg: Any) -> None:
+        from .nodes.common import stamp_to_ns
+
+        self.poses.append(
+            PoseRecord(
+                time.time_ns(),
+                stamp_to_ns(msg.header.stamp),
+                tuple(int(a.id) for a in msg.animals),
+                tuple(int(a.state) for a in msg.animals),
+                tuple(msg.cameras),
+            )
+        )
+
+    def _on_diagnostics(self, msg: Any) -> None:
+        for status in msg.status:
+            self.diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
+
+    def spin_until(self, condition: Callable[[], bool], timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.05)
+        return bool(condition())
+
+    def play(
+        self,
+        bag: Path,
+        rate: float = 1.0,
+        loop: bool = False,
+        timeout: float = 120.0,
+        name: str = "bag_player",
+    ) -> NodeSpec:
+        """Start a player of the cameras' detections and the calibration (not waited for)."""
+        self.player = NodeSpec(
+            "bag_player",
+            name,
+            params={
+                "bag": str(bag),
+                "rate": float(rate),
+                "loop": loop,
+                "topics": [CALIBRATION, *(detections_topic(c) for c in self.cameras)],
+                "wait_for_subscribers": 2,
+                "wait_timeout": 20.0,
+            },
+        )
+        self.graph.start(self.player)
+        return self.player
+
+    def wait_player(self, timeout: float = 120.0) -> int:
+        """Spin until the player exits; its exit code (None-safe: -1 on timeout)."""
+        assert self.player is not None
+        proc = self.graph.procs[self.player.fqn]
+        self.spin_until(lambda: proc.poll() is not None, timeout)
+        return -1 if proc.returncode is None else proc.returncode
+
+    def settle(self, quiet_s: float = 1.5, timeout: float = 20.0) -> None:
+        """Spin until no pose arrived for ``quiet_s`` and diagnostics are newer than that."""
+        end = time.monotonic() + timeout
+        last = len(self.poses)
+        quiet_since = time.monotonic()
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.05)
+            if len(self.poses) != last:
+                last, quiet_since = len(self.poses), time.monotonic()
+            elif time.monotonic() - quiet_since >= quiet_s:
+                return
+
+    def kill(self, fqn: str, sig: int = signal.SIGKILL) -> int:
+        """Kill one node (no clean-up), wait for it; its exit code."""
+        proc = self.graph.procs[fqn]
+        proc.send_signal(sig)
+        return proc.wait(timeout=10)
+
+    def restart(self, fqn: str) -> None:
+        spec = next(s for s in self.specs if s.fqn == fqn)
+        self.graph.start(spec)
+
+    def crashed(self) -> dict[str, int]:
+        """Graph nodes (players aside) that have exited, with their exit codes."""
+        nodes = {s.fqn for s in self.specs}
+        return {k: v for k, v in self.graph.dead().items() if k in nodes}
+
+    def pid(self, fqn: str) -> int:
+        return self.graph.procs[fqn].pid
+
+    def finish(self) -> GraphResult:
+        """Stop the graph in order, close the probe; what happened."""
+        self.settle(quiet_s=1.5)
+        codes: dict[str, int] = {}
+        order = [s.fqn for s in self.specs if s.executable != "bag_recorder"]
+        if self.player is not None:
+            order.insert(0, self.player.fqn)
+        for fqn in order:
+            codes[fqn] = self.graph.stop(fqn)
+        self.spin(0.5)
+        for s in self.specs:
+            if s.executable == "bag_recorder":
+                codes[s.fqn] = self.graph.stop(s.fqn)
+        self._close_probe()
+        counts_file = self.record_dir / "counts.json"
+        counts = json.loads(counts_file.read_text())["topics"] if counts_file.exists() else {}
+        logs = {k: self.graph.log_text(k) for k in self.graph.procs}
+        return GraphResult(codes, counts, self.poses, self.tables, self.diagnostics, logs)
+
+
+def bag_counts(bag: Path, topics: Iterable[str]) -> dict[str, int]:
+    """Message count per topic of a bag."""
+    with BagReader(bag) as reader:
+        return {t: reader.topics[t].message_count for t in topics if t in reader.topics}
+
+
+def rewrite_bag(src: Path, dst: Path, change: Callable[[str, Any], Any | None]) -> dict[str, int]:
+    """Copy a bag; ``change(topic, msg)`` may return a replacement for a detections message.
+
+    Only ``/<cam>/detections`` messages are decoded and offered to ``change``
+    (returning None keeps the original bytes); their log time follows the
+    header stamp. Every other message is copied raw. Returns the counts written.
+    """
+    from .bag.typestore import make_typestore
+    from .nodes.common import stamp_to_ns
+
+    store = make_typestore()
+    with BagReader(src, store) as reader, BagWriter(dst, store) as writer:
+        for topic, info in reader.topics.items():
+            writer.add_topic(topic, info.msgtype, latched=is_latched(info.qos))
+        for message in reader.messages(list(reader.topics)):
+            if message.topic.endswith("/detections") and "ground_truth" not in message.topic:
+                new = change(message.topic, reader.decode(message))
+                if new is not None:
+                    writer.write(message.topic, stamp_to_ns(new.header.stamp), new)
+                    continue
+            writer.write_raw(message.topic, message.stamp_ns, message.data)
+        return dict(writer.counts)
+
+
+# ------------------------------------------------------------------ soak
+
+
+@dataclass
+class SoakReport:
+    frames: int
+    seconds: float
+    rate_hz: float
+    rss_mb: dict[str, tuple[float, float, float]]  # node -> (start, end, slope MB / 10 min)
+    latency_ms: tuple[float, float]  # median of the first and of the last decile
+    poses_received: int
+    exit_codes: dict[str, int]
+
+
+def _slope_per_10min(samples: list[tuple[float, float]]) -> float:
+    t = np.array([s[0] for s in samples])
+    v = np.array([s[1] for s in samples])
+    ok = np.isfinite(v)
+    if ok.sum() < 2 or np.ptp(t[ok]) <= 0:
+        return float("nan")
+    return float(np.polyfit(t[ok], v[ok], 1)[0] * 600.0)
+
+
+def soak(
+    workdir: Path,
+    frames: int,
+    rate_hz: float = 30.0,
+    n_animals: int = 10,
+    clip_s: float = 60.0,
+    sample_period_s: float = 10.0,
+    progress: Callable[[str], None] | None = None,
+) -> SoakReport:
+    """Publish ``frames`` frame sets of a looped simulated clip at ``rate_hz`` into the graph.
+
+    Stamps are the wall clock at publication (so time never jumps back and
+    latency is receive time minus stamp); the clip's frames repeat, so the
+    birds jump at each wrap and identities are retired and founded afresh,
+    which exercises the growth of every table in the graph.
+    """
+    from muppet3d_msgs.msg import Detection2DArray
+    from std_msgs.msg import Header
+
+    from .nodes.common import ns_to_stamp
+    from .nodes.convert import detections_to_msg
+    from .sim.noise import noisy_sequence
+    from .sim.scenario import Scenario
+    from .sim.sequence import generate
+
+    seq = generate(Scenario(n_animals=n_animals, duration_s=clip_s, seed=5))
+    clip = noisy_sequence(seq)
+    cameras = seq.rig.names
+    messages = [
+        [detections_to_msg(det, Header(frame_id=seq.rig[c].frame_id)) for c, det in enumerate(v)]
+        for v in clip
+    ]
+    workdir = Path(workdir)
+    workdir.mkdir(parents=True, exist_ok=True)
+    save_calibration(seq.rig, workdir / "calibration.yaml")
+    calibration = str(workdir / "calibration.yaml")
+    with DetectionGraph(workdir, cameras, record=False, calibration=calibration) as g:
+        pubs = {
+            c: g.node.create_publisher(Detection2DArray, detections_topic(c), 100) for c in cameras
+        }
+        g.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs.values()), 30)
+        g.spin(1.0)
+        pids = {s.fqn: g.pid(s.fqn) for s in g.specs}
+        rss: dict[str, list[tuple[float, float]]] = {k: [] for k in pids}
+        t0 = time.monotonic()
+        next_sample = t0
+        period = 1.0 / rate_hz
+        for k in range(frames):
+            due = t0 + k * period
+            while (now := time.monotonic()) < due:
+                g.executor.spin_once(timeout_sec=max(0.0, due - now))
+            if now >= next_sample:
+                for fqn, pid in pids.items():
+                    rss[fqn].append((now - t0, rss_mb(pid)))
+                next_sample += sample_period_s
+                if progress is not None:
+                    progress(
+                        f"{k}/{frames} frames, {len(g.poses)} poses, "
+                        + ", ".join(f"{f} {rss[f][-1][1]:.0f} MB" for f in pids)
+                    )
+            stamp = ns_to_stamp(time.time_ns())
+            for c, cam in enumerate(cameras):
+                msg = messages[k % len(messages)][c]
+                msg.header.stamp = stamp
+                pubs[cam].publish(msg)
+        seconds = time.monotonic() - t0
+        for fqn, pid in pids.items():
+            rss[fqn].append((seconds, rss_mb(pid)))
+        g.settle(quiet_s=1.0)
+        result = g.finish()
+    lat = np.array([(p.recv_ns - p.stamp_ns) * 1e-6 for p in result.poses])
+    tenth = max(1, len(lat) // 10)
+    return SoakReport(
+        frames=frames,
+        seconds=seconds,
+        rate_hz=frames / seconds,
+        rss_mb={
+            k: (v[0][1], v[-1][1], _slope_per_10min(v[len(v) // 10 :])) for k, v in rss.items()
+        },
+        latency_ms=(
+            (float(np.median(lat[:tenth])), float(np.median(lat[-tenth:])))
+            if len(lat)
+            else (float("nan"), float("nan"))
+        ),
+        poses_received=len(result.poses),
+        exit_codes=result.exit_codes,
+    )
