@@ -197,3 +197,19 @@ def test_missing_and_corrupt_weights_name_the_file(tmp_path):
         load_estimator("fast", tmp_path / "other.pt")
     with pytest.raises(ValueError, match="unknown pose model"):
         load_estimator("yolo", bad)
+
+
+def test_interrupted_training_keeps_the_best_checkpoint(tmp_path):
+    _write_dataset(tmp_path / "data", 3, seed=4)
+    images = load_coco(tmp_path / "data")
+
+    def log(line: str) -> None:
+        if line.startswith("epoch 1:"):
+            raise KeyboardInterrupt  # Ctrl-C right after the first epoch was saved
+
+    summary = train(
+        images, tmp_path / "run", epochs=5, batch_size=2, width=8, input_size=(256, 160), log=log
+    )
+    assert summary["interrupted"] and summary["epoch"] == 1
+    est = load_estimator("fast", tmp_path / "run" / "best.pt", device="cpu")
+    assert est.meta["epoch"] == 1 and est.input_size == (256, 160)

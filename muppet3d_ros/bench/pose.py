@@ -72,10 +72,12 @@ def run_bench(quick: bool) -> list[dict]:
         rows.append(_row("keypoint_rcnn", "default (short side 800)", 1, base, speedup=1.0))
         tuned = load_estimator("keypoint_rcnn", path, preset="tuned", **common)
         s = _time(tuned, images[:n], n, 1)
-        rows.append(_row("keypoint_rcnn", "tuned (short side 800)", n, s, speedup=base / s))
+        rows.append(_row("keypoint_rcnn", "tuned (short side 800)", n, s, speedup=base[0] / s[0]))
         native = load_estimator(
             "keypoint_rcnn", path, preset="tuned", min_size=360, max_size=640, **common
         )
         s = _time(native, images[: 2 * n], 2 * n, 1)
-        rows.append(_row("keypoint_rcnn", "tuned, native 640x360", 2 * n, s, speedup=base / s))
+        rows.append(
+            _row("keypoint_rcnn", "tuned, native 640x360", 2 * n, s, speedup=base[0] / s[0])
+        )
     return rows

@@ -194,7 +194,7 @@ def _gather(maps: torch.Tensor, xs: torch.Tensor, ys: torch.Tensor) -> torch.Ten
 
 
 def decode(
-    out: dict[str, torch.Tensor], max_animals: int, snap_threshold: float = 0.1
+    out: dict[str, torch.Tensor], max_animals: int, snap_threshold: float = 0.3
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Network outputs -> ``scores (B, N)``, ``boxes (B, N, 4)``, ``keypoints (B, N, K, 3)``.
 
