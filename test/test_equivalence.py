@@ -1,10 +1,10 @@
 """The live DDS graph and the offline pipeline give the same 3D output on the sample bag.
 
 The bag's recorded detections are played into real tracker and fusion node
-processes, and the offline pipeline runs over the same bag. Under load the
-live graph can emit a frame set with a view missing (the synchroniser's
-deadline is wall-clock time); the test bounds how often that may happen and
-requires every frame set before the first such divergence to be identical.
+processes, and the offline pipeline runs over the same bag. The live
+synchroniser's deadline is wall-clock time, so on a loaded machine a view
+arriving late would make a partial frame set the offline run never makes; the
+test lengthens the deadline to rule that out and then requires identical output.
 """
 
 from __future__ import annotations
@@ -32,9 +32,12 @@ def live(tmp_path_factory) -> Path:
     # The calibration file (not the latched topic, whose arrival races the first
     # tracks) and a pause after start-up let DDS match every link before frame 0.
     calibration = str(BAG.parent / "calibration.yaml")
+    # A long sync deadline: on a loaded machine a view arriving 100 ms late would
+    # otherwise make a partial frame set that the offline run never makes.
+    slow_ok = {"fusion_node": {"sync.deadline_s": 5.0}}
     specs = [
         s
-        for s in node_specs(cameras=CAMERAS, calibration=calibration)
+        for s in node_specs(cameras=CAMERAS, calibration=calibration, overrides=slow_ok)
         if s.executable != "pose_node"
     ]
     recorder = NodeSpec(

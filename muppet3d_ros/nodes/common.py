@@ -46,6 +46,10 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
         print(f"[ERROR] {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return EXIT_STARTUP_ERROR
+    except (KeyboardInterrupt, ExternalShutdownException):
+        # Asked to stop while still starting up: a normal stop, not a failure.
+        rclpy.try_shutdown()
+        return 0
     code = 0
     try:
         rclpy.spin(node)
