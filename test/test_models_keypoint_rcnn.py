@@ -70,9 +70,10 @@ def test_tuned_preset_gives_the_same_top_detections_faster(upstream):
     t1 = time.perf_counter()
     fast = tuned.predict(images)  # both cameras in one forward pass
     t2 = time.perf_counter()
+    per_default, per_tuned = (t1 - t0) / len(ref), (t2 - t1) / len(fast)
     print(
-        f"KeypointRCNN default {t1 - t0:.2f} s, tuned+batched {t2 - t1:.2f} s, "
-        f"ratio {(t1 - t0) / (t2 - t1):.1f}x"
+        f"KeypointRCNN default {per_default:.2f} s/image, tuned+batched {per_tuned:.2f} s/image, "
+        f"ratio {per_default / per_tuned:.1f}x"
     )
     for a, b in zip(ref, fast[:1], strict=True):
         assert len(a) == len(b) == 5

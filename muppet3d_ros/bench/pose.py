@@ -29,25 +29,31 @@ def _images(n: int) -> list[np.ndarray]:
     return [renderer.render(seq, t % seq.n_frames, t % len(seq.rig)) for t in range(n)]
 
 
-def _time(estimator, images: list[np.ndarray], batch: int, repeats: int) -> float:
-    """Seconds per image, best of ``repeats`` passes over ``images`` in batches of ``batch``."""
+def _time(estimator, images: list[np.ndarray], batch: int, repeats: int) -> tuple[float, float]:
+    """Wall and CPU seconds per image, best of ``repeats`` passes in batches of ``batch``.
+
+    CPU time (all threads of this process) is what a shared machine cannot
+    hide: wall time grows with other load, CPU time does not.
+    """
     estimator.predict(images[:batch])  # warm-up
-    best = float("inf")
+    wall = cpu = float("inf")
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for i in range(0, len(images), batch):
             estimator.predict(images[i : i + batch])
-        best = min(best, (time.perf_counter() - t0) / len(images))
-    return best
+        wall = min(wall, (time.perf_counter() - t0) / len(images))
+        cpu = min(cpu, (time.process_time() - c0) / len(images))
+    return wall, cpu
 
 
-def _row(name: str, settings: str, batch: int, seconds: float, **extra: object) -> dict:
+def _row(name: str, settings: str, batch: int, t: tuple[float, float], **extra: object) -> dict:
     return {
         "stage": name,
         "settings": settings,
         "batch": batch,
-        "ms/image": seconds * 1e3,
-        "images/s": 1.0 / seconds,
+        "ms/image": t[0] * 1e3,
+        "images/s": 1.0 / t[0],
+        "cpu ms/image": t[1] * 1e3,
         **extra,
     }
 
@@ -57,9 +63,15 @@ def run_bench(quick: bool) -> list[dict]:
     images = _images(8)
     fast = load_estimator("fast", default_weights("fast"), device="cpu")
     size = "x".join(str(v) for v in fast.input_size)
-    for batch in (1, 4):
-        s = _time(fast, images, batch, 2 if quick else 5)
-        rows.append(_row("fast", f"input {size}, threads {torch.get_num_threads()}", batch, s))
+    threads = torch.get_num_threads()
+    # One thread too: on a loaded machine extra threads spin, and a node per camera
+    # (or a GPU) is the usual way to scale.
+    for n_threads in sorted({1, threads}):
+        torch.set_num_threads(n_threads)
+        for batch in (1, 4):
+            s = _time(fast, images, batch, 2 if quick else 5)
+            rows.append(_row("fast", f"input {size}, threads {n_threads}", batch, s))
+    torch.set_num_threads(threads)
 
     n = 1 if quick else 2
     with tempfile.TemporaryDirectory() as tmp:
