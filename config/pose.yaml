@@ -19,6 +19,9 @@
     cameras: [""]
     # How long a batch waits for the other cameras' frames once one has arrived (seconds).
     batch_wait_s: 0.02
+    # CPU threads for inference (0 = torch's default, one per core). One thread is fastest
+    # on a machine shared with other nodes: extra threads spin while the cores are busy.
+    threads: 1
     # QoS: images with sensor-data QoS (depth 1, only the latest frame), detections reliable.
     input_reliability: sensor_data
     output_reliability: reliable

@@ -25,6 +25,7 @@ import time
 
 import cv2
 import numpy as np
+import torch
 from muppet3d_msgs.msg import Detection2DArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
@@ -107,6 +108,7 @@ class PoseNode(Node):
                 ("max_animals", 10),
                 ("compressed", True),
                 ("batch_wait_s", 0.02),
+                ("threads", 1),
             )
         }
         cameras = self.declare_parameter(
@@ -116,6 +118,10 @@ class PoseNode(Node):
                 read_only=True, description="camera namespaces to serve; [''] = this node's own"
             ),
         ).value
+        if p["threads"] > 0:
+            # Measured on a shared 2-core machine: 1 thread 85 images/s, 2 threads 27
+            # (extra threads spin when the cores are busy); 0 keeps torch's default.
+            torch.set_num_threads(int(p["threads"]))
         if p["model"] not in KINDS:
             raise StartupError(
                 f"parameter model={p['model']!r} is not one of {list(KINDS)}; e.g. -p model:=fast"
