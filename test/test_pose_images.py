@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from sensor_msgs.msg import CompressedImage, Image
 
-from muppet3d_ros.nodes.pose_node import ImageError, compressed_to_bgr, image_to_bgr
+from muppet3d_ros.core.images import ImageError, compressed_to_bgr, image_to_bgr
 
 BGR = np.arange(4 * 5 * 3, dtype=np.uint8).reshape(4, 5, 3)
 

@@ -23,73 +23,18 @@ from __future__ import annotations
 import threading
 import time
 
-import cv2
-import numpy as np
 import torch
 from muppet3d_msgs.msg import Detection2DArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import CompressedImage, Image
 
+from ..core.images import ImageError, compressed_to_bgr, image_to_bgr
 from ..models.base import KINDS, WeightsError, load_estimator
 from .common import Diagnostics, StartupError, qos_events, qos_from_params, run, stamp_to_ns
 from .convert import detections_to_msg
 
 LOG_THROTTLE_S = 5.0
-
-# encoding -> (channels, OpenCV conversion to BGR or None)
-ENCODINGS: dict[str, tuple[int, int | None]] = {
-    "bgr8": (3, None),
-    "rgb8": (3, cv2.COLOR_RGB2BGR),
-    "bgra8": (4, cv2.COLOR_BGRA2BGR),
-    "rgba8": (4, cv2.COLOR_RGBA2BGR),
-    "mono8": (1, cv2.COLOR_GRAY2BGR),
-}
-
-
-class ImageError(ValueError):
-    """An image message that cannot be decoded; ``reason`` names the counter."""
-
-    def __init__(self, reason: str, message: str) -> None:
-        super().__init__(message)
-        self.reason = reason
-
-
-def image_to_bgr(msg: Image) -> np.ndarray:
-    """A ``sensor_msgs/Image`` as a BGR ``uint8`` array (copied), or :class:`ImageError`."""
-    if msg.encoding not in ENCODINGS:
-        raise ImageError(
-            "encoding",
-            f"unsupported encoding {msg.encoding!r}; publish one of {sorted(ENCODINGS)} "
-            "(or compressed images with compressed:=true)",
-        )
-    channels, conversion = ENCODINGS[msg.encoding]
-    h, w, step = int(msg.height), int(msg.width), int(msg.step)
-    if h == 0 or w == 0:
-        raise ImageError("empty", f"empty image ({w}x{h})")
-    if step < w * channels or len(msg.data) < step * h:
-        raise ImageError(
-            "size",
-            f"{msg.encoding} image {w}x{h} with step {step} needs {step * h} bytes "
-            f"(step >= {w * channels}), message has {len(msg.data)}",
-        )
-    rows = np.frombuffer(bytes(msg.data), np.uint8, count=step * h).reshape(h, step)
-    image = rows[:, : w * channels].reshape(h, w, channels)
-    return np.ascontiguousarray(image) if conversion is None else cv2.cvtColor(image, conversion)
-
-
-def compressed_to_bgr(msg: CompressedImage) -> np.ndarray:
-    """A ``sensor_msgs/CompressedImage`` (JPEG, PNG ...) as BGR ``uint8`` or :class:`ImageError`."""
-    if len(msg.data) == 0:
-        raise ImageError("empty", f"empty compressed image (format {msg.format!r})")
-    image = cv2.imdecode(np.frombuffer(bytes(msg.data), np.uint8), cv2.IMREAD_COLOR)
-    if image is None:
-        raise ImageError(
-            "corrupt",
-            f"compressed image ({len(msg.data)} bytes, format {msg.format!r}) is not "
-            "decodable by OpenCV (corrupt, truncated or an unsupported format)",
-        )
-    return image
 
 
 class PoseNode(Node):
