@@ -213,3 +213,25 @@ def test_interrupted_training_keeps_the_best_checkpoint(tmp_path):
     assert summary["interrupted"] and summary["epoch"] == 1
     est = load_estimator("fast", tmp_path / "run" / "best.pt", device="cpu")
     assert est.meta["epoch"] == 1 and est.input_size == (256, 160)
+
+
+def test_training_starts_from_init_weights_and_rejects_another_width(tmp_path):
+    _write_dataset(tmp_path / "data", 3, seed=5)
+    images = load_coco(tmp_path / "data")
+    torch.manual_seed(7)
+    start = FastPoseNet(width=8)
+    save_fast_pose(tmp_path / "start.pt", start, (256, 160))
+    run = dict(epochs=1, batch_size=2, input_size=(256, 160), val_fraction=0.34, log=lambda _: None)
+    # A learning rate too small to move the weights: the run ends where it started.
+    train(images, tmp_path / "a", lr=1e-9, width=8, init=tmp_path / "start.pt", **run)
+    train(images, tmp_path / "b", lr=1e-9, width=8, **run)
+    ckpt = torch.load(tmp_path / "start.pt", weights_only=True)["state_dict"]
+    with_init = torch.load(tmp_path / "a" / "last.pt", weights_only=True)["state_dict"]
+    without = torch.load(tmp_path / "b" / "last.pt", weights_only=True)["state_dict"]
+    names = [name for name, _ in start.named_parameters()]  # BN running stats do move
+    assert all(torch.equal(with_init[n], ckpt[n]) for n in names)
+    assert not all(torch.equal(without[n], ckpt[n]) for n in names)
+    with pytest.raises(WeightsError, match=r"start.pt.*width 8.*trains width 4.*--width 8"):
+        train(images, tmp_path / "c", lr=1e-3, width=4, init=tmp_path / "start.pt", **run)
+    with pytest.raises(WeightsError, match="does not exist"):
+        train(images, tmp_path / "d", width=8, init=tmp_path / "nope.pt", **run)

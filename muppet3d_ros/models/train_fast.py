@@ -21,11 +21,13 @@ import numpy as np
 import torch
 
 from ..core.keypoints import FLIP_PAIRS, NUM_KEYPOINTS
+from .base import WeightsError
 from .coco import CocoImage, read_image
 from .fast_pose import (
     DEFAULT_INPUT_SIZE,
     encode_targets,
     letterbox,
+    load_fast_pose,
     normalise,
     pose_loss,
     save_fast_pose,
@@ -115,19 +117,27 @@ def train(
     seed: int = 0,
     device: torch.device | None = None,
     log: Callable[[str], None] = print,
+    init: str | Path | None = None,
 ) -> dict[str, object]:
     """Train, keeping ``out_dir/best.pt`` (lowest validation loss) and ``out_dir/last.pt``.
 
     The validation split is the last ``val_fraction`` of the images in their
     given order (consecutive frames are near copies, so a random split would
     leak). Ctrl-C (``KeyboardInterrupt``) ends training early; the best
-    checkpoint so far stays. Returns a summary (best epoch and losses, timing).
+    checkpoint so far stays. ``init`` starts from that checkpoint's weights instead
+    of random ones (it must have this run's width; :class:`WeightsError` otherwise);
+    the optimiser and learning-rate schedule start afresh. Returns a summary (best
+    epoch and losses, timing).
     """
     device = device or torch.device("cpu")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
     torch.manual_seed(seed)
+    # The initial weights are checked before the (slow) data loading.
+    net = (_initial_weights(init, width) if init else FastPoseNet(NUM_KEYPOINTS, width)).to(device)
+    if init:
+        log(f"init: weights from {init}")
     n_val = max(1, round(len(images) * val_fraction)) if len(images) > 1 else 0
     train_items, val_items = images[: len(images) - n_val], images[len(images) - n_val :]
     t0 = time.monotonic()
@@ -141,7 +151,6 @@ def train(
         f"at {input_size[0]}x{input_size[1]} (loaded in {time.monotonic() - t0:.1f} s)"
     )
 
-    net = FastPoseNet(NUM_KEYPOINTS, width).to(device)
     opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=1e-4)
     steps_per_epoch = max(1, len(train_set) // batch_size)
     total_steps = epochs * steps_per_epoch
@@ -153,6 +162,7 @@ def train(
         "lr": lr,
         "train_images": len(train_set),
         "val_images": len(val_set),
+        "init": str(init) if init else None,
     }
     best = {"val_loss": math.inf, "epoch": -1}
     start = time.monotonic()
@@ -216,6 +226,18 @@ def train(
         "interrupted": interrupted,
         "best_path": str(out_dir / "best.pt"),
     }
+
+
+def _initial_weights(path: str | Path, width: int) -> FastPoseNet:
+    """The network of checkpoint ``path``, checked to be the architecture this run trains."""
+    net, _ = load_fast_pose(path)
+    if net.width != width or net.num_keypoints != NUM_KEYPOINTS:
+        raise WeightsError(
+            f"initial weights {str(path)!r} are FastPoseNet width {net.width} with "
+            f"{net.num_keypoints} keypoints, but this run trains width {width} with "
+            f"{NUM_KEYPOINTS} keypoints; pass --width {net.width} or leave out --init"
+        )
+    return net
 
 
 def _set_lr(

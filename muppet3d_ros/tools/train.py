@@ -53,6 +53,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sim.add_argument("--duration", type=float, default=2.0, help="seconds per scene")
     sim.add_argument("--every", type=int, default=5, help="keep every N-th frame")
     parser.add_argument("--evaluate", metavar="CKPT", help="score CKPT on --data and exit")
+    parser.add_argument(
+        "--init", metavar="CKPT", help="start from this fast pose checkpoint's weights"
+    )
     parser.add_argument("--ship", metavar="PT", help="copy the best checkpoint here when done")
 
 
@@ -115,20 +118,26 @@ def run(args: argparse.Namespace) -> int:
         log_file.flush()
 
     log(f"command: muppet3d train {' '.join(sys.argv[2:])}")
-    summary = train(
-        images,
-        out,
-        epochs=args.epochs,
-        batch_size=args.batch_size,
-        lr=args.lr,
-        width=args.width,
-        input_size=args.input_size or DEFAULT_INPUT_SIZE,
-        val_fraction=args.val_fraction,
-        time_limit_s=args.time_limit * 60 if args.time_limit else None,
-        seed=args.seed,
-        device=resolve_device(args.device),
-        log=log,
-    )
+    try:
+        summary = train(
+            images,
+            out,
+            epochs=args.epochs,
+            batch_size=args.batch_size,
+            lr=args.lr,
+            width=args.width,
+            input_size=args.input_size or DEFAULT_INPUT_SIZE,
+            val_fraction=args.val_fraction,
+            time_limit_s=args.time_limit * 60 if args.time_limit else None,
+            seed=args.seed,
+            device=resolve_device(args.device),
+            log=log,
+            init=args.init,
+        )
+    except WeightsError as exc:
+        log_file.close()
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     log(f"done: {json.dumps(summary)}")
     log_file.close()
     if args.ship and Path(summary["best_path"]).exists():
