@@ -14,6 +14,33 @@ import cv2
 import numpy as np
 
 
+def _distort(xy: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """OpenCV lens model: normalised ``xy (..., 2)`` to distorted pixels ``(..., 2)``.
+
+    ``K (..., 3, 3)`` and ``dist (..., 8)`` are one camera's or a stack of ``C``
+    cameras'; a stack's axis broadcasts against the first axis of ``xy (C, ..., 2)``.
+    """
+    lead = (slice(None),) + (None,) * (xy.ndim - 2) if K.ndim == 3 else ()
+    k1, k2, p1, p2, k3, k4, k5, k6 = (dist[..., i][lead] for i in range(8))
+    fx, fy, cx, cy, skew = (K[..., i, j][lead] for i, j in ((0, 0), (1, 1), (0, 2), (1, 2), (0, 1)))
+    x, y = xy[..., 0], xy[..., 1]
+    r2 = x * x + y * y
+    radial = (1 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1 + r2 * (k4 + r2 * (k5 + r2 * k6)))
+    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+    return np.stack([fx * xd + skew * yd + cx, fy * yd + cy], axis=-1)
+
+
+def _project(pc: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """Camera coordinates ``(..., 3)`` to distorted pixels (see :func:`_distort`); NaN behind."""
+    z = pc[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xy = pc[..., :2] / z[..., None]
+    uv = _distort(xy, K, dist)
+    uv[~(z > 0)] = np.nan
+    return uv
+
+
 @dataclass
 class Camera:
     """One calibrated camera (OpenCV model).
@@ -74,14 +101,7 @@ class Camera:
 
     def distort_normalized(self, xy: np.ndarray) -> np.ndarray:
         """Apply the lens distortion to normalised coordinates ``(..., 2)``, giving pixels."""
-        k1, k2, p1, p2, k3, k4, k5, k6 = self.dist
-        x, y = xy[..., 0], xy[..., 1]
-        r2 = x * x + y * y
-        radial = (1 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1 + r2 * (k4 + r2 * (k5 + r2 * k6)))
-        xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
-        yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
-        fx, fy, cx, cy, skew = self.K[0, 0], self.K[1, 1], self.K[0, 2], self.K[1, 2], self.K[0, 1]
-        return np.stack([fx * xd + skew * yd + cx, fy * yd + cy], axis=-1)
+        return _distort(xy, self.K, self.dist)
 
     def project(self, points: np.ndarray) -> np.ndarray:
         """Project world points ``(..., 3)`` to distorted pixels ``(..., 2)``.
@@ -89,13 +109,7 @@ class Camera:
         Points behind the camera (z <= 0) and non-finite points give NaN.
         Agrees with ``cv2.projectPoints`` where both are defined.
         """
-        pc = self.to_camera(points)
-        z = pc[..., 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xy = pc[..., :2] / z[..., None]
-        uv = self.distort_normalized(xy)
-        uv[~(z > 0)] = np.nan
-        return uv
+        return _project(self.to_camera(points), self.K, self.dist)
 
     def undistort(self, pixels: np.ndarray) -> np.ndarray:
         """Distorted pixels ``(..., 2)`` to undistorted normalised coordinates ``(..., 2)``.
@@ -120,6 +134,27 @@ class Camera:
         return (u >= 0) & (u < self.width) & (v >= 0) & (v < self.height)
 
 
+@dataclass(frozen=True)
+class RigArrays:
+    """The parameters of a rig's ``C`` cameras, stacked in rig order.
+
+    Attributes:
+        K: ``(C, 3, 3)`` camera matrices.
+        dist: ``(C, 8)`` distortion coefficients.
+        R: ``(C, 3, 3)`` world-to-camera rotations.
+        t: ``(C, 3)`` world-to-camera translations (m).
+        extrinsics: ``(C, 3, 4)`` ``[R | t]``.
+        centers: ``(C, 3)`` camera centres in world coordinates (m).
+    """
+
+    K: np.ndarray
+    dist: np.ndarray
+    R: np.ndarray
+    t: np.ndarray
+    extrinsics: np.ndarray
+    centers: np.ndarray
+
+
 @dataclass
 class Rig:
     """The cameras of one recording set-up, sharing a world frame."""
@@ -127,6 +162,9 @@ class Rig:
     cameras: list[Camera]
     world_frame: str = "world"
     _index: dict[str, int] = field(init=False, repr=False)
+    _arrays: tuple[list[object], RigArrays] | None = field(
+        init=False, repr=False, compare=False, default=None
+    )
 
     def __post_init__(self) -> None:
         names = [c.name for c in self.cameras]
@@ -160,11 +198,48 @@ class Rig:
         """A rig of the named cameras, in the given order."""
         return Rig([self[n] for n in names], self.world_frame)
 
+    @property
+    def arrays(self) -> RigArrays:
+        """The cameras' parameters stacked (:class:`RigArrays`) for all-camera numpy work.
+
+        Rebuilt when a camera's ``K``, ``dist``, ``R`` or ``t`` is assigned anew
+        (as ``cam.t = cam.t * scale`` does); arrays edited in place are not noticed.
+        """
+        # The sources themselves, not their ids: held here, they cannot be reused.
+        sources = [a for c in self.cameras for a in (c, c.K, c.dist, c.R, c.t)]
+        cached = self._arrays
+        if (
+            cached is None
+            or len(cached[0]) != len(sources)
+            or any(a is not b for a, b in zip(cached[0], sources, strict=True))
+        ):
+            R = np.stack([c.R for c in self.cameras])
+            t = np.stack([c.t for c in self.cameras])
+            arrays = RigArrays(
+                K=np.stack([c.K for c in self.cameras]),
+                dist=np.stack([c.dist for c in self.cameras]),
+                R=R,
+                t=t,
+                extrinsics=np.concatenate([R, t[:, :, None]], axis=2),
+                centers=-np.einsum("cji,cj->ci", R, t),
+            )
+            for a in vars(arrays).values():
+                a.flags.writeable = False
+            self._arrays = (sources, arrays)
+        return self._arrays[1]
+
     def project(self, points: np.ndarray) -> np.ndarray:
-        """Project world points ``(..., 3)`` into every camera: ``(C, ..., 2)``."""
-        return np.stack([c.project(points) for c in self.cameras])
+        """Project world points ``(..., 3)`` into every camera: ``(C, ..., 2)``.
+
+        One numpy pass over all cameras; equals :meth:`Camera.project` per camera.
+        """
+        a = self.arrays
+        pts = np.asarray(points, dtype=np.float64)
+        flat = pts.reshape(-1, 3)
+        pc = flat @ a.R.transpose(0, 2, 1) + a.t[:, None, :]  # (C, P, 3)
+        return _project(pc, a.K, a.dist).reshape(len(self), *pts.shape[:-1], 2)
 
     @property
     def extrinsics(self) -> np.ndarray:
-        """``(C, 3, 4)`` stack of ``[R | t]``."""
-        return np.stack([c.extrinsic for c in self.cameras])
+        """``(C, 3, 4)`` stack of ``[R | t]`` (read-only)."""
+        return self.arrays.extrinsics

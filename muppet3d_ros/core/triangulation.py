@@ -158,9 +158,9 @@ def _refine(
     roughly pixels; a step is kept per point only where it lowers the cost,
     so the refinement never makes a point worse than its start.
     """
-    R = rig.extrinsics[:, :, :3]
-    t = rig.extrinsics[:, :, 3]
-    focal = np.array([(c.K[0, 0] + c.K[1, 1]) / 2 for c in rig])
+    a = rig.arrays
+    R, t = a.R, a.t
+    focal = (a.K[:, 0, 0] + a.K[:, 1, 1]) / 2
     wf = w * focal[:, None] ** 2  # (C, M)
 
     def residuals(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -233,10 +233,12 @@ def _consensus_views(
     """
     C, M = used.shape
     a, b = np.triu_indices(C, k=1)
-    R = rig.extrinsics[:, :, :3]
+    arrays = rig.arrays
     with np.errstate(invalid="ignore", over="ignore"):
-        rays = np.einsum("cji,cmj->cmi", R, np.concatenate([xy, np.ones((C, M, 1))], axis=-1))
-    X = _ray_midpoints(np.stack([cam.center for cam in rig]), rays, a, b)  # (Pairs, M, 3)
+        rays = np.einsum(
+            "cji,cmj->cmi", arrays.R, np.concatenate([xy, np.ones((C, M, 1))], axis=-1)
+        )
+    X = _ray_midpoints(arrays.centers, rays, a, b)  # (Pairs, M, 3)
     X[~(used[a] & used[b])] = np.nan
     err = _reprojection_errors(rig, X.reshape(-1, 3), np.tile(px, (1, a.size, 1)))
     err = err.reshape(C, a.size, M).transpose(1, 0, 2)  # (Pairs, C, M)
