@@ -307,11 +307,12 @@ def rewrite_bag(src: Path, dst: Path, change: Callable[[str, Any], Any | None]) 
     """Copy a bag; ``change(topic, msg)`` may return a replacement for a detections message.
 
     Only ``/<cam>/detections`` messages are decoded and offered to ``change``
-    (returning None keeps the original bytes); their log time follows the
-    header stamp. Every other message is copied raw. Returns the counts written.
+    (returning None keeps the original bytes). Log times stay as recorded, so
+    the player publishes a changed message when the original was published
+    (a rewritten header stamp is a skewed clock, not a delayed message). Every
+    other message is copied raw. Returns the counts written.
     """
     from .bag.typestore import make_typestore
-    from .nodes.common import stamp_to_ns
 
     store = make_typestore()
     with BagReader(src, store) as reader, BagWriter(dst, store) as writer:
@@ -321,7 +322,7 @@ def rewrite_bag(src: Path, dst: Path, change: Callable[[str, Any], Any | None]) 
             if message.topic.endswith("/detections") and "ground_truth" not in message.topic:
                 new = change(message.topic, reader.decode(message))
                 if new is not None:
-                    writer.write(message.topic, stamp_to_ns(new.header.stamp), new)
+                    writer.write(message.topic, message.stamp_ns, new)
                     continue
             writer.write_raw(message.topic, message.stamp_ns, message.data)
         return dict(writer.counts)

@@ -216,6 +216,8 @@ class FusionNode(Node):
             self._warn("nocal", "tracks arrive but no rig calibration yet: dropped")
             return
         self.diagnostics.tick(f"received/{cam}")
+        # Receive time minus stamp per camera: a camera whose clock is offset stands out.
+        self.diagnostics.latency(f"age_at_receive/{cam}", (self._now_ns() - det.stamp_ns) * 1e-9)
         resets = self.sync.counters["resets"]
         frame_sets = self.sync.push(det, self._now_ns())
         if self.sync.counters["resets"] != resets:
