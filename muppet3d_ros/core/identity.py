@@ -307,13 +307,20 @@ def cluster_detections(
 
 
 def reprojection_costs(
-    rig: Rig, name: str, predicted: np.ndarray, det: Detections, config: IdentityConfig
+    rig: Rig,
+    name: str,
+    predicted: np.ndarray,
+    det: Detections,
+    config: IdentityConfig,
+    projected: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Cost of every detection of one view against every predicted 3D pose.
 
     Args:
         predicted: ``(M, K, 3)`` predicted poses (m), NaN allowed.
         det: the view's ``N`` detections.
+        projected: ``(M, K, 2)`` the predicted poses already projected into camera
+            ``name`` (a slice of :meth:`Rig.project`); projected here when ``None``.
 
     Returns:
         ``(M, N)`` mean pixel distance over keypoints with enough confidence
@@ -321,7 +328,7 @@ def reprojection_costs(
         ``sqrt(w h)``; both ``inf`` where fewer than ``min_shared_keypoints``
         keypoints are shared.
     """
-    uv = rig[name].project(predicted)  # (M, K, 2)
+    uv = rig[name].project(predicted) if projected is None else projected  # (M, K, 2)
     diff = np.linalg.norm(uv[:, None] - det.keypoints[None, :, :, :2], axis=-1)  # (M, N, K)
     valid = np.isfinite(diff) & (det.keypoints[None, :, :, 2] >= config.min_keypoint_confidence)
     count = valid.sum(axis=-1)
@@ -554,6 +561,7 @@ class IdentityManager:
             self._bound_once = bool(new_ids)
             return assigned, new_ids
         ids = self.ids
+        projected = self._project(views, predicted)
         for name, det in views.items():
             binding = self._track_to_id[name]
             hits = [(j, binding[t]) for j, t in enumerate(det.track_ids.tolist()) if t in binding]
@@ -561,7 +569,9 @@ class IdentityManager:
                 continue
             px = np.full(len(hits), np.nan)
             if predicted.shape[1] and len(ids):
-                cost, _ = reprojection_costs(self.rig, name, predicted, det, self.config)
+                cost, _ = reprojection_costs(
+                    self.rig, name, predicted, det, self.config, projected[name]
+                )
                 rows = np.searchsorted(ids, [h[1] for h in hits])
                 px = cost[rows, [h[0] for h in hits]]
             assigned[name] = {ident: (j, float(p)) for (j, ident), p in zip(hits, px, strict=True)}
@@ -570,6 +580,15 @@ class IdentityManager:
                     self._identities[ident].costs[name] = float(p)
         return assigned, new_ids
 
+    def _project(
+        self, views: Mapping[str, Detections], predicted: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        """The predicted poses projected into each camera with detections: ``{name: (M, K, 2)}``."""
+        if not (len(predicted) and predicted.shape[1]):
+            return {}
+        uv = self.rig.project(predicted)
+        return {n: uv[self.rig.index(n)] for n, d in views.items() if len(d)}
+
     def _reassociate(self, stamp_ns, views, predicted, events):
         cfg = self.config
         views = self._tracked(views)
@@ -577,13 +596,14 @@ class IdentityManager:
         col = {int(i): m for m, i in enumerate(ids)}
         assigned: dict[str, dict[int, tuple[int, float]]] = {}
         unexplained: dict[str, np.ndarray] = {}
+        projected = self._project(views, predicted)
         for name, det in views.items():
             n = len(det)
             binding = self._track_to_id[name]
             tracks = det.track_ids.tolist()
             free = np.ones(n, bool)
             if n and len(ids) and predicted.shape[1]:
-                px, cost = reprojection_costs(self.rig, name, predicted, det, cfg)
+                px, cost = reprojection_costs(self.rig, name, predicted, det, cfg, projected[name])
                 bound_col = np.array([col.get(binding.get(t, -1), -1) for t in tracks])
                 has = bound_col >= 0
                 cost[bound_col[has], np.nonzero(has)[0]] -= cfg.keep_bonus
