@@ -156,3 +156,45 @@ def test_predict_then_update_equals_step():
     np.testing.assert_allclose(predicted, gt[10], atol=0.02)
     np.testing.assert_allclose(b.update(gt[10], 10 * FPS_NS), a.step(10 * FPS_NS, gt[10]).keypoints)
     assert b.last is not None and b.last.state == FilterState.TRACKING
+
+
+def test_bank_rows_equal_independent_filters():
+    """A bank gives, row by row, exactly the numbers of one PoseFilter per identity."""
+    from muppet3d_ros.core.smoothing import PoseFilterBank
+
+    cfg = SmoothingConfig(gate_reset_after=2)
+    rng = np.random.default_rng(7)
+    bank = PoseFilterBank(cfg)
+    single: dict[int, PoseFilter] = {}
+    stamp = 0
+    for f in range(80):
+        if f in (0, 5, 20):  # identities join at different times, so clocks differ
+            new = [f + 1, f + 2]
+            bank.add(new)
+            single.update({i: PoseFilter(cfg) for i in new})
+        if f == 30:
+            bank.remove([6])
+            del single[6]
+        stamp = stamp - 50_000_000 if f == 40 else stamp + int(rng.integers(20, 60)) * 1_000_000
+        pred = bank.predict(stamp)
+        ids = bank.ids.tolist()
+        assert ids == sorted(single)
+        for m, i in enumerate(ids):
+            np.testing.assert_array_equal(pred[m], single[i].predict(stamp))
+        z = truth(np.full(1, stamp * 1e-9))[0][None] + rng.normal(0, 0.01, (len(ids), K, 3))
+        z[rng.random((len(ids), K)) < 0.2] = np.nan  # missing keypoints
+        z[rng.random((len(ids), K)) < 0.05] += 1.0  # jumps the gate rejects
+        if f in range(45, 80):
+            z[0] = np.nan  # one identity unseen long enough to be lost
+        conf = rng.uniform(0.0, 1.0, (len(ids), K))
+        out = bank.step(stamp, z, conf)
+        for m, i in enumerate(ids):
+            ref = single[i].step(stamp, z[m], conf[m])
+            np.testing.assert_array_equal(out[m], ref.keypoints)
+            np.testing.assert_array_equal(bank.v[m], ref.velocity)
+            np.testing.assert_array_equal(bank.updated[m], ref.updated)
+            np.testing.assert_array_equal(bank.gated[m], ref.gated)
+            assert bank.state[m] == ref.state
+    assert {FilterState(s) for s in bank.state} >= {FilterState.TRACKING, FilterState.LOST}
+    with pytest.raises(ValueError, match="overlap"):
+        bank.add([bank.ids[0]])

@@ -1,12 +1,12 @@
 """One fusion step per synchronised frame set: identities, triangulation, 3D smoothing.
 
 For each frame set: predict every identity's pose at the set's stamp
-(:class:`~muppet3d_ros.core.smoothing.PoseFilter`), decide which detection of
+(:class:`~muppet3d_ros.core.smoothing.PoseFilterBank`), decide which detection of
 which view feeds which identity
 (:class:`~muppet3d_ros.core.identity.IdentityManager`), triangulate all
 identities' keypoints from all views in one batch
 (:func:`~muppet3d_ros.core.triangulation.triangulate`), and fuse the result into
-each identity's filter. Pure numpy, deterministic, memory bounded by the active
+the identities' filters, all in one batch. Pure numpy, deterministic, memory bounded by the active
 identities.
 """
 
@@ -24,7 +24,7 @@ from .camera import Rig
 from .detections import Detections
 from .identity import Association, IdentityConfig, IdentityManager
 from .keypoints import NUM_KEYPOINTS
-from .smoothing import PoseFilter, SmoothingConfig
+from .smoothing import PoseFilterBank, SmoothingConfig
 from .triangulation import DEFAULT_MIN_CONFIDENCE, DEFAULT_REPROJ_GATE_PX, triangulate
 
 STATE_TENTATIVE = 0
@@ -166,12 +166,12 @@ class Fusion:
         self.config = config or FusionConfig()
         self.identity = IdentityManager(rig, self.config.identity, self.config.confidence_window)
         self.counters: dict[str, int] = {"frame_sets": 0, "unknown_camera": 0, "bad_keypoints": 0}
-        self._filters: dict[int, PoseFilter] = {}
+        self._filters = PoseFilterBank(self.config.smoothing, NUM_KEYPOINTS)
 
     def reset(self) -> None:
         """Forget all identities and filters (a restarted source); IDs are not reused."""
         self.identity.reset()
-        self._filters.clear()
+        self._filters.remove(self._filters.ids)
 
     def _clean_views(
         self, views: Mapping[str, Detections], problems: list[str]
@@ -203,29 +203,27 @@ class Fusion:
         views = self._clean_views(frame_set.views, problems)
         self.counters["frame_sets"] += 1
 
-        ids = self.identity.ids
-        predicted = np.full((len(ids), NUM_KEYPOINTS, 3), np.nan)
-        for m, i in enumerate(ids.tolist()):
-            predicted[m] = self._filters[i].predict(t)
+        # The bank's rows are the identities, ascending, like IdentityManager.ids.
+        predicted = self._filters.predict(t)
         assoc = self.identity.associate(t, views, predicted)
-        for i in assoc.retired_ids:
-            del self._filters[i]
-        for i in assoc.new_ids:
-            self._filters[i] = PoseFilter(cfg.smoothing, NUM_KEYPOINTS)
+        self._filters.remove(assoc.retired_ids)
+        self._filters.add(assoc.new_ids)
+        if not np.array_equal(self._filters.ids, assoc.ids):
+            raise RuntimeError(
+                f"filters of identities {self._filters.ids.tolist()} do not match the "
+                f"identity table {assoc.ids.tolist()}; reset the fusion through Fusion.reset"
+            )
 
         pixels, conf = self._gather(assoc, views)
         tc = cfg.triangulation
         tri = triangulate(
             self.rig, pixels, conf, tc.min_views, tc.reproj_gate_px, tc.min_confidence, tc.refine
         )
-        M = len(assoc.ids)
         triangulated = np.isfinite(tri.points).all(axis=-1)  # (M, K)
         used_conf = np.where(tri.used, conf, 0.0).sum(axis=0)
         nv = tri.num_views.astype(np.int64)
         kp_conf = np.where(triangulated, used_conf / np.maximum(nv, 1), 0.0)
-        smoothed = np.full((M, NUM_KEYPOINTS, 3), np.nan)
-        for m, i in enumerate(assoc.ids.tolist()):
-            smoothed[m] = self._filters[i].update(tri.points[m], t, kp_conf[m])
+        smoothed = self._filters.step(t, tri.points, kp_conf)
         seen = triangulated.any(axis=1)
         self.identity.observe(assoc.ids, seen, t, tri.points)
 

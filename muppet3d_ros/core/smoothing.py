@@ -1,4 +1,4 @@
-"""Causal 3D smoothing of one animal's keypoints: a batched constant-velocity Kalman filter.
+"""Causal 3D smoothing of animals' keypoints: a batched constant-velocity Kalman filter.
 
 Model (per keypoint and axis, the textbook constant-velocity filter of filterpy's
 ``KalmanFilter`` with ``F = [[1, dt], [0, 1]]``, ``H = [1, 0]`` and the
@@ -13,6 +13,8 @@ The three axes of a keypoint share ``F``, ``Q`` and ``R``, so they share the
 covariance: one 2x2 covariance per keypoint, the filter for all K x 3 channels
 runs as a few numpy operations (a 54-state filterpy ``KalmanFilter`` gives the
 same numbers at about twice the cost; ``muppet3d bench smoothing`` measures both).
+:class:`PoseFilterBank` runs the filters of many identities as one batch, each
+with its own clock; :class:`PoseFilter` is a bank of one.
 
 Each keypoint is gated on the Mahalanobis distance of its 3D innovation
 (chi-square, 3 degrees of freedom): a jump no plausible motion explains is
@@ -114,30 +116,254 @@ class FilterOutput:
     state: FilterState
 
 
-class PoseFilter:
-    """Kalman filter of one identity's K keypoints (see the module docstring)."""
+class PoseFilterBank:
+    """Kalman filters of several identities' K keypoints, stepped as one batch.
+
+    Row ``b`` is the filter of identity ``ids[b]`` (ascending); every row keeps
+    its own stamp and :class:`FilterState`, so the batch gives, row by row, the
+    numbers of independent filters (see the module docstring).
+    """
 
     def __init__(self, config: SmoothingConfig | None = None, num_keypoints: int = NUM_KEYPOINTS):
         self.config = config or SmoothingConfig()
         self.num_keypoints = num_keypoints
         self._gate_d2 = self.config.gate_d2
-        self.reset()
+        k = num_keypoints
+        self.ids = np.zeros(0, dtype=np.int64)
+        self.x = np.zeros((0, k, 3))  # positions
+        self.v = np.zeros((0, k, 3))  # velocities
+        # Covariance [[P00, P01], [P01, P11]] shared by the three axes of a keypoint.
+        self.P00 = np.zeros((0, k))
+        self.P01 = np.zeros((0, k))
+        self.P11 = np.zeros((0, k))
+        self.known = np.zeros((0, k), dtype=bool)
+        self.last_measured_ns = np.zeros((0, k), dtype=np.int64)
+        self.gated_run = np.zeros((0, k), dtype=np.int64)
+        self.stamp_ns = np.zeros(0, dtype=np.int64)
+        self.has_stamp = np.zeros(0, dtype=bool)
+        self.state = np.zeros(0, dtype=np.int64)
+        self.updated = np.zeros((0, k), dtype=bool)
+        self.gated = np.zeros((0, k), dtype=bool)
+
+    _ROW_ARRAYS = (
+        "x",
+        "v",
+        "P00",
+        "P01",
+        "P11",
+        "known",
+        "last_measured_ns",
+        "gated_run",
+        "stamp_ns",
+        "has_stamp",
+        "state",
+        "updated",
+        "gated",
+    )
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def add(self, ids: np.ndarray | list[int]) -> None:
+        """Start EMPTY filters for identities ``ids`` (not already in the bank)."""
+        new = np.asarray(ids, dtype=np.int64).reshape(-1)
+        if not new.size:
+            return
+        if np.isin(new, self.ids).any() or np.unique(new).size != new.size:
+            raise ValueError(f"identities {new.tolist()} overlap the bank's {self.ids.tolist()}")
+        rows = np.searchsorted(self.ids, new)
+        n = new.size
+        self.ids = np.insert(self.ids, rows, new)
+        for name in self._ROW_ARRAYS:
+            a = getattr(self, name)
+            setattr(self, name, np.insert(a, rows, np.zeros((n, *a.shape[1:]), a.dtype), axis=0))
+        self.reset(new)
+
+    def remove(self, ids: np.ndarray | list[int]) -> None:
+        """Drop the filters of identities ``ids``."""
+        keep = ~np.isin(self.ids, np.asarray(ids, dtype=np.int64))
+        self.ids = self.ids[keep]
+        for name in self._ROW_ARRAYS:
+            setattr(self, name, getattr(self, name)[keep])
+
+    def reset(self, ids: np.ndarray | list[int] | None = None) -> None:
+        """Forget the filters of ``ids`` (all by default): state EMPTY."""
+        rows = slice(None) if ids is None else np.isin(self.ids, np.asarray(ids, np.int64))
+        self._reset_rows(rows)
+
+    def _reset_rows(self, rows: np.ndarray | slice) -> None:
+        for name in ("x", "v", "P00", "P01", "P11"):
+            getattr(self, name)[rows] = np.nan
+        for name in ("known", "has_stamp", "updated", "gated"):
+            getattr(self, name)[rows] = False
+        for name in ("last_measured_ns", "gated_run", "stamp_ns"):
+            getattr(self, name)[rows] = 0
+        self.state[rows] = FilterState.EMPTY
+
+    def predict(self, stamp_ns: int) -> np.ndarray:
+        """Advance every filter to ``stamp_ns`` without a measurement: ``(B, K, 3)``.
+
+        As :meth:`PoseFilter.predict`, row by row.
+        """
+        self._advance(int(stamp_ns))
+        return self.x.copy()
+
+    def _advance(self, stamp_ns: int) -> None:
+        # A stamp earlier than a filter's means its source restarted.
+        back = self.has_stamp & (stamp_ns < self.stamp_ns)
+        if back.any():
+            self._reset_rows(back)
+        ahead = self.has_stamp & (stamp_ns > self.stamp_ns)
+        if ahead.any():
+            self._predict(stamp_ns, ahead)
+            expired = (
+                self.known
+                & ahead[:, None]
+                & (stamp_ns - self.last_measured_ns > self.config.max_coast_s * 1e9)
+            )
+            if expired.any():
+                self._forget(expired)
+            any_known = self.known.any(axis=1)
+            self.state = np.where(
+                ahead & any_known,
+                FilterState.COASTING,
+                np.where(ahead & (self.state != FilterState.EMPTY), FilterState.LOST, self.state),
+            )
+        self.stamp_ns = np.full(len(self), stamp_ns, dtype=np.int64)
+        self.has_stamp = np.ones(len(self), dtype=bool)
+
+    def step(
+        self,
+        stamp_ns: int,
+        measurement: np.ndarray | None = None,
+        confidence: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Advance every filter to ``stamp_ns`` and fuse its measurement (:meth:`PoseFilter.step`).
+
+        Args:
+            stamp_ns: time of the measurements.
+            measurement: ``(B, K, 3)`` triangulated keypoints (m), NaN rows where
+                missing, in the order of :attr:`ids`; ``None`` to predict only.
+            confidence: ``(B, K)`` triangulation confidences; ``None`` for 1.
+
+        Returns:
+            ``(B, K, 3)`` filtered keypoints; per-keypoint flags are in
+            :attr:`updated` and :attr:`gated`, states in :attr:`state`.
+        """
+        cfg = self.config
+        b, k = len(self), self.num_keypoints
+        self._advance(int(stamp_ns))
+        if measurement is None:
+            z = np.full((b, k, 3), np.nan)
+        else:
+            z = np.asarray(measurement, dtype=np.float64).reshape(b, k, 3)
+        has_z = np.isfinite(z).all(axis=2)
+        if confidence is None:
+            r = np.full((b, k), cfg.measurement_std**2)
+        else:
+            c = np.asarray(confidence, dtype=np.float64).reshape(b, k)
+            # fmax also maps NaN to the floor
+            c = np.minimum(np.fmax(c, cfg.min_confidence), 1.0)
+            r = (cfg.measurement_std / c) ** 2
+
+        y = z - self.x
+        S = self.P00 + r
+        d2 = (y * y).sum(axis=2) / S
+        fuse = has_z & self.known
+        gated = fuse & ~(d2 <= self._gate_d2)
+        self.gated_run = np.where(gated, self.gated_run + 1, 0)
+        restart = gated & (self.gated_run >= cfg.gate_reset_after)
+        gated &= ~restart
+        fuse &= ~gated & ~restart
+        start = (has_z & ~self.known) | restart
+
+        if fuse.any():
+            K0 = np.where(fuse, self.P00 / S, 0.0)
+            K1 = np.where(fuse, self.P01 / S, 0.0)
+            yf = np.where(fuse[..., None], y, 0.0)
+            # With K0 = K1 = 0 where not fused these leave x, v and P unchanged there.
+            self.x = self.x + K0[..., None] * yf
+            self.v = self.v + K1[..., None] * yf
+            P01 = self.P01
+            self.P00 = (1.0 - K0) * self.P00
+            self.P01 = (1.0 - K0) * P01
+            self.P11 = self.P11 - K1 * P01
+        if start.any():
+            self.x[start] = z[start]
+            self.v[start] = 0.0
+            self.P00[start] = r[start]
+            self.P01[start] = 0.0
+            self.P11[start] = cfg.init_velocity_std**2
+            self.known |= start
+            self.gated_run[start] = 0
+        updated = fuse | start
+        self.last_measured_ns = np.where(updated, stamp_ns, self.last_measured_ns)
+        self.state = np.where(updated.any(axis=1), FilterState.TRACKING, self.state)
+        self.updated, self.gated = updated, gated
+        return self.x.copy()
+
+    def _forget(self, which: np.ndarray) -> None:
+        # Unknown keypoints hold NaN state, so outputs need no masking.
+        self.known &= ~which
+        self.x[which] = np.nan
+        self.v[which] = np.nan
+        self.P00[which] = np.nan
+        self.P01[which] = np.nan
+        self.P11[which] = np.nan
+
+    def _predict(self, stamp_ns: int, rows: np.ndarray) -> None:
+        q = self.config.accel_std**2
+        # Rows share few distinct intervals (usually one): the noise terms are
+        # computed once per interval, in the scalar arithmetic of a single filter.
+        dts = np.zeros(len(self))
+        q00, q01, q11 = np.zeros(len(self)), np.zeros(len(self)), np.zeros(len(self))
+        for prev in np.unique(self.stamp_ns[rows]).tolist():
+            dt = (stamp_ns - prev) * 1e-9
+            sel = rows & (self.stamp_ns == prev)
+            dts[sel] = dt
+            q00[sel], q01[sel], q11[sel] = q * dt**4 / 4.0, q * dt**3 / 2.0, q * dt * dt
+        dt, m = dts[:, None], rows[:, None]
+        P00, P01, P11 = self.P00, self.P01, self.P11
+        self.x = np.where(m[..., None], self.x + dt[..., None] * self.v, self.x)
+        self.P00 = np.where(m, P00 + 2.0 * dt * P01 + dt * dt * P11 + q00[:, None], P00)
+        self.P01 = np.where(m, P01 + dt * P11 + q01[:, None], P01)
+        self.P11 = np.where(m, P11 + q11[:, None], P11)
+
+
+class PoseFilter:
+    """Kalman filter of one identity's K keypoints (see the module docstring): a bank of one."""
+
+    def __init__(self, config: SmoothingConfig | None = None, num_keypoints: int = NUM_KEYPOINTS):
+        self.config = config or SmoothingConfig()
+        self.num_keypoints = num_keypoints
+        self._bank = PoseFilterBank(self.config, num_keypoints)
+        self._bank.add([0])
+        self.last: FilterOutput | None = None
 
     def reset(self) -> None:
         """Forget everything (state EMPTY)."""
-        k = self.num_keypoints
-        self.x = np.full((k, 3), np.nan)  # positions
-        self.v = np.full((k, 3), np.nan)  # velocities
-        # Covariance [[P00, P01], [P01, P11]] shared by the three axes of a keypoint.
-        self.P00 = np.full(k, np.nan)
-        self.P01 = np.full(k, np.nan)
-        self.P11 = np.full(k, np.nan)
-        self.known = np.zeros(k, dtype=bool)
-        self.last_measured_ns = np.zeros(k, dtype=np.int64)
-        self.gated_run = np.zeros(k, dtype=np.int64)
-        self.stamp_ns: int | None = None
-        self.state = FilterState.EMPTY
-        self.last: FilterOutput | None = None
+        self._bank.reset()
+        self.last = None
+
+    @property
+    def state(self) -> FilterState:
+        """The filter's :class:`FilterState`."""
+        return FilterState(int(self._bank.state[0]))
+
+    @property
+    def stamp_ns(self) -> int | None:
+        """Stamp the filter was last advanced to; ``None`` when EMPTY since a reset."""
+        return int(self._bank.stamp_ns[0]) if self._bank.has_stamp[0] else None
+
+    @property
+    def x(self) -> np.ndarray:
+        """``(K, 3)`` positions (m), NaN where unknown."""
+        return self._bank.x[0]
+
+    @property
+    def v(self) -> np.ndarray:
+        """``(K, 3)`` velocities (m/s), NaN where unknown."""
+        return self._bank.v[0]
 
     def predict(self, stamp_ns: int) -> np.ndarray:
         """Advance the filter to ``stamp_ns`` without a measurement (filterpy's ``predict``).
@@ -150,24 +376,9 @@ class PoseFilter:
         ``max_coast_s`` are forgotten (NaN); the state becomes COASTING, or LOST
         when no keypoint is left.
         """
-        self._advance(int(stamp_ns))
-        return self.x.copy()
-
-    def _advance(self, stamp_ns: int) -> None:
-        if self.stamp_ns is not None and stamp_ns < self.stamp_ns:
-            self.reset()
-        if self.stamp_ns is not None and stamp_ns > self.stamp_ns:
-            self._predict((stamp_ns - self.stamp_ns) * 1e-9)
-            expired = self.known & (
-                stamp_ns - self.last_measured_ns > self.config.max_coast_s * 1e9
-            )
-            if expired.any():
-                self._forget(expired)
-            if self.known.any():
-                self.state = FilterState.COASTING
-            elif self.state != FilterState.EMPTY:
-                self.state = FilterState.LOST
-        self.stamp_ns = stamp_ns
+        if self.stamp_ns is not None and int(stamp_ns) < self.stamp_ns:
+            self.last = None  # the source restarted: the bank resets the filter
+        return self._bank.predict(stamp_ns)[0]
 
     def update(
         self, measurement: np.ndarray, stamp_ns: int, confidence: np.ndarray | None = None
@@ -196,81 +407,17 @@ class PoseFilter:
                 measurement std by ``1 / max(confidence, min_confidence)``; ``None``
                 for confidence 1.
         """
-        cfg = self.config
         k = self.num_keypoints
-        self._advance(int(stamp_ns))
-        if measurement is None:
-            z = np.full((k, 3), np.nan)
-        else:
-            z = np.asarray(measurement, dtype=np.float64).reshape(k, 3)
-        has_z = np.isfinite(z).all(axis=1)
-        if confidence is None:
-            r = np.full(k, cfg.measurement_std**2)
-        else:
-            c = np.asarray(confidence, dtype=np.float64).reshape(k)
-            # fmax also maps NaN to the floor
-            c = np.minimum(np.fmax(c, cfg.min_confidence), 1.0)
-            r = (cfg.measurement_std / c) ** 2
-
-        y = z - self.x
-        S = self.P00 + r
-        d2 = (y * y).sum(axis=1) / S
-        fuse = has_z & self.known
-        gated = fuse & ~(d2 <= self._gate_d2)
-        self.gated_run = np.where(gated, self.gated_run + 1, 0)
-        restart = gated & (self.gated_run >= cfg.gate_reset_after)
-        gated &= ~restart
-        fuse &= ~gated & ~restart
-        start = (has_z & ~self.known) | restart
-
-        if fuse.any():
-            K0 = np.where(fuse, self.P00 / S, 0.0)
-            K1 = np.where(fuse, self.P01 / S, 0.0)
-            yf = np.where(fuse[:, None], y, 0.0)
-            self.x = self.x + K0[:, None] * yf
-            self.v = self.v + K1[:, None] * yf
-            # With K0 = K1 = 0 where not fused these leave P unchanged there.
-            P01 = self.P01
-            self.P00 = (1.0 - K0) * self.P00
-            self.P01 = (1.0 - K0) * P01
-            self.P11 = self.P11 - K1 * P01
-        if start.any():
-            self.x[start] = z[start]
-            self.v[start] = 0.0
-            self.P00[start] = r[start]
-            self.P01[start] = 0.0
-            self.P11[start] = cfg.init_velocity_std**2
-            self.known |= start
-            self.gated_run[start] = 0
-        updated = fuse | start
-        if updated.any():
-            self.last_measured_ns[updated] = self.stamp_ns
-            self.state = FilterState.TRACKING
+        z = None if measurement is None else np.asarray(measurement, np.float64).reshape(1, k, 3)
+        c = None if confidence is None else np.asarray(confidence, np.float64).reshape(1, k)
+        bank = self._bank
+        keypoints = bank.step(stamp_ns, z, c)[0]
         self.last = FilterOutput(
-            keypoints=self.x.copy(),
-            velocity=self.v.copy(),
-            position_std=np.sqrt(self.P00),
-            updated=updated,
-            gated=gated,
+            keypoints=keypoints,
+            velocity=bank.v[0].copy(),
+            position_std=np.sqrt(bank.P00[0]),
+            updated=bank.updated[0],
+            gated=bank.gated[0],
             state=self.state,
         )
         return self.last
-
-    def _forget(self, which: np.ndarray) -> None:
-        # Unknown keypoints hold NaN state, so outputs need no masking.
-        self.known &= ~which
-        self.x[which] = np.nan
-        self.v[which] = np.nan
-        self.P00[which] = np.nan
-        self.P01[which] = np.nan
-        self.P11[which] = np.nan
-
-    def _predict(self, dt: float) -> None:
-        if dt <= 0.0:
-            return
-        q = self.config.accel_std**2
-        self.x = self.x + dt * self.v
-        P00, P01, P11 = self.P00, self.P01, self.P11
-        self.P00 = P00 + 2.0 * dt * P01 + dt * dt * P11 + q * dt**4 / 4.0
-        self.P01 = P01 + dt * P11 + q * dt**3 / 2.0
-        self.P11 = P11 + q * dt * dt
