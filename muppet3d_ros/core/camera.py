@@ -119,7 +119,7 @@ class Camera:
         pixels = np.asarray(pixels, dtype=np.float64)
         flat = pixels.reshape(-1, 2)
         out = np.full_like(flat, np.nan)
-        ok = np.isfinite(flat).all(axis=1)
+        ok = np.isfinite(flat[:, 0]) & np.isfinite(flat[:, 1])
         if ok.any():
             criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
             und = cv2.undistortPointsIter(

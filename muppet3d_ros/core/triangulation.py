@@ -145,7 +145,10 @@ def _reprojection_errors(rig: Rig, points: np.ndarray, pixels: np.ndarray) -> np
     # Far-off points from degenerate input overflow in the lens model; they end up inf.
     with np.errstate(over="ignore", invalid="ignore"):
         proj = rig.project(points)
-        err = np.linalg.norm(proj - pixels, axis=-1)
+        d = proj - pixels
+        # Written out over the two coordinates: numpy's reductions over a last axis
+        # this short cost more than the arithmetic.
+        err = np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1])
     return np.where(np.isfinite(err), err, np.inf)
 
 
@@ -168,7 +171,7 @@ def _refine(
         with np.errstate(divide="ignore", invalid="ignore"):
             proj = pc[..., :2] / pc[..., 2:]
         r = np.where(wf[..., None] > 0, proj - xy, 0.0)
-        cost = (wf * (r * r).sum(axis=-1)).sum(axis=0)
+        cost = (wf * (r[..., 0] * r[..., 0] + r[..., 1] * r[..., 1])).sum(axis=0)
         return r, pc, proj, cost
 
     X = points.copy()
@@ -303,7 +306,8 @@ def triangulate(
     conf = confidence.reshape(C, M)
     xy = np.stack([cam.undistort(px[c]) for c, cam in enumerate(rig)])
     with np.errstate(invalid="ignore"):
-        used = np.isfinite(xy).all(axis=-1) & np.isfinite(conf) & (conf >= min_confidence)
+        used = np.isfinite(xy[..., 0]) & np.isfinite(xy[..., 1]) & np.isfinite(conf)
+        used &= conf >= min_confidence
         used &= conf > 0
     # Only relative confidences matter; scaling by the largest keeps the weights finite.
     w = np.where(used, conf, 0.0)
