@@ -140,3 +140,15 @@ def test_bad_shapes_raise_clear_errors(rig) -> None:
         triangulate_dlt(rig.extrinsics, np.zeros((4, 2, 2)), np.ones((4, 3)))
     with pytest.raises(ValueError, match="NaN or inf"):
         triangulate_dlt(np.full((2, 3, 4), np.nan), np.zeros((2, 1, 2)))
+
+
+def test_batched_dlt_equals_per_point_svd_on_noisy_partial_views(rig) -> None:
+    rng, _, px = _scene(rig, 50, 11)
+    xy = _undistorted(rig, px + rng.normal(scale=2.0, size=px.shape))
+    w = rng.uniform(0.0, 1.0, size=xy.shape[:2])
+    w[rng.random(w.shape) < 0.3] = 0.0  # many points left with two or three views
+    loop = triangulate_pointwise_loop(rig.extrinsics, xy, w)
+    batched = triangulate_dlt(rig.extrinsics, xy, w)
+    np.testing.assert_array_equal(np.isnan(loop), np.isnan(batched))
+    assert np.isfinite(batched).all(axis=1).sum() > 400
+    np.testing.assert_allclose(batched, loop, rtol=0, atol=1e-9)

@@ -70,8 +70,11 @@ def triangulate_dlt(P: np.ndarray, xy: np.ndarray, weights: np.ndarray | None = 
 
     Each view adds the rows ``x P_3 - P_1`` and ``y P_3 - P_2`` (normalised to unit
     length for conditioning, then multiplied by the view's weight) to a ``(2C, 4)``
-    system per point; the point is the right singular vector of the smallest
-    singular value, found by one batched SVD of shape ``(N, 2C, 4)``.
+    system ``A`` per point; the point is the right singular vector of the smallest
+    singular value, found as the eigenvector of the smallest eigenvalue of the
+    ``(4, 4)`` normal matrix ``A^T A`` (one batched ``eigh``: about half the time of
+    a batched SVD of ``A`` and, with unit rows, the same point to well below 1e-9 m;
+    ``test_triangulation`` checks it against the per-point SVD).
 
     Args:
         P: ``(C, 3, 4)`` projection matrices of undistorted normalised coordinates
@@ -105,8 +108,8 @@ def triangulate_dlt(P: np.ndarray, xy: np.ndarray, weights: np.ndarray | None = 
     out = np.full((n, 3), np.nan)
     solvable = ok.sum(axis=0) >= 2
     if solvable.any():
-        vh = np.linalg.svd(A[solvable], full_matrices=False)[2]
-        X = vh[:, -1, :]
+        As = A[solvable]
+        X = np.linalg.eigh(As.swapaxes(1, 2) @ As)[1][..., 0]
         with np.errstate(divide="ignore", invalid="ignore"):
             pts = X[:, :3] / X[:, 3:]
         out[solvable] = np.where(np.isfinite(pts).all(axis=1, keepdims=True), pts, np.nan)
