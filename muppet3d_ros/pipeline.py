@@ -12,6 +12,7 @@ deterministic and as fast as the machine allows.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -114,6 +115,7 @@ class PipelineResult:
     tracks: dict[str, list[Detections]]
     counters: dict[str, int]
     problems: list[str]
+    interrupted: bool = False  # Ctrl-C: the frames before it were processed
 
 
 class Pipeline:
@@ -237,36 +239,43 @@ def run_on_bag(
     else:
         raise ValueError(f"source must be 'images' or 'detections', got {source!r}")
 
-    with BagReader(bag) as reader:
-        present = set(reader.select(topics=list(topics)))
-        if not present:
-            raise ValueError(f"bag {bag} has none of the topics {sorted(topics)}")
-        total = max(reader.topics[t].message_count for t in present)
-        for done, group in enumerate(_frames(reader, topics), start=1):
-            if source == "images":
-                views, images = [], []
-                for cam, msg in group:
-                    try:
-                        images.append(compressed_to_bgr(msg) if compressed else image_to_bgr(msg))
-                        views.append((cam, msg))
-                    except ImageError as exc:
-                        pipeline._count(f"dropped/{cam}/image_{exc.reason}")
-                        pipeline.result.problems.append(f"{cam}: {exc}")
-                for (cam, msg), det in zip(views, estimator.predict(images), strict=True):
-                    meta = _meta(msg, cam)
-                    det.stamp_ns, det.camera, det.frame_id = (
-                        meta["stamp_ns"],
-                        cam,
-                        meta["frame_id"],
-                    )
-                    pipeline.push(det)
-            else:
-                for cam, msg in group:
-                    det, problems = detections_from_msg(msg)
-                    pipeline.result.problems += problems
-                    det.camera = cam
-                    pipeline.push(det)
-            if progress:
-                progress(done, total)
+    try:
+        with BagReader(bag) as reader:
+            present = set(reader.select(topics=list(topics)))
+            if not present:
+                raise ValueError(f"bag {bag} has none of the topics {sorted(topics)}")
+            total = max(reader.topics[t].message_count for t in present)
+            for done, group in enumerate(_frames(reader, topics), start=1):
+                if source == "images":
+                    views, images = [], []
+                    for cam, msg in group:
+                        try:
+                            images.append(
+                                compressed_to_bgr(msg) if compressed else image_to_bgr(msg)
+                            )
+                            views.append((cam, msg))
+                        except ImageError as exc:
+                            pipeline._count(f"dropped/{cam}/image_{exc.reason}")
+                            pipeline.result.problems.append(f"{cam}: {exc}")
+                    for (cam, msg), det in zip(views, estimator.predict(images), strict=True):
+                        meta = _meta(msg, cam)
+                        det.stamp_ns, det.camera, det.frame_id = (
+                            meta["stamp_ns"],
+                            cam,
+                            meta["frame_id"],
+                        )
+                        pipeline.push(det)
+                else:
+                    for cam, msg in group:
+                        det, problems = detections_from_msg(msg)
+                        pipeline.result.problems += problems
+                        det.camera = cam
+                        pipeline.push(det)
+                if progress:
+                    progress(done, total)
+    except KeyboardInterrupt:
+        # Keep what was processed: the caller writes and scores it.
+        pipeline.result.interrupted = True
+        print("interrupted: finishing with the frames processed so far", file=sys.stderr)
     pipeline.finish()
     return pipeline.result

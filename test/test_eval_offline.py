@@ -110,3 +110,17 @@ def test_eval_command_says_what_is_wrong_with_a_bag_without_truth(tmp_path: Path
     )
     assert run.returncode == 2
     assert "no /ground_truth/poses topic" in run.stderr
+
+
+def test_an_interrupted_run_keeps_the_frames_it_processed(sim_bag) -> None:
+    from muppet3d_ros.pipeline import run_on_bag
+
+    bag, seq = sim_bag
+
+    def stop_at_ten(done: int, total: int) -> None:
+        if done == 10:
+            raise KeyboardInterrupt
+
+    result = run_on_bag(bag, source="detections", progress=stop_at_ten)
+    assert result.interrupted
+    assert 8 <= len(result.outputs) <= 10 < seq.n_frames

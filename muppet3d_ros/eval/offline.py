@@ -126,6 +126,7 @@ def evaluate_bag(
             "frame_sets_fused": len(result.outputs),
             "outputs_off_frames": off_frames,
             "pipeline_counters": result.counters,
+            "interrupted": result.interrupted,
         },
     )
 
@@ -149,15 +150,19 @@ def evaluate_pop3d(
     period_ns = 1_000_000_000 // 30
     total = len(seq.frames) if max_frames is None else min(max_frames, len(seq.frames))
     progress = progress_printer("eval 3D-POP")
-    for i in range(total):
-        frames = [next(v, None) for v in videos]
-        if any(f is None for f in frames):
-            break
-        images = [img for _, img in frames]  # type: ignore[misc]
-        for cam, det in zip(seq.cameras, estimator.predict(images), strict=True):
-            det.camera, det.stamp_ns = cam, int(seq.frames[i] - seq.frames[0]) * period_ns
-            pipeline.push(det)
-        progress(i + 1, total)
+    try:
+        for i in range(total):
+            frames = [next(v, None) for v in videos]
+            if any(f is None for f in frames):
+                break
+            images = [img for _, img in frames]  # type: ignore[misc]
+            for cam, det in zip(seq.cameras, estimator.predict(images), strict=True):
+                det.camera, det.stamp_ns = cam, int(seq.frames[i] - seq.frames[0]) * period_ns
+                pipeline.push(det)
+            progress(i + 1, total)
+    except KeyboardInterrupt:
+        pipeline.result.interrupted = True
+        print("interrupted: scoring the frames processed so far", file=sys.stderr)
     pipeline.finish()
     result = pipeline.result
     tracks = tracks3d_from_outputs(result.outputs)
@@ -181,5 +186,5 @@ def evaluate_pop3d(
         frames=seq.frames,
         match=match,
         num_animals=seq.num_individuals,
-        meta={"sequence": seq.path.name, "frames_run": total},
+        meta={"sequence": seq.path.name, "frames_run": total, "interrupted": result.interrupted},
     )
