@@ -329,7 +329,10 @@ def reprojection_costs(
         keypoints are shared.
     """
     uv = rig[name].project(predicted) if projected is None else projected  # (M, K, 2)
-    diff = np.linalg.norm(uv[:, None] - det.keypoints[None, :, :, :2], axis=-1)  # (M, N, K)
+    kp = det.keypoints
+    du = uv[:, None, :, 0] - kp[None, :, :, 0]
+    dv = uv[:, None, :, 1] - kp[None, :, :, 1]
+    diff = np.sqrt(du * du + dv * dv)  # (M, N, K); cheaper than a norm over a 2-long axis
     valid = np.isfinite(diff) & (det.keypoints[None, :, :, 2] >= config.min_keypoint_confidence)
     count = valid.sum(axis=-1)
     px = np.where(valid, diff, 0.0).sum(axis=-1) / np.maximum(count, 1)
