@@ -240,3 +240,22 @@ def test_after_a_silence_the_first_camera_back_waits_for_the_others():
         out += sync.push(det(cam, t), now_ns=t + 2 * MS)
     assert len(out) == 1 and sorted(out[0].views) == CAMS
     assert sync.counters["dropped_incomplete"] == 0 and sync.counters["dropped_late"] == 0
+
+
+def test_a_camera_running_ahead_does_not_make_the_others_late():
+    sync = make()
+    ahead = 400 * MS
+    out = []
+    # cam2's frames arrive first and alone; the other cameras' frames of the same
+    # instants come after the deadline (a drained backlog on one side).
+    for f in range(3):
+        t = 1000 * MS + f * 33 * MS
+        out += sync.push(det("cam2", t + ahead), now_ns=t)
+    out += sync.poll(now_ns=1000 * MS + 300 * MS)
+    for f in range(3):
+        t = 1000 * MS + f * 33 * MS
+        for cam in ("cam0", "cam1", "cam3"):
+            out += sync.push(det(cam, t), now_ns=1400 * MS)
+    out += sync.poll(now_ns=1600 * MS)
+    assert sync.counters["dropped_late"] == 0
+    assert [sorted(fs.views) for fs in out].count(["cam0", "cam1", "cam3"]) == 3

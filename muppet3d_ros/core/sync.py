@@ -292,9 +292,10 @@ class FrameSynchronizer:
                 return out
             for c in present:
                 self._buffers[c].pop(0)
-            self._horizon_ns = end
-            self._purge_horizon()
             if len(present) < self.min_views:
+                # Only emitted sets move the horizon: a camera running ahead of the
+                # others (a backlog draining, an offset clock) must not turn their
+                # older messages into late ones.
                 self._count(
                     "dropped_incomplete",
                     f"dropped window at {pivot.stamp_ns} ns with only {sorted(present)} "
@@ -302,6 +303,8 @@ class FrameSynchronizer:
                     len(present),
                 )
                 continue
+            self._horizon_ns = end
+            self._purge_horizon()
             views = {c: present[c].det for c in self.cameras if c in present}
             stamps = sorted(p.stamp_ns for p in present.values())
             missing = [c for c in self.cameras if c not in present]
