@@ -192,7 +192,7 @@ class LocalGraph:
             probe.destroy_node()
             rclpy.shutdown(context=context)
 
-    def stop(self, fqn: str, timeout: float = 20.0, signal_it: bool = True) -> int:
+    def stop(self, fqn: str, timeout: float = 40.0, signal_it: bool = True) -> int:
         """SIGINT one node and wait for it; returns its exit code (-9 if it had to be killed).
 
         A second SIGINT would interrupt the node's own shutdown, so ``signal_it``

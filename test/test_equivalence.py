@@ -2,9 +2,11 @@
 
 The bag's recorded detections are played into real tracker and fusion node
 processes, and the offline pipeline runs over the same bag. The live
-synchroniser's deadline is wall-clock time, so on a loaded machine a view
-arriving late would make a partial frame set the offline run never makes; the
-test lengthens the deadline to rule that out and then requires identical output.
+synchroniser's deadline is wall-clock time and its queues keep the last N
+messages, so on a loaded machine a view arriving late or overwritten would make
+a partial frame set the offline run never makes; the test lengthens the
+deadline and deepens the queues to rule that out and then requires identical
+output.
 """
 
 from __future__ import annotations
@@ -32,9 +34,13 @@ def live(tmp_path_factory) -> Path:
     # The calibration file (not the latched topic, whose arrival races the first
     # tracks) and a pause after start-up let DDS match every link before frame 0.
     calibration = str(BAG.parent / "calibration.yaml")
-    # A long sync deadline: on a loaded machine a view arriving 100 ms late would
-    # otherwise make a partial frame set that the offline run never makes.
-    slow_ok = {"fusion_node": {"sync.deadline_s": 5.0}}
+    # A long sync deadline and deep queues: on a loaded machine a view arriving
+    # 100 ms late, or overwritten in a full KEEP_LAST queue, would otherwise make a
+    # partial frame set that the offline run never makes.
+    slow_ok = {
+        "fusion_node": {"sync.deadline_s": 5.0, "queue_depth": 500},
+        "tracker_node": {"queue_depth": 500},
+    }
     specs = [
         s
         for s in node_specs(cameras=CAMERAS, calibration=calibration, overrides=slow_ok)
