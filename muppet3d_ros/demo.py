@@ -54,7 +54,7 @@ def run_graph(
     rig = bag_rig(bag)
     cameras = rig.names
     env = {
-        "ROS_DOMAIN_ID": os.environ.get("ROS_DOMAIN_ID", str(random.randint(102, 200) % 101 + 1)),
+        "ROS_DOMAIN_ID": os.environ.get("ROS_DOMAIN_ID", str(random.randint(1, 101))),
         "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
     }
     recorded = out / "output_bag"

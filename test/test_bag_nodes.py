@@ -20,7 +20,7 @@ TS = make_typestore()
 String = TS.types["std_msgs/msg/String"]
 Header = TS.types["std_msgs/msg/Header"]
 Time = TS.types["builtin_interfaces/msg/Time"]
-ENV = {**os.environ, "ROS_DOMAIN_ID": "14", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+ENV = dict(os.environ)  # the session's own DDS domain (conftest.py)
 N = 40
 PERIOD_NS = 25_000_000  # 1 s of bag
 

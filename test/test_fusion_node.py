@@ -46,13 +46,6 @@ BODY = np.array(
 )
 
 
-@pytest.fixture(autouse=True)
-def domain(monkeypatch):
-    # This module's own DDS domain, for the test process and the node it starts.
-    monkeypatch.setenv("ROS_DOMAIN_ID", "12")
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-
-
 def pose_at(k: int) -> np.ndarray:
     return BODY + np.array([0.1, 0.0, 0.0]) * k * FRAME_NS * 1e-9  # 0.1 m/s along x
 

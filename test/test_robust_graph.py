@@ -42,17 +42,8 @@ _next = [0]
 T = make_typestore().types  # bag rewrites build rosbags messages
 
 
-@pytest.fixture(scope="module", autouse=True)
-def domain():
-    mp = pytest.MonkeyPatch()
-    mp.setenv("ROS_DOMAIN_ID", "61")
-    mp.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    yield
-    mp.undo()
-
-
 @pytest.fixture(scope="module")
-def graph(tmp_path_factory, domain):
+def graph(tmp_path_factory):
     work = tmp_path_factory.mktemp("robust")
     g = DetectionGraph(
         work,
@@ -225,10 +216,6 @@ def test_no_animals_for_a_while_then_back(graph, tmp_path):
 # A camera whose stream runs ahead of the others (a tracker that restarts while the others
 # are backlogged, a clock that runs ahead) opens windows the others' older messages then
 # arrive "late" for: core/sync.py drops them (sync/dropped_late) and the fusion starves.
-AHEAD_BUG = "synchroniser drops the other cameras as late when one camera runs ahead"
-
-
-@pytest.mark.xfail(reason=AHEAD_BUG, strict=False)
 def test_tracker_killed_and_restarted(graph, tmp_path):
     seq, bag = scenario_bag(tmp_path, duration_s=20.0, seed=5)
     graph.settle(quiet_s=1.2)
@@ -261,7 +248,6 @@ def test_tracker_killed_and_restarted(graph, tmp_path):
     }
 
 
-@pytest.mark.xfail(reason=AHEAD_BUG, strict=False)
 def test_stamp_skew_beyond_the_sync_window(graph, tmp_path):
     # Long enough that the fusion's latency window (300 messages) holds this scenario only.
     seq, bag = scenario_bag(tmp_path, duration_s=11.0, seed=6)
