@@ -259,3 +259,35 @@ def test_a_camera_running_ahead_does_not_make_the_others_late():
     out += sync.poll(now_ns=1600 * MS)
     assert sync.counters["dropped_late"] == 0
     assert [sorted(fs.views) for fs in out].count(["cam0", "cam1", "cam3"]) == 3
+
+
+def test_a_camera_with_a_wrong_clock_is_left_out_and_reported():
+    sync = make()
+    out = []
+    for f in range(40):
+        t = 1000 * MS + f * 33 * MS
+        for cam in CAMS[:3]:
+            out += sync.push(det(cam, t), now_ns=t + 5 * MS)
+        out += sync.push(det("cam3", t + 400 * MS), now_ns=t + 5 * MS)  # clock 0.4 s ahead
+    events = [text for kind, text in sync.pop_events() if kind == "clock_offset_detected"]
+    assert len(events) == 1 and "cam3" in events[0] and "ahead" in events[0]
+    assert sync.counters["dropped_clock_offset"] >= 25
+    # Once detected, frame sets come from the three cameras that agree, without waiting.
+    late = [fs for fs in out if fs.stamp_ns > 1000 * MS + 15 * 33 * MS]
+    assert late and all(sorted(fs.views) == CAMS[:3] for fs in late)
+    # The clock is fixed: the camera is taken back.
+    for f in range(40, 80):
+        t = 1000 * MS + f * 33 * MS
+        for cam in CAMS:
+            out += sync.push(det(cam, t), now_ns=t + 5 * MS)
+    assert sorted(out[-1].views) == CAMS
+    assert any("agrees again" in text for _, text in sync.pop_events())
+
+
+def test_two_cameras_cannot_outvote_each_other():
+    sync = make()
+    for f in range(30):
+        t = 1000 * MS + f * 33 * MS
+        sync.push(det("cam0", t), now_ns=t)
+        sync.push(det("cam1", t + 400 * MS), now_ns=t)
+    assert sync.counters["clock_offset_detected"] == 0

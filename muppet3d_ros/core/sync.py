@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import bisect
 import collections
+import statistics
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -83,7 +84,13 @@ COUNTER_NAMES = (
     "resets",
     "went_stale",
     "rejoined",
+    "dropped_clock_offset",
+    "clock_offset_detected",
 )
+
+# Messages per camera whose (arrival - stamp) median decides a clock offset.
+OFFSET_WINDOW = 30
+OFFSET_MIN_SAMPLES = 10
 
 
 class FrameSynchronizer:
@@ -100,6 +107,12 @@ class FrameSynchronizer:
         max_buffer: messages buffered per camera; the oldest is dropped beyond it.
         reset_jump_ns: a stamp this far behind the newest stamp of the same camera
             means the source restarted (a bag loop): buffers and history are cleared.
+        max_clock_offset_ns: with three cameras or more, a camera whose stamps
+            sit this far from the others' (median of arrival - stamp, against the
+            median over cameras, up to ``reset_jump_ns``) has a wrong clock: its
+            messages are left out, counted and reported, until it agrees again
+            within half of it. Its frames would otherwise meet the others' frames
+            of another instant.
     """
 
     def __init__(
@@ -111,6 +124,7 @@ class FrameSynchronizer:
         min_views: int = 2,
         max_buffer: int = 30,
         reset_jump_ns: int = 1_000_000_000,
+        max_clock_offset_ns: int = 200_000_000,
     ) -> None:
         if not cameras:
             raise ValueError("FrameSynchronizer needs at least one camera name")
@@ -131,6 +145,7 @@ class FrameSynchronizer:
         self.min_views = int(min_views)
         self.max_buffer = int(max_buffer)
         self.reset_jump_ns = int(reset_jump_ns)
+        self.max_clock_offset_ns = int(max_clock_offset_ns)
         self.counters: dict[str, int] = dict.fromkeys(COUNTER_NAMES, 0)
         # Bounded, so an owner that never reads them cannot make memory grow.
         self._events: collections.deque[tuple[str, str]] = collections.deque(maxlen=MAX_EVENTS)
@@ -147,6 +162,10 @@ class FrameSynchronizer:
         # restart, while a camera whose clock is merely offset is not.
         self._newest_ns: dict[str, int | None] = dict.fromkeys(self.cameras)
         self._grace_until_ns = -1
+        self._lag: dict[str, collections.deque[int]] = {
+            c: collections.deque(maxlen=OFFSET_WINDOW) for c in self.cameras
+        }
+        self._offset: dict[str, bool] = dict.fromkeys(self.cameras, False)
 
     # ------------------------------------------------------------------ input
 
@@ -177,6 +196,9 @@ class FrameSynchronizer:
         if self._stale[cam]:
             self._stale[cam] = False
             self._count("rejoined", f"camera {cam} publishes again and rejoins the sync")
+        if self._clock_offset(cam, stamp, now_ns):
+            self.counters["dropped_clock_offset"] += 1
+            return self._drain(now_ns)
         if self._horizon_ns is not None and stamp <= self._horizon_ns:
             self._count(
                 "dropped_late",
@@ -258,6 +280,34 @@ class FrameSynchronizer:
         self.counters["dropped_reset"] += pending
         self._clear()
 
+    def _clock_offset(self, cam: str, stamp: int, now_ns: int) -> bool:
+        """Whether ``cam``'s clock is off from the others' (see ``max_clock_offset_ns``)."""
+        newest = self._newest_ns[cam]
+        if newest is not None and stamp > newest + self.reset_jump_ns:
+            self._lag[cam].clear()  # a new source (the next bag): its history starts here
+        self._lag[cam].append(now_ns - stamp)
+        enough = {c: lag for c, lag in self._lag.items() if len(lag) >= OFFSET_MIN_SAMPLES}
+        if len(enough) < 3 or cam not in enough:
+            return self._offset[cam]
+        medians = {c: statistics.median(lag) for c, lag in enough.items()}
+        offset = medians[cam] - statistics.median(medians.values())
+        # Beyond reset_jump the "offset" is cameras still switching from one source
+        # to the next; such stamps never meet in a window anyway.
+        if not self._offset[cam] and self.max_clock_offset_ns < abs(offset) <= self.reset_jump_ns:
+            self._offset[cam] = True
+            self._buffers[cam].clear()
+            ahead = "ahead of" if offset < 0 else "behind"
+            self._count(
+                "clock_offset_detected",
+                f"camera {cam}'s stamps are {abs(offset) * 1e-6:.0f} ms {ahead} the other "
+                "cameras' (median arrival - stamp): its frames are left out of frame sets "
+                "until it agrees again; fix the camera's clock (PTP/NTP) or its driver's stamps",
+            )
+        elif self._offset[cam] and abs(offset) <= self.max_clock_offset_ns / 2:
+            self._offset[cam] = False
+            self._events.append(("clock_offset_detected", f"camera {cam}'s clock agrees again"))
+        return self._offset[cam]
+
     def _update_stale(self, now_ns: int) -> None:
         assert self._start_ns is not None
         if now_ns < self._grace_until_ns:
@@ -286,7 +336,7 @@ class FrameSynchronizer:
             undecided = [
                 c
                 for c in self.cameras
-                if not self._stale[c] and c not in present and c not in heads
+                if not (self._stale[c] or self._offset[c]) and c not in present and c not in heads
             ]
             if undecided and now_ns - pivot.arrival_ns < self.deadline_ns:
                 return out
