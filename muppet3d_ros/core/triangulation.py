@@ -168,36 +168,45 @@ def _refine(
     R, t = a.R, a.t
     focal = (a.K[:, 0, 0] + a.K[:, 1, 1]) / 2
     wf = w * focal[:, None] ** 2  # (C, M)
+    wf4 = wf[..., None, None]
+    use3 = wf[..., None] > 0
+    use4 = wf4 > 0
+    eye = np.eye(3)
+    Rxy, Rz = R[:, None, :2, :], R[:, None, 2:3, :]
+    Rt = R.transpose(0, 2, 1)
 
     def residuals(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        pc = X @ R.transpose(0, 2, 1) + t[:, None, :]  # (C, M, 3)
+        pc = X @ Rt + t[:, None, :]  # (C, M, 3)
         with np.errstate(divide="ignore", invalid="ignore"):
             proj = pc[..., :2] / pc[..., 2:]
-        r = np.where(wf[..., None] > 0, proj - xy, 0.0)
+        r = np.where(use3, proj - xy, 0.0)
         cost = (wf * (r[..., 0] * r[..., 0] + r[..., 1] * r[..., 1])).sum(axis=0)
         return r, pc, proj, cost
 
     X = points.copy()
     r, pc, proj, cost = residuals(X)
-    for _ in range(iterations):
+    for it in range(iterations):
         # d(proj_j)/dX = (R_j - proj_j R_3) / z for j = x, y: (C, M, 2, 3).
         with np.errstate(divide="ignore", invalid="ignore"):
-            J = (R[:, None, :2, :] - proj[..., None] * R[:, None, 2:3, :]) / pc[..., 2, None, None]
-        J = np.where(wf[..., None, None] > 0, J, 0.0)
-        WJt = (wf[..., None, None] * J).swapaxes(-1, -2)  # (C, M, 3, 2)
+            J = (Rxy - proj[..., None] * Rz) / pc[..., 2, None, None]
+        J = np.where(use4, J, 0.0)
+        WJt = (wf4 * J).swapaxes(-1, -2)  # (C, M, 3, 2)
         H = (WJt @ J).sum(axis=0)
         g = (WJt @ r[..., None]).sum(axis=0)[..., 0]
         ok = np.isfinite(H).all(axis=(1, 2)) & np.isfinite(g).all(axis=1) & np.isfinite(cost)
         damping = 1e-9 * np.trace(H, axis1=1, axis2=2) + 1e-300
-        H = np.where(ok[:, None, None], H + damping[:, None, None] * np.eye(3), np.eye(3))
+        H = np.where(ok[:, None, None], H + damping[:, None, None] * eye, eye)
         step = np.linalg.solve(H, np.where(ok[:, None], -g, 0.0)[..., None])[..., 0]
         X_new = X + step
         r_new, pc_new, proj_new, cost_new = residuals(X_new)
         better = ok & (cost_new < cost)
         X = np.where(better[:, None], X_new, X)
-        r = np.where(better[None, :, None], r_new, r)
-        pc = np.where(better[None, :, None], pc_new, pc)
-        proj = np.where(better[None, :, None], proj_new, proj)
+        if it + 1 == iterations:
+            break  # the residuals of the last step are not needed
+        better3 = better[None, :, None]
+        r = np.where(better3, r_new, r)
+        pc = np.where(better3, pc_new, pc)
+        proj = np.where(better3, proj_new, proj)
         cost = np.where(better, cost_new, cost)
     return X
 
