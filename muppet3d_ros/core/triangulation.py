@@ -15,6 +15,7 @@ usable views comes back as NaN, never as a guess.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 
@@ -141,7 +142,9 @@ def triangulate_pointwise_loop(
 
 
 def _reprojection_errors(rig: Rig, points: np.ndarray, pixels: np.ndarray) -> np.ndarray:
-    """``(C, M)`` pixel distances between projected ``points (M, 3)`` and ``pixels (C, M, 2)``.
+    """``(C, ...)`` pixel distances between projected ``points (..., 3)`` and ``pixels``.
+
+    ``pixels`` broadcasts against the projections ``(C, ..., 2)``.
 
     Non-finite distances (NaN points, points behind a camera) become inf.
     """
@@ -233,6 +236,18 @@ def _ray_midpoints(
         return 0.5 * (ca + s[..., None] * da + cb + t[..., None] * db)
 
 
+@cache
+def _view_pairs(num_cameras: int) -> tuple[np.ndarray, np.ndarray]:
+    """Both views of every pair of ``num_cameras`` cameras, read-only.
+
+    Built once per rig size: ``np.triu_indices`` costs more than the pairing it serves.
+    """
+    a, b = np.triu_indices(num_cameras, k=1)
+    a.flags.writeable = False
+    b.flags.writeable = False
+    return a, b
+
+
 def _consensus_views(
     rig: Rig, xy: np.ndarray, px: np.ndarray, used: np.ndarray, min_views: int, gate: float
 ) -> np.ndarray:
@@ -247,7 +262,7 @@ def _consensus_views(
     keep all their views.
     """
     C, M = used.shape
-    a, b = np.triu_indices(C, k=1)
+    a, b = _view_pairs(C)
     arrays = rig.arrays
     with np.errstate(invalid="ignore", over="ignore"):
         rays = np.einsum(
@@ -255,8 +270,7 @@ def _consensus_views(
         )
     X = _ray_midpoints(arrays.centers, rays, a, b)  # (Pairs, M, 3)
     X[~(used[a] & used[b])] = np.nan
-    err = _reprojection_errors(rig, X.reshape(-1, 3), np.tile(px, (1, a.size, 1)))
-    err = err.reshape(C, a.size, M).transpose(1, 0, 2)  # (Pairs, C, M)
+    err = _reprojection_errors(rig, X, px[:, None]).transpose(1, 0, 2)  # (Pairs, C, M)
     inl = used[None] & np.isfinite(err) & (err <= gate)
     count = inl.sum(axis=1)  # (Pairs, M)
     cost = np.where(inl, err, 0.0).sum(axis=1)
