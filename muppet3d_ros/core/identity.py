@@ -329,16 +329,23 @@ def reprojection_costs(
         keypoints are shared.
     """
     uv = rig[name].project(predicted) if projected is None else projected  # (M, K, 2)
-    kp = det.keypoints
-    du = uv[:, None, :, 0] - kp[None, :, :, 0]
-    dv = uv[:, None, :, 1] - kp[None, :, :, 1]
-    diff = np.sqrt(du * du + dv * dv)  # (M, N, K); cheaper than a norm over a 2-long axis
-    valid = np.isfinite(diff) & (det.keypoints[None, :, :, 2] >= config.min_keypoint_confidence)
+    return _costs(uv, det.keypoints, det.boxes, config)
+
+
+def _costs(
+    uv: np.ndarray, kp: np.ndarray, boxes: np.ndarray, config: IdentityConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`reprojection_costs` of projections ``uv (..., M, K, 2)`` against keypoints
+    ``kp (..., N, K, 3)`` and boxes ``(..., N, 4)``, over any leading (view) axes."""
+    du = uv[..., :, None, :, 0] - kp[..., None, :, :, 0]
+    dv = uv[..., :, None, :, 1] - kp[..., None, :, :, 1]
+    diff = np.sqrt(du * du + dv * dv)  # (..., M, N, K); cheaper than a norm over a 2-long axis
+    valid = np.isfinite(diff) & (kp[..., None, :, :, 2] >= config.min_keypoint_confidence)
     count = valid.sum(axis=-1)
     px = np.where(valid, diff, 0.0).sum(axis=-1) / np.maximum(count, 1)
     px = np.where(count >= config.min_shared_keypoints, px, np.inf)
-    wh = np.clip(det.boxes[:, 2:] - det.boxes[:, :2], 1.0, None)
-    return px, px / np.sqrt(wh[:, 0] * wh[:, 1])[None, :]
+    wh = np.clip(boxes[..., 2:] - boxes[..., :2], 1.0, None)
+    return px, px / np.sqrt(wh[..., 0] * wh[..., 1])[..., None, :]
 
 
 @dataclass
@@ -592,6 +599,27 @@ class IdentityManager:
         uv = self.rig.project(predicted)
         return {n: uv[self.rig.index(n)] for n, d in views.items() if len(d)}
 
+    def _view_costs(
+        self, views: Mapping[str, Detections], predicted: np.ndarray
+    ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """:func:`reprojection_costs` of every view with detections, all views in one pass.
+
+        The views' detections are stacked, padded with keypoints of no confidence
+        (never valid, so a padded column costs inf) and cut off again per view.
+        """
+        names = [n for n, d in views.items() if len(d)]
+        if not (names and len(predicted) and predicted.shape[1]):
+            return {}
+        uv = self.rig.project(predicted)[[self.rig.index(n) for n in names]]
+        sizes = [len(views[n]) for n in names]
+        kp = np.full((len(names), max(sizes), *predicted.shape[1:2], 3), np.nan)
+        boxes = np.ones((len(names), max(sizes), 4))
+        for v, n in enumerate(names):
+            kp[v, : sizes[v]] = views[n].keypoints
+            boxes[v, : sizes[v]] = views[n].boxes
+        px, cost = _costs(uv, kp, boxes, self.config)
+        return {n: (px[v, :, : sizes[v]], cost[v, :, : sizes[v]]) for v, n in enumerate(names)}
+
     def _reassociate(self, stamp_ns, views, predicted, events):
         cfg = self.config
         views = self._tracked(views)
@@ -599,14 +627,14 @@ class IdentityManager:
         col = {int(i): m for m, i in enumerate(ids)}
         assigned: dict[str, dict[int, tuple[int, float]]] = {}
         unexplained: dict[str, np.ndarray] = {}
-        projected = self._project(views, predicted)
+        view_costs = self._view_costs(views, predicted)
         for name, det in views.items():
             n = len(det)
             binding = self._track_to_id[name]
             tracks = det.track_ids.tolist()
             free = np.ones(n, bool)
-            if n and len(ids) and predicted.shape[1]:
-                px, cost = reprojection_costs(self.rig, name, predicted, det, cfg, projected[name])
+            if name in view_costs:
+                px, cost = view_costs[name]
                 bound_col = np.array([col.get(binding.get(t, -1), -1) for t in tracks])
                 has = bound_col >= 0
                 cost[bound_col[has], np.nonzero(has)[0]] -= cfg.keep_bonus
