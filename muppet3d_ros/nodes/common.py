@@ -50,6 +50,12 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
         # Asked to stop while still starting up: a normal stop, not a failure.
         rclpy.try_shutdown()
         return 0
+    except Exception:
+        # SIGTERM shuts the context down under a constructor still calling rcl,
+        # which then fails: also a stop during start-up. Anything else is a bug.
+        if not rclpy.ok():
+            return 0
+        raise
     code = 0
     try:
         rclpy.spin(node)
