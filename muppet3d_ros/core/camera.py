@@ -41,6 +41,16 @@ def _project(pc: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
     return uv
 
 
+_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
+
+
+def _undistort_points(pixels: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """Finite distorted pixels ``(P, 2)`` to normalised coordinates (OpenCV, iterative)."""
+    pts = pixels.reshape(-1, 1, 2)
+    und = cv2.undistortPointsIter(pts, K, dist, None, None, _UNDISTORT_CRITERIA)
+    return und.reshape(-1, 2)
+
+
 @dataclass
 class Camera:
     """One calibrated camera (OpenCV model).
@@ -121,11 +131,7 @@ class Camera:
         out = np.full_like(flat, np.nan)
         ok = np.isfinite(flat[:, 0]) & np.isfinite(flat[:, 1])
         if ok.any():
-            criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
-            und = cv2.undistortPointsIter(
-                flat[ok].reshape(-1, 1, 2), self.K, self.dist, None, None, criteria
-            )
-            out[ok] = und.reshape(-1, 2)
+            out[ok] = _undistort_points(flat[ok], self.K, self.dist)
         return out.reshape(pixels.shape)
 
     def in_image(self, pixels: np.ndarray) -> np.ndarray:
@@ -238,6 +244,22 @@ class Rig:
         flat = pts.reshape(-1, 3)
         pc = flat @ a.R.transpose(0, 2, 1) + a.t[:, None, :]  # (C, P, 3)
         return _project(pc, a.K, a.dist).reshape(len(self), *pts.shape[:-1], 2)
+
+    def undistort(self, pixels: np.ndarray) -> np.ndarray:
+        """Distorted pixels ``(C, ..., 2)``, one slice per camera, to normalised coordinates.
+
+        One finiteness pass over all cameras; equals :meth:`Camera.undistort` per camera.
+        """
+        pixels = np.asarray(pixels, dtype=np.float64)
+        if pixels.ndim < 2 or pixels.shape[0] != len(self) or pixels.shape[-1] != 2:
+            raise ValueError(f"pixels have shape {pixels.shape}; expected ({len(self)}, ..., 2)")
+        flat = pixels.reshape(len(self), -1, 2)
+        out = np.full_like(flat, np.nan)
+        ok = np.isfinite(flat[..., 0]) & np.isfinite(flat[..., 1])
+        for c, cam in enumerate(self.cameras):
+            if ok[c].any():
+                out[c, ok[c]] = _undistort_points(flat[c, ok[c]], cam.K, cam.dist)
+        return out.reshape(pixels.shape)
 
     @property
     def extrinsics(self) -> np.ndarray:

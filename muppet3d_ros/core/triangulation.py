@@ -330,7 +330,7 @@ def triangulate(
     M = N * K
     px = pixels.reshape(C, M, 2)
     conf = confidence.reshape(C, M)
-    xy = np.stack([cam.undistort(px[c]) for c, cam in enumerate(rig)])
+    xy = rig.undistort(px)
     with np.errstate(invalid="ignore"):
         used = np.isfinite(xy[..., 0]) & np.isfinite(xy[..., 1]) & np.isfinite(conf)
         used &= conf >= min_confidence
