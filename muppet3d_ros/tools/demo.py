@@ -17,8 +17,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--rate",
         type=float,
-        default=0.25,
-        help="replay speed; below 1 so the CPU pose model sees most frames (default 0.25)",
+        default=0.2,
+        help="replay speed; below 1 so the CPU pose model sees most frames (default 0.2)",
     )
     parser.add_argument(
         "--mode",
