@@ -98,7 +98,8 @@ def triangulate_dlt(P: np.ndarray, xy: np.ndarray, weights: np.ndarray | None = 
         rows = xy[..., None] * P[:, None, None, 2, :] - P[:, None, :2, :]
         scale = np.abs(rows).max(axis=-1, keepdims=True)
         rows = rows / scale
-        rows = rows / np.linalg.norm(rows, axis=-1, keepdims=True)
+        # np.linalg.norm's own formula for real vectors, without its dispatch.
+        rows = rows / np.sqrt((rows * rows).sum(axis=-1, keepdims=True))
     ok = np.isfinite(rows).all(axis=(2, 3)) & np.isfinite(w) & (w > 0)
     w = np.where(ok, w, 0.0)
     # Only relative weights matter; dividing by the largest keeps huge weights finite.
@@ -109,7 +110,7 @@ def triangulate_dlt(P: np.ndarray, xy: np.ndarray, weights: np.ndarray | None = 
     out = np.full((n, 3), np.nan)
     solvable = ok.sum(axis=0) >= 2
     if solvable.any():
-        As = A[solvable]
+        As = A if solvable.all() else A[solvable]
         X = np.linalg.eigh(As.swapaxes(1, 2) @ As)[1][..., 0]
         with np.errstate(divide="ignore", invalid="ignore"):
             pts = X[:, :3] / X[:, 3:]
