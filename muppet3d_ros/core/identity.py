@@ -152,14 +152,17 @@ class Association:
         return bool(self.events)
 
 
-def _keypoint_rays(rig: Rig, name: str, det: Detections, min_conf: float):
-    """Ray origin ``(3,)``, unit directions ``(N, K, 3)`` and validity ``(N, K)`` of a view."""
+def _keypoint_rays(rig: Rig, name: str, keypoints: np.ndarray, min_conf: float):
+    """Ray origin ``(3,)``, unit directions ``(N, K, 3)`` and validity ``(N, K)`` of a view.
+
+    ``keypoints`` ``(N, K, 3)``: the view's keypoints (x, y, confidence).
+    """
     cam = rig[name]
-    xy = det.keypoints[..., :2]
+    xy = keypoints[..., :2]
     norm = cam.undistort(xy)
     d = np.concatenate([norm, np.ones((*norm.shape[:-1], 1))], axis=-1) @ cam.R
     d /= np.linalg.norm(d, axis=-1, keepdims=True)
-    valid = np.isfinite(d).all(axis=-1) & (det.keypoints[..., 2] >= min_conf)
+    valid = np.isfinite(d).all(axis=-1) & (keypoints[..., 2] >= min_conf)
     return cam.center, d, valid
 
 
@@ -238,7 +241,8 @@ def cluster_detections(
     for n in names:
         mask = np.ones(len(views[n]), bool) if allowed is None else np.asarray(allowed[n], bool)
         index[n] = np.nonzero(mask)[0]
-        rays[n] = _keypoint_rays(rig, n, views[n].select(index[n]), config.min_keypoint_confidence)
+        kp = views[n].keypoints[index[n]]
+        rays[n] = _keypoint_rays(rig, n, kp, config.min_keypoint_confidence)
     cand_members: list[tuple[str, int, str, int]] = []
     cand_points = []
     for ia, a in enumerate(names):
