@@ -73,3 +73,20 @@ def test_rig_arrays_follow_reassigned_camera_parameters() -> None:
     np.testing.assert_allclose(rig.project(pts)[2], rig[2].project(pts), rtol=0, atol=1e-9)
     with pytest.raises(ValueError):
         rig.arrays.R[0, 0, 0] = 1.0  # the stack is read-only, so it cannot drift from the cameras
+
+
+def test_rig_undistort_equals_each_camera_and_inverts_projection() -> None:
+    rig = _rig(1)
+    pts = np.random.default_rng(3).uniform(-0.5, 0.5, size=(6, 9, 3)) + np.array([0, 0, 0.1])
+    pixels = rig.project(pts)
+    pixels[1, 0, 0] = np.nan
+    both = rig.undistort(pixels)
+    for c, cam in enumerate(rig):
+        np.testing.assert_array_equal(both[c], cam.undistort(pixels[c]))
+        # Undistorted normalised coordinates are the camera-frame rays of the points.
+        pc = cam.to_camera(pts)
+        ok = np.isfinite(pixels[c]).all(axis=-1) & cam.in_image(pixels[c])
+        np.testing.assert_allclose(both[c][ok], (pc[..., :2] / pc[..., 2:])[ok], atol=1e-7)
+    assert np.isnan(both[1, 0, 0]).all()
+    with pytest.raises(ValueError, match="expected"):
+        rig.undistort(pixels[:2])
