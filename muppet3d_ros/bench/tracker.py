@@ -57,7 +57,7 @@ def run_bench(quick: bool) -> list[dict]:
     n_frames = 120 if quick else 600
     warm_up = 20
     rows: list[dict] = []
-    for n in (10, 30, 100):
+    for n in (10, 30, 100) if quick else (1, 2, 5, 10, 30, 50, 100):
         frames = scene(n, n_frames)
         for name, step in (
             ("Sort.update", Sort().update),

@@ -60,7 +60,7 @@ def run_bench(quick: bool) -> list[dict]:
     repeats = 20 if quick else 200
     rng = np.random.default_rng(0)
     rows: list[dict] = []
-    for animals in (10, 30, 50):
+    for animals in (10, 30, 50) if quick else (1, 2, 5, 10, 30, 50):
         X = rng.uniform([-0.6, -0.6, 0.0], [0.6, 0.6, 0.8], size=(animals, NUM_KEYPOINTS, 3))
         pixels = rig.project(X) + rng.normal(0.0, 2.0, (len(rig), animals, NUM_KEYPOINTS, 2))
         flat = pixels.reshape(len(rig), -1, 2)

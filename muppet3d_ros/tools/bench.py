@@ -41,6 +41,47 @@ def markdown_table(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+# The figure of each row that the plot shows, in order of preference.
+PLOTTED = ("median_ms", "ms/image", "latency_ms_median", "median_us", "total_s", "ms")
+
+
+def plot(results: dict[str, list[dict]], path: Path) -> None:
+    """One horizontal bar chart per stage of the first figure each row has (log scale)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = []
+    for stage, rows in results.items():
+        bars = []
+        for row in rows:
+            key = next((k for k in PLOTTED if isinstance(row.get(k), int | float)), None)
+            if key is not None and row[key] > 0:
+                label = " ".join(str(v) for k, v in row.items() if isinstance(v, str))
+                for k in ("targets", "animals", "batch"):
+                    if k in row:
+                        label += f" {k}={row[k]}"
+                bars.append((label.strip(), float(row[key]), key))
+        if bars:
+            panels.append((stage, bars))
+    if not panels:
+        return
+    fig, axes = plt.subplots(
+        len(panels), 1, figsize=(10, sum(0.8 + 0.28 * len(b) for _, b in panels)), squeeze=False
+    )
+    for ax, (stage, bars) in zip(axes[:, 0], panels, strict=True):
+        labels, values, keys = zip(*bars, strict=True)
+        ax.barh(range(len(values)), values, color="tab:blue")
+        ax.set_yticks(range(len(values)), labels, fontsize=7)
+        ax.invert_yaxis()
+        ax.set_xscale("log")
+        ax.set_title(f"{stage} ({', '.join(sorted(set(keys)))})", fontsize=9, loc="left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def run(args: argparse.Namespace) -> int:
     stages = args.stages or _stages()
     unknown = sorted(set(stages) - set(_stages()))
@@ -59,5 +100,8 @@ def run(args: argparse.Namespace) -> int:
         (args.out / "bench.json").write_text(json.dumps(results, indent=2))
         md = "".join(f"## {k}\n\n{markdown_table(v)}\n" for k, v in results.items())
         (args.out / "bench.md").write_text(md)
-        print(f"wrote {args.out / 'bench.json'} and {args.out / 'bench.md'}")
+        plot(results, args.out / "bench.png")
+        print(
+            f"wrote {args.out / 'bench.json'}, {args.out / 'bench.md'} and {args.out / 'bench.png'}"
+        )
     return 0
