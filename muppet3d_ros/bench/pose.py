@@ -19,12 +19,12 @@ from ..models.base import default_weights, load_estimator
 from ..models.keypoint_rcnn import build_keypoint_rcnn, save_upstream_checkpoint
 
 
-def _images(n: int) -> list[np.ndarray]:
+def _images(n: int, birds: int = 10) -> list[np.ndarray]:
     from ..sim.render import Renderer
     from ..sim.scenario import Scenario
     from ..sim.sequence import generate
 
-    seq = generate(Scenario(n_animals=10, duration_s=0.2, seed=7))
+    seq = generate(Scenario(n_animals=birds, duration_s=0.2, seed=7))
     renderer = Renderer(seq.rig, len(seq.ids), seed=7)
     return [renderer.render(seq, t % seq.n_frames, t % len(seq.rig)) for t in range(n)]
 
@@ -72,6 +72,11 @@ def run_bench(quick: bool) -> list[dict]:
             s = _time(fast, images, batch, 2 if quick else 5)
             rows.append(_row("fast", f"input {size}, threads {n_threads}", batch, s))
     torch.set_num_threads(threads)
+    # Bottom-up: the network's cost does not depend on the birds, the decoding does.
+    # 25 birds is about what the simulated arena's floor holds without overlap.
+    for birds in (1, 2, 5, 10, 25) if not quick else (1, 10, 25):
+        s = _time(fast, _images(8, birds), 4, 2 if quick else 5)
+        rows.append(_row("fast", f"input {size}, {birds} birds", 4, s, birds=birds))
 
     n = 1 if quick else 2
     with tempfile.TemporaryDirectory() as tmp:
