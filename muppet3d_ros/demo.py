@@ -104,12 +104,11 @@ def run_graph(
         if proc.returncode != 0:
             raise RuntimeError(f"bag_player exited {proc.returncode}; see {graph.log_dir}")
         time.sleep(3.0)  # the last frames are still in the pose node and the fusion node
-        say("replay done; closing the recorder")
-        code = graph.stop("/bag_recorder")
-        if code != 0:
-            raise RuntimeError(f"bag_recorder exited {code}; see {graph.log_dir}")
+        say("replay done; stopping the graph, the recorder last")
     finally:
         codes = graph.stop_all()
+    if codes.get("/bag_recorder", 0) != 0:
+        raise RuntimeError(f"bag_recorder exited {codes['/bag_recorder']}; see {graph.log_dir}")
     bad = {k: c for k, c in codes.items() if c != 0}
     if bad:
         say(f"warning: nodes exited with {bad}; see {graph.log_dir}")

@@ -211,8 +211,20 @@ class LocalGraph:
         return code
 
     def stop_all(self) -> dict[str, int]:
-        """Stop every node still running, newest first; returns exit codes."""
-        running = [k for k, p in self.procs.items() if p.poll() is None]
-        for key in running:
-            self.procs[key].send_signal(signal.SIGINT)
-        return {k: self.stop(k, signal_it=False) for k in reversed(list(self.procs))}
+        """Stop every node still running, recorders last; returns exit codes.
+
+        Publishers stopped before their recorder keep their readers alive while
+        they shut down: a reliable writer whose reader vanished first can wait
+        for acknowledgements long enough to be killed.
+        """
+        codes: dict[str, int] = {}
+        keys = list(reversed(list(self.procs)))
+        for batch in (
+            [k for k in keys if "recorder" not in k],
+            [k for k in keys if "recorder" in k],
+        ):
+            for key in batch:
+                if self.procs[key].poll() is None:
+                    self.procs[key].send_signal(signal.SIGINT)
+            codes.update({k: self.stop(k, signal_it=False) for k in batch})
+        return codes

@@ -65,7 +65,6 @@ def live(tmp_path_factory) -> Path:
         )
         assert player.wait(timeout=120) == 0, graph.log_text("/bag_player")[-2000:]
         time.sleep(2.0)
-        assert graph.stop("/bag_recorder") == 0
     finally:
         codes = graph.stop_all()
     assert all(c == 0 for c in codes.values()), str(codes)

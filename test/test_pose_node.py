@@ -131,8 +131,12 @@ def test_one_node_batches_several_cameras_of_raw_images(node, weights):
         image, _, _ = synthetic_image(np.random.default_rng(1), 1, (320, 192))
         bad = Image(height=4, width=4, encoding="32FC1", step=16, data=bytes(64))
         _stamp(bad, 0, "camA_optical_frame")
-        pubs["camA"].publish(bad)
-        spin_until(node, lambda: False, timeout=1.5)  # rejected alone after batch_wait_s
+        # Best-effort input may lose a message while discovery settles: send it a few
+        # times, each one rejected alone after batch_wait_s.
+        spin_until(node, lambda: False, timeout=1.0)
+        for _ in range(3):
+            pubs["camA"].publish(bad)
+            spin_until(node, lambda: False, timeout=0.7)
         for k in (1, 2):
             for cam, pub in pubs.items():
                 rgb = image[:, :, ::-1]
