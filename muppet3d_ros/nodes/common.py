@@ -145,6 +145,20 @@ def qos_events(
     return SubscriptionEventCallbacks(incompatible_qos=on_incompatible)
 
 
+def subscribe(
+    node: Node,
+    msg_type: type,
+    topic: str,
+    callback: Callable[[object], None],
+    qos: QoSProfile,
+    fix: str = "",
+) -> object:
+    """``node.create_subscription`` with :func:`qos_events` for the same topic and profile."""
+    return node.create_subscription(
+        msg_type, topic, callback, qos, event_callbacks=qos_events(node, topic, qos, fix)
+    )
+
+
 def latched_qos(depth: int = 1) -> QoSProfile:
     """Reliable, transient-local QoS: late subscribers get the last message (calibration)."""
     return QoSProfile(

@@ -41,7 +41,7 @@ from ..core.camera import Rig
 from ..core.fusion import Fusion, FusionConfig
 from ..core.sync import FrameSet
 from ..pipeline import SYNC_DEFAULTS, synchronizer
-from .common import Diagnostics, StartupError, latched_qos, qos_events, qos_from_params, run
+from .common import Diagnostics, StartupError, latched_qos, qos_from_params, run, subscribe
 from .convert import detections_from_msg
 from .fusion_msgs import identity_table_to_msg, markers_to_msg, poses_to_msg
 
@@ -112,34 +112,26 @@ class FusionNode(Node):
             except CalibrationError as exc:
                 raise StartupError(f"parameter calibration: {exc}") from exc
         else:
-            self.calibration_sub = self.create_subscription(
+            self.calibration_sub = subscribe(
+                self,
                 RigCalibration,
                 "muppet3d/calibration",
                 self._on_calibration,
                 latched_qos(),
-                event_callbacks=qos_events(
-                    self,
-                    "muppet3d/calibration",
-                    latched_qos(),
-                    "Publish the calibration reliable and transient_local (latched).",
-                ),
+                "Publish the calibration reliable and transient_local (latched).",
             )
             self.get_logger().info(
                 f"waiting for the rig calibration on {self.calibration_sub.topic_name}"
             )
         qos = qos_from_params(self, "tracks", "reliable", depth)
         self.subs = [
-            self.create_subscription(
+            subscribe(
+                self,
                 Detection2DArray,
                 f"{cam}/tracks",
                 lambda msg, cam=cam: self._on_tracks(cam, msg),
                 qos,
-                event_callbacks=qos_events(
-                    self,
-                    f"{cam}/tracks",
-                    qos,
-                    "Set tracks_reliability to match the trackers (best_effort accepts both).",
-                ),
+                "Set tracks_reliability to match the trackers (best_effort accepts both).",
             )
             for cam in self.cameras
         ]

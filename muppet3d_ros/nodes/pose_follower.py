@@ -19,7 +19,7 @@ from rclpy.node import Node
 
 from ..core.head import head_pose
 from ..core.keypoints import reorder_index
-from .common import Diagnostics, latched_qos, qos_events, qos_from_params, run, stamp_to_ns
+from .common import Diagnostics, latched_qos, qos_from_params, run, stamp_to_ns, subscribe
 
 
 class PoseFollower(Node):
@@ -31,22 +31,15 @@ class PoseFollower(Node):
         self.table: IdentityTable | None = None
         self.current = self.follow_id
         qos = qos_from_params(self, "poses", "reliable")
-        self.create_subscription(
+        subscribe(
+            self,
             AnimalPose3DArray,
             "/muppet3d/poses",
             self.on_poses,
             qos,
-            event_callbacks=qos_events(
-                self, "/muppet3d/poses", qos, "Set poses_reliability to match the fusion node."
-            ),
+            "Set poses_reliability to match the fusion node.",
         )
-        self.create_subscription(
-            IdentityTable,
-            "/muppet3d/identities",
-            self.on_table,
-            latched_qos(),
-            event_callbacks=qos_events(self, "/muppet3d/identities", latched_qos()),
-        )
+        subscribe(self, IdentityTable, "/muppet3d/identities", self.on_table, latched_qos())
         self.pub = self.create_publisher(PoseStamped, "~/head_pose", 10)
         self.get_logger().info(f"following id {self.follow_id} (-1: lowest confirmed)")
 

@@ -31,7 +31,7 @@ from sensor_msgs.msg import CompressedImage, Image
 
 from ..core.images import ImageError, compressed_to_bgr, image_to_bgr
 from ..models.base import KINDS, WeightsError, load_estimator
-from .common import Diagnostics, StartupError, qos_events, qos_from_params, run, stamp_to_ns
+from .common import Diagnostics, StartupError, qos_from_params, run, stamp_to_ns, subscribe
 from .convert import detections_to_msg
 
 LOG_THROTTLE_S = 5.0
@@ -100,17 +100,13 @@ class PoseNode(Node):
                 Detection2DArray, f"{prefix}detections", out_qos
             )
             self._inputs.append(
-                self.create_subscription(
+                subscribe(
+                    self,
                     msg_type,
                     f"{prefix}{suffix}",
                     lambda m, n=name: self._on_image(n, m),
                     in_qos,
-                    event_callbacks=qos_events(
-                        self,
-                        f"{prefix}{suffix}",
-                        in_qos,
-                        "Set input_reliability to match the camera (best_effort accepts both).",
-                    ),
+                    "Set input_reliability to match the camera (best_effort accepts both).",
                 )
             )
         self._stop = threading.Event()

@@ -25,7 +25,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from ..core.sort import CameraTracker, SortConfig
-from .common import Diagnostics, StartupError, qos_events, qos_from_params, run
+from .common import Diagnostics, StartupError, qos_from_params, run, subscribe
 from .convert import detections_from_msg, detections_to_msg
 
 LOG_THROTTLE_S = 5.0
@@ -61,17 +61,13 @@ class TrackerNode(Node):
         in_qos = qos_from_params(self, "input", "reliable", depth)
         out_qos = qos_from_params(self, "output", "reliable", depth)
         self.publisher = self.create_publisher(Detection2DArray, "tracks", out_qos)
-        self.subscription = self.create_subscription(
+        self.subscription = subscribe(
+            self,
             Detection2DArray,
             "detections",
             self._on_detections,
             in_qos,
-            event_callbacks=qos_events(
-                self,
-                "detections",
-                in_qos,
-                "Set input_reliability to match the publisher (best_effort accepts both).",
-            ),
+            "Set input_reliability to match the publisher (best_effort accepts both).",
         )
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.get_logger().info(
