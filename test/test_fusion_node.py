@@ -84,7 +84,7 @@ def test_fusion_node_fuses_four_cameras_latches_identities_and_exits_cleanly():
     poses: list[AnimalPose3DArray] = []
     markers: list[MarkerArray] = []
     pubs = {c: node.create_publisher(Detection2DArray, f"/{c}/tracks", 10) for c in CAMS}
-    node.create_subscription(AnimalPose3DArray, "/muppet3d/poses", poses.append, 50)
+    poses_sub = node.create_subscription(AnimalPose3DArray, "/muppet3d/poses", poses.append, 50)
     node.create_subscription(MarkerArray, "/muppet3d/markers", markers.append, 50)
     diagnostics: list[DiagnosticArray] = []
     node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 50)
@@ -105,7 +105,8 @@ def test_fusion_node_fuses_four_cameras_latches_identities_and_exits_cleanly():
             node,
             lambda: (
                 all(p.get_subscription_count() > 0 for p in pubs.values())
-                and node.count_publishers("/muppet3d/poses") > 0
+                # Matched, not merely in the graph: earlier poses would be lost.
+                and poses_sub.get_publisher_count() > 0
             ),
             timeout=40,
         ), "fusion node never appeared"
@@ -243,7 +244,7 @@ def test_calibration_from_the_latched_topic():
     node = rclpy.create_node("fusion_node_calib_test")
     poses: list[AnimalPose3DArray] = []
     pubs = {c: node.create_publisher(Detection2DArray, f"/{c}/tracks", 10) for c in CAMS}
-    node.create_subscription(AnimalPose3DArray, "/muppet3d/poses", poses.append, 50)
+    poses_sub = node.create_subscription(AnimalPose3DArray, "/muppet3d/poses", poses.append, 50)
     proc = start("fusion_node", ["--ros-args", "--params-file", "config/fusion.yaml"])
     try:
         assert spin_until(

@@ -73,14 +73,16 @@ def test_tracker_node_tracks_keeps_headers_survives_bad_input_and_exits_cleanly(
     pub = node.create_publisher(Detection2DArray, f"{NS}/detections", 10)
     # A best-effort publisher cannot reach the node's reliable subscription: it must say so.
     node.create_publisher(Detection2DArray, f"{NS}/detections", qos_profile_sensor_data)
-    node.create_subscription(Detection2DArray, f"{NS}/tracks", received.append, 10)
+    sub = node.create_subscription(Detection2DArray, f"{NS}/tracks", received.append, 10)
     proc = start(
         "tracker_node", ["--ros-args", "-r", f"__ns:={NS}", "--params-file", "config/tracker.yaml"]
     )
     try:
         assert spin_until(
             node,
-            lambda: pub.get_subscription_count() > 0 and node.count_publishers(f"{NS}/tracks") > 0,
+            # Matched on both sides, not merely seen in the graph: a reply published before
+            # the subscription matches the node's publisher would be lost.
+            lambda: pub.get_subscription_count() > 0 and sub.get_publisher_count() > 0,
         ), "tracker node never appeared"
         sent = []
         for k in range(8):
