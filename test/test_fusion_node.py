@@ -249,7 +249,10 @@ def test_calibration_from_the_latched_topic():
     try:
         assert spin_until(
             node,
-            lambda: all(p.get_subscription_count() > 0 for p in pubs.values()),
+            lambda: (
+                all(p.get_subscription_count() > 0 for p in pubs.values())
+                and poses_sub.get_publisher_count() > 0
+            ),
             timeout=40,
         ), "fusion node never appeared"
         for cam in CAMS:  # before the calibration: dropped, and said so

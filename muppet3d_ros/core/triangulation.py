@@ -25,8 +25,12 @@ from muppet3d_ros.core.camera import Rig
 DEFAULT_REPROJ_GATE_PX = 20.0
 #: Default lowest keypoint confidence a view needs to be used.
 DEFAULT_MIN_CONFIDENCE = 0.1
-#: Gauss-Newton iterations of the final refinement.
+#: Most Gauss-Newton iterations of the final refinement.
 REFINE_ITERATIONS = 3
+#: The refinement stops early once no point moved more than this (metres) in a step.
+#: From a DLT start the steps shrink about a hundredfold each (1 mm, 5 um, 0.02 um
+#: on the simulator's 1 px noise), so the step it skips is far below any keypoint's accuracy.
+REFINE_TOLERANCE_M = 1e-5
 
 
 @dataclass
@@ -166,7 +170,9 @@ def _refine(
 
     Residuals are scaled by each camera's mean focal length so that they are
     roughly pixels; a step is kept per point only where it lowers the cost,
-    so the refinement never makes a point worse than its start.
+    so the refinement never makes a point worse than its start. It stops after
+    ``iterations`` steps, or earlier once every kept step is below
+    :data:`REFINE_TOLERANCE_M`.
     """
     a = rig.arrays
     R, t = a.R, a.t
@@ -205,7 +211,8 @@ def _refine(
         r_new, pc_new, proj_new, cost_new = residuals(X_new)
         better = ok & (cost_new < cost)
         X = np.where(better[:, None], X_new, X)
-        if it + 1 == iterations:
+        moved = np.abs(np.where(better[:, None], step, 0.0)).max(initial=0.0)
+        if it + 1 == iterations or moved < REFINE_TOLERANCE_M:
             break  # the residuals of the last step are not needed
         better3 = better[None, :, None]
         r = np.where(better3, r_new, r)
@@ -251,8 +258,9 @@ def _view_pairs(num_cameras: int) -> tuple[np.ndarray, np.ndarray]:
 
 def _consensus_views(
     rig: Rig, xy: np.ndarray, px: np.ndarray, used: np.ndarray, min_views: int, gate: float
-) -> np.ndarray:
-    """Views that agree with the best two-view hypothesis of each point.
+) -> tuple[np.ndarray, np.ndarray]:
+    """Views that agree with the best two-view hypothesis of each point, and which
+    points that settled.
 
     Every pair of cameras proposes each point it sees (the midpoint of the two
     rays, closed form, all pairs and points at once); the pair whose point
@@ -260,7 +268,7 @@ def _consensus_views(
     wins, and its inlier views are kept. A single gross outlier can drag an
     all-view DLT far enough that an inlier view looks worst; a pair of inliers
     cannot be dragged. Points where no hypothesis gathers ``min_views`` inliers
-    keep all their views.
+    keep all their views and are not settled: ``(C, M)`` views, ``(M,)`` settled.
     """
     C, M = used.shape
     a, b = _view_pairs(C)
@@ -279,7 +287,8 @@ def _consensus_views(
     score = count - cost / (C * gate + 1.0)
     best = score.argmax(axis=0)
     chosen = inl[best, :, np.arange(M)].T  # (C, M)
-    return np.where(count[best, np.arange(M)] >= min_views, chosen, used)
+    settled = count[best, np.arange(M)] >= min_views
+    return np.where(settled, chosen, used), settled
 
 
 def triangulate(
@@ -295,11 +304,11 @@ def triangulate(
 
     Steps: undistort each camera's pixels; drop views with non-finite pixels or
     confidence below ``min_confidence``; keep the views that agree (within the
-    gate) with the best two-view hypothesis; confidence-weighted DLT; then, while a
-    point has more than ``min_views`` views and its worst view reprojects more
-    than ``reproj_gate_px`` away, drop that view and solve again (vectorised over
-    points, at most ``C - min_views`` rounds); finally (``refine``) a few
-    Gauss-Newton steps on the weighted reprojection error.
+    gate) with the best two-view hypothesis; confidence-weighted DLT; then, for the
+    points no hypothesis settled, while a point has more than ``min_views`` views
+    and its worst view reprojects more than ``reproj_gate_px`` away, drop that view
+    and solve again (vectorised over points, at most ``C - min_views`` rounds);
+    finally (``refine``) a few Gauss-Newton steps on the weighted reprojection error.
 
     Args:
         rig: the ``C`` cameras, in the order of the first axis of ``pixels``.
@@ -343,30 +352,35 @@ def triangulate(
     P = rig.extrinsics
     enough = used.sum(axis=0) >= min_views
     used &= enough
-    used = _consensus_views(rig, xy, px, used, min_views, reproj_gate_px)
+    used, settled = _consensus_views(rig, xy, px, used, min_views, reproj_gate_px)
     points = np.full((M, 3), np.nan)
     w = np.where(used, w, 0.0)
     points[enough] = triangulate_dlt(P, xy[:, enough], w[:, enough])
-    err = _reprojection_errors(rig, points, px)
+    # Every view the consensus kept reprojects within the gate of a two-view point;
+    # only the points it could not settle need the worst-view rejection.
+    idx = np.flatnonzero(enough & ~settled)
+    err = np.full((C, M), np.inf)
+    if idx.size:
+        err[:, idx] = _reprojection_errors(rig, points[idx], px[:, idx])
     for _ in range(C - min_views):
-        count = used.sum(axis=0)
-        masked = np.where(used, err, -np.inf)
+        count = used[:, idx].sum(axis=0)
+        masked = np.where(used[:, idx], err[:, idx], -np.inf)
         worst = masked.argmax(axis=0)
         worst_err = masked.max(axis=0, initial=-np.inf)
         redo = (count > min_views) & (worst_err > reproj_gate_px)
         if not redo.any():
             break
-        idx = np.flatnonzero(redo)
-        used[worst[idx], idx] = False
+        idx = idx[redo]
+        used[worst[redo], idx] = False
         w_redo = np.where(used[:, idx], w[:, idx], 0.0)
         points[idx] = triangulate_dlt(P, xy[:, idx], w_redo)
         err[:, idx] = _reprojection_errors(rig, points[idx], px[:, idx])
-    if refine:
-        ok = np.isfinite(points).all(axis=1)
-        if ok.any():
-            w_ok = np.where(used[:, ok], w[:, ok], 0.0)
-            points[ok] = _refine(rig, points[ok], xy[:, ok], w_ok, REFINE_ITERATIONS)
-            err[:, ok] = _reprojection_errors(rig, points[ok], px[:, ok])
+    ok = np.isfinite(points).all(axis=1)
+    if refine and ok.any():
+        w_ok = np.where(used[:, ok], w[:, ok], 0.0)
+        points[ok] = _refine(rig, points[ok], xy[:, ok], w_ok, REFINE_ITERATIONS)
+    if ok.any():
+        err[:, ok] = _reprojection_errors(rig, points[ok], px[:, ok])
     solved = np.isfinite(points).all(axis=1)
     points[~solved] = np.nan
     used &= solved
