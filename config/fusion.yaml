@@ -13,6 +13,8 @@
     mode: ""
     # QoS of the tracks subscriptions: reliable | best_effort | sensor_data.
     tracks_reliability: reliable
+    # Per camera. A fusion slower than the trackers loses the oldest queued tracks;
+    # they are counted as not_received/<cam>/tracks in the diagnostics.
     queue_depth: 10
     # Markers vanish this long after their frame set unless refreshed (s).
     marker_lifetime_s: 0.5

@@ -14,5 +14,6 @@
     # Must be compatible with the publisher, or messages are silently dropped.
     input_reliability: reliable
     output_reliability: reliable
-    # Queue depth of both topics (start-up only).
+    # Queue depth of both topics (start-up only). Detections overwritten in a full
+    # queue are counted as not_received/detections in the diagnostics.
     queue_depth: 10

@@ -255,9 +255,12 @@ def test_calibration_from_the_latched_topic():
             ),
             timeout=40,
         ), "fusion node never appeared"
-        for cam in CAMS:  # before the calibration: dropped, and said so
-            pubs[cam].publish(tracks_message(rig, cam, 0, T0_NS))
-        spin_until(node, lambda: False, timeout=0.3)
+        # Before the calibration: dropped, and said so. Sent a few times, so that a
+        # first message lost to discovery still leaves one for the warning.
+        for _ in range(3):
+            for cam in CAMS:
+                pubs[cam].publish(tracks_message(rig, cam, 0, T0_NS))
+            spin_until(node, lambda: False, timeout=0.1)
         calib_pub = node.create_publisher(RigCalibration, "/muppet3d/calibration", latched_qos())
         calib_pub.publish(rig_message(rig))
         for k in range(1, 12):
@@ -265,6 +268,22 @@ def test_calibration_from_the_latched_topic():
                 pubs[cam].publish(tracks_message(rig, cam, k, T0_NS + k * FRAME_NS))
             spin_until(node, lambda: False, timeout=0.05)
         assert spin_until(node, lambda: any(p.animals for p in poses), timeout=5)
+        first = poses[-1]
+        # The same calibration again (a bag replayed anew) changes nothing.
+        calib_pub.publish(rig_message(rig))
+        spin_until(node, lambda: False, timeout=0.3)
+        # Another recording's rig: cam0 moved 5 cm. The fusion takes it and restarts
+        # its identities; the bird gets a new id, placed through the new cameras.
+        moved = load_calibration(CALIBRATION)
+        moved["cam0"].t = moved["cam0"].t + np.array([0.05, 0.0, 0.0])
+        n_before = len(poses)
+        calib_pub.publish(rig_message(moved))
+        spin_until(node, lambda: False, timeout=0.3)
+        for k in range(12, 24):
+            for cam in CAMS:
+                pubs[cam].publish(tracks_message(moved, cam, k, T0_NS + k * FRAME_NS))
+            spin_until(node, lambda: False, timeout=0.05)
+        assert spin_until(node, lambda: any(p.animals for p in poses[n_before + 1 :]), timeout=5)
     finally:
         code, out = stop(proc)
         node.destroy_node()
@@ -273,8 +292,10 @@ def test_calibration_from_the_latched_topic():
     assert "waiting for the rig calibration" in out
     assert "no rig calibration yet" in out
     assert "rig calibration from topic /muppet3d/calibration" in out
+    assert out.count("new rig calibration from topic /muppet3d/calibration") == 1, out
     np.testing.assert_allclose(
-        [(p.x, p.y, p.z) for p in poses[-1].animals[0].keypoints],
-        pose_at(11),
-        atol=0.01,
+        [(p.x, p.y, p.z) for p in first.animals[0].keypoints], pose_at(11), atol=0.01
     )
+    last = poses[-1].animals[0]
+    assert last.id > first.animals[0].id
+    np.testing.assert_allclose([(p.x, p.y, p.z) for p in last.keypoints], pose_at(23), atol=0.01)

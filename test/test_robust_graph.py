@@ -284,13 +284,10 @@ def test_stamp_skew_beyond_the_sync_window(graph, tmp_path):
         f"from the 3 others, {with_cam3:.0%} include cam3 (before detection); "
         f"{len(late)} confirmed identities for 4 birds",
     }
-    # Once detected, every set is fused from the three cameras that agree.
+    # Once detected, every set is fused from the three cameras that agree, and the
+    # four birds keep four identities.
     assert np.mean([set(p.cameras) == {"cam0", "cam1", "cam2"} for p in late_recs]) > 0.9
-    if len(late) < 4:
-        pytest.xfail(
-            f"{len(late)} steady identities for 4 birds: sets fused before the offset was "
-            "detected mixed two instants and the identities churn afterwards (docs/faults.md)"
-        )
+    assert len(late) == 4, timeline(recs, seq)
 
 
 def bad_detection(kind: str, good):

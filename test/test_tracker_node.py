@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import signal
 
 import pytest
 import rclpy
@@ -140,3 +141,46 @@ def test_bad_parameter_stops_start_up_with_exit_2_and_a_message() -> None:
     out, _ = proc.communicate(timeout=20)
     assert proc.returncode == 2, out
     assert "iou_threshold (1.5) must be in [0, 1]" in out
+
+
+def test_messages_overwritten_in_a_stalled_node_are_counted(node) -> None:
+    """A node too slow for its queue loses messages in DDS; it must count them."""
+    received: list[Detection2DArray] = []
+    counters: dict[str, str] = {}
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name == f"{NS}/tracker_node":
+                counters.update({kv.key: kv.value for kv in status.values})
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
+    pub = node.create_publisher(Detection2DArray, f"{NS}/detections", 10)
+    sub = node.create_subscription(Detection2DArray, f"{NS}/tracks", received.append, 100)
+    proc = start(
+        "tracker_node",
+        ["--ros-args", "-r", f"__ns:={NS}", "-p", "queue_depth:=5"],
+    )
+    try:
+        assert spin_until(
+            node, lambda: pub.get_subscription_count() > 0 and sub.get_publisher_count() > 0
+        ), "tracker node never appeared"
+        pub.publish(message(0, [detection(100.0, 100.0)]))
+        assert spin_until(node, lambda: len(received) == 1, timeout=10)
+        proc.send_signal(signal.SIGSTOP)  # the node stalls; its queue holds 5
+        try:
+            for k in range(1, 31):
+                pub.publish(message(k, [detection(100.0 + k, 100.0)]))
+            spin_until(node, lambda: False, timeout=0.5)
+        finally:
+            proc.send_signal(signal.SIGCONT)
+        assert spin_until(node, lambda: len(received) >= 2, timeout=10)
+        # Diagnostics come once a second: wait for one that has seen the backlog.
+        assert spin_until(node, lambda: "not_received/detections" in counters, timeout=10)
+        spin_until(node, lambda: False, timeout=1.5)
+    finally:
+        code, out = stop(proc)
+    assert code == 0, out
+    # Every one of the 31 messages was either tracked or counted as never received.
+    frames = int(counters["frames"])
+    assert frames < 31
+    assert int(counters["not_received/detections"]) == 31 - frames, counters

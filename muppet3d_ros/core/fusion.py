@@ -173,6 +173,16 @@ class Fusion:
         self.identity.reset()
         self._filters.remove(self._filters.ids)
 
+    def set_rig(self, rig: Rig) -> None:
+        """Fuse with new cameras (a new calibration) from the next frame set on.
+
+        The identities and their bindings were judged through the old cameras, so
+        they are forgotten as in :meth:`reset`; IDs keep counting up.
+        """
+        self.rig = rig
+        self.identity.rig = rig
+        self.reset()
+
     def _clean_views(
         self, views: Mapping[str, Detections], problems: list[str]
     ) -> dict[str, Detections]:

@@ -145,6 +145,29 @@ def qos_events(
     return SubscriptionEventCallbacks(incompatible_qos=on_incompatible)
 
 
+class SequenceGaps:
+    """Messages a subscription never got, told by the publisher's sequence numbers.
+
+    DDS numbers each publisher's messages. A jump means messages overwritten in
+    the subscription's KEEP_LAST queue (the node was too slow for its
+    ``queue_depth``) or lost on a best-effort link. A number at or below the last
+    one is a new publisher (a restarted node), from which counting starts again;
+    so the count is meant for topics with one publisher, as every camera topic here.
+    """
+
+    def __init__(self) -> None:
+        self._last: int | None = None
+
+    def missed(self, sequence_number: int | None) -> int:
+        """Messages skipped before this one (0 where the middleware gives no numbers)."""
+        if not sequence_number:
+            return 0
+        last, self._last = self._last, sequence_number
+        if last is None or sequence_number <= last:
+            return 0
+        return sequence_number - last - 1
+
+
 def subscribe(
     node: Node,
     msg_type: type,
@@ -152,11 +175,26 @@ def subscribe(
     callback: Callable[[object], None],
     qos: QoSProfile,
     fix: str = "",
+    diagnostics: Diagnostics | None = None,
 ) -> object:
-    """``node.create_subscription`` with :func:`qos_events` for the same topic and profile."""
-    return node.create_subscription(
-        msg_type, topic, callback, qos, event_callbacks=qos_events(node, topic, qos, fix)
-    )
+    """``node.create_subscription`` with :func:`qos_events` for the same topic and profile.
+
+    With ``diagnostics``, messages the subscription never received
+    (:class:`SequenceGaps`) are counted as ``not_received/<topic>``.
+    """
+    events = qos_events(node, topic, qos, fix)
+    if diagnostics is None:
+        return node.create_subscription(msg_type, topic, callback, qos, event_callbacks=events)
+    gaps = SequenceGaps()
+    key = f"not_received/{topic.lstrip('/')}"
+
+    def counted(msg: object, info: dict) -> None:
+        missed = gaps.missed(info.get("publication_sequence_number"))
+        if missed:
+            diagnostics.count(key, missed)
+        callback(msg)
+
+    return node.create_subscription(msg_type, topic, counted, qos, event_callbacks=events)
 
 
 def latched_qos(depth: int = 1) -> QoSProfile:

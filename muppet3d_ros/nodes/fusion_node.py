@@ -7,7 +7,9 @@ Run once for the rig::
 Topics (relative, so the node can live in a namespace):
     ``<cam>/tracks`` (sub, ``muppet3d_msgs/Detection2DArray``), one per camera.
     ``muppet3d/calibration`` (sub, latched ``RigCalibration``): used only when the
-    ``calibration`` parameter is empty; nothing is fused before it arrives.
+    ``calibration`` parameter is empty; nothing is fused before it arrives. A
+    different calibration later (a bag of another recording) replaces it, and the
+    identities restart from the next frame set (IDs keep counting up).
     ``muppet3d/poses`` (pub, ``AnimalPose3DArray``): header stamp = frame-set stamp.
     ``muppet3d/identities`` (pub, latched ``IdentityTable``): whenever the table changes.
     ``muppet3d/markers`` (pub, ``visualization_msgs/MarkerArray``).
@@ -101,6 +103,7 @@ class FusionNode(Node):
 
         self.diagnostics = Diagnostics(self)
         self.fusion: Fusion | None = None
+        self._calibration_msg: RigCalibration | None = None
         self._last_log: dict[str, float] = {}
         self._identity_keys: set[str] = set()
         self.poses_pub = self.create_publisher(AnimalPose3DArray, "muppet3d/poses", 10)
@@ -132,6 +135,7 @@ class FusionNode(Node):
                 lambda msg, cam=cam: self._on_tracks(cam, msg),
                 qos,
                 "Set tracks_reliability to match the trackers (best_effort accepts both).",
+                self.diagnostics,
             )
             for cam in self.cameras
         ]
@@ -170,14 +174,52 @@ class FusionNode(Node):
         self.get_logger().info(f"rig calibration from {source}: {self.rig.names}")
 
     def _on_calibration(self, msg: RigCalibration) -> None:
-        if self.fusion is not None:
+        # A latched calibration comes again with every new publisher (a bag replayed
+        # anew); only a different one changes anything.
+        if msg == self._calibration_msg:
             return
+        source = "topic " + self.calibration_sub.topic_name
         try:
             rig = rig_from_camera_infos(msg.cameras, world_frame=msg.header.frame_id or "world")
-            self._set_rig(rig, "topic " + self.calibration_sub.topic_name)
+            if self.fusion is None:
+                self._set_rig(rig, source)
+            else:
+                self._change_rig(rig, source)
         except CalibrationError as exc:
             self.diagnostics.count("rejected/calibration")
             self.get_logger().error(f"calibration message rejected: {exc}")
+            return
+        self._calibration_msg = msg
+
+    def _change_rig(self, rig: Rig, source: str) -> None:
+        """A new calibration while fusing (another recording's bag): identities restart."""
+        assert self.fusion is not None
+        missing = [c for c in self.cameras if c not in rig.names]
+        if missing:
+            raise CalibrationError(
+                f"{source}: cameras {missing} are not in the new calibration (it has "
+                f"{rig.names}); the current calibration stays"
+            )
+        self.rig = rig.subset(self.cameras)
+        self.fusion.set_rig(self.rig)
+        self.diagnostics.count("calibration_changes")
+        self.get_logger().warning(
+            f"new rig calibration from {source}: identities and filters restart (ids continue)"
+        )
+        self._publish_reset("new rig calibration")
+
+    def _publish_reset(self, reason: str) -> None:
+        """Say on the latched identity table that every identity ended."""
+        assert self.fusion is not None
+        self.table_pub.publish(
+            identity_table_to_msg(
+                self.fusion.identity.table(),
+                self._now_ns(),
+                self.world_frame,
+                self.cameras,
+                [f"{reason}: all identities reset"],
+            )
+        )
 
     # ------------------------------------------------------------ runtime
 
@@ -216,6 +258,7 @@ class FusionNode(Node):
             # The source restarted (a bag loop): identities and filters start afresh too.
             self.fusion.reset()
             self.get_logger().info("stamps jumped back: synchroniser and fusion reset")
+            self._publish_reset("stamps jumped back")
         self._publish(frame_sets)
 
     def _on_timer(self) -> None:

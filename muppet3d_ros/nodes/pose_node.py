@@ -107,6 +107,7 @@ class PoseNode(Node):
                     lambda m, n=name: self._on_image(n, m),
                     in_qos,
                     "Set input_reliability to match the camera (best_effort accepts both).",
+                    self.diagnostics,
                 )
             )
         self._stop = threading.Event()

@@ -68,6 +68,7 @@ class TrackerNode(Node):
             self._on_detections,
             in_qos,
             "Set input_reliability to match the publisher (best_effort accepts both).",
+            self.diagnostics,
         )
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.get_logger().info(
