@@ -38,12 +38,12 @@ setup(
     python_requires=">=3.11",
     entry_points={
         "console_scripts": [
-            f"pose_node = {PACKAGE}.nodes.pose_node:main",
-            f"tracker_node = {PACKAGE}.nodes.tracker_node:main",
-            f"fusion_node = {PACKAGE}.nodes.fusion_node:main",
-            f"bag_player = {PACKAGE}.nodes.bag_player:main",
-            f"bag_recorder = {PACKAGE}.nodes.bag_recorder:main",
-            f"pose_follower = {PACKAGE}.nodes.pose_follower:main",
+            f"pose_node = {PACKAGE}.nodes.entry:pose_node",
+            f"tracker_node = {PACKAGE}.nodes.entry:tracker_node",
+            f"fusion_node = {PACKAGE}.nodes.entry:fusion_node",
+            f"bag_player = {PACKAGE}.nodes.entry:bag_player",
+            f"bag_recorder = {PACKAGE}.nodes.entry:bag_recorder",
+            f"pose_follower = {PACKAGE}.nodes.entry:pose_follower",
             f"muppet3d = {PACKAGE}.cli:main",
         ],
     },

@@ -75,3 +75,17 @@ def test_node_starts_from_config_and_stops_cleanly(
     assert joined, f"{name} never appeared in the graph:\n{out[-3000:]}"
     assert code == 0, f"{executable} exited {code} on {signal.Signals(sig).name}:\n{out[-3000:]}"
     assert "Traceback" not in out, out[-3000:]
+
+
+@pytest.mark.parametrize("delay_s", [0.2, 0.5])
+@pytest.mark.parametrize("executable", ["tracker_node", "fusion_node", "pose_node"])
+def test_sigterm_while_still_importing_is_a_clean_stop(
+    executable: str, delay_s: float, tmp_path: Path
+) -> None:
+    # A supervisor may stop a graph it has just started, before rclpy is even imported.
+    _, args = node_cases(tmp_path)[executable]
+    proc = start(executable, ["--ros-args", *args])
+    time.sleep(delay_s)
+    code, out = stop(proc, signal.SIGTERM)
+    assert code == 0, f"{executable} exited {code} on SIGTERM after {delay_s} s:\n{out[-3000:]}"
+    assert "Traceback" not in out, out[-3000:]

@@ -1,0 +1,37 @@
+"""Console entry points of the nodes, which take SIGTERM as a clean stop from the first instant.
+
+Importing a node pulls in rclpy, numpy, OpenCV or torch, which takes about a
+second here; until ``rclpy.init`` installs its handlers, a SIGTERM (a launch
+file or supervisor stopping a graph that has just started) would kill the
+process with -15. This module imports nothing heavy: it makes SIGTERM raise
+``SystemExit(0)`` (a stop during start-up is a normal stop, as
+:func:`~muppet3d_ros.nodes.common.run` treats it) and only then imports the node.
+"""
+
+from __future__ import annotations
+
+import signal
+from collections.abc import Callable
+from importlib import import_module
+from types import FrameType
+
+
+def _stop(signum: int, frame: FrameType | None) -> None:
+    raise SystemExit(0)
+
+
+def _entry(module: str) -> Callable[[], int]:
+    def main() -> int:
+        signal.signal(signal.SIGTERM, _stop)
+        return import_module(f"muppet3d_ros.nodes.{module}").main()
+
+    main.__doc__ = f"Console entry point ``{module}``."
+    return main
+
+
+pose_node = _entry("pose_node")
+tracker_node = _entry("tracker_node")
+fusion_node = _entry("fusion_node")
+bag_player = _entry("bag_player")
+bag_recorder = _entry("bag_recorder")
+pose_follower = _entry("pose_follower")
