@@ -61,8 +61,8 @@ def set_parameter(node, client, name: str, value: object):
     return future.result().results[0]
 
 
-def test_tracker_node_tracks_keeps_headers_survives_bad_input_and_exits_cleanly(node) -> None:
-    received: list[Detection2DArray] = []
+def tracker_counters(node) -> dict[str, str]:
+    """The tracker node's latest diagnostics values, kept up to date while ``node`` spins."""
     counters: dict[str, str] = {}
 
     def on_diagnostics(msg: DiagnosticArray) -> None:
@@ -71,6 +71,12 @@ def test_tracker_node_tracks_keeps_headers_survives_bad_input_and_exits_cleanly(
                 counters.update({kv.key: kv.value for kv in status.values})
 
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
+    return counters
+
+
+def test_tracker_node_tracks_keeps_headers_survives_bad_input_and_exits_cleanly(node) -> None:
+    received: list[Detection2DArray] = []
+    counters = tracker_counters(node)
     pub = node.create_publisher(Detection2DArray, f"{NS}/detections", 10)
     # A best-effort publisher cannot reach the node's reliable subscription: it must say so.
     node.create_publisher(Detection2DArray, f"{NS}/detections", qos_profile_sensor_data)
@@ -146,14 +152,7 @@ def test_bad_parameter_stops_start_up_with_exit_2_and_a_message() -> None:
 def test_messages_overwritten_in_a_stalled_node_are_counted(node) -> None:
     """A node too slow for its queue loses messages in DDS; it must count them."""
     received: list[Detection2DArray] = []
-    counters: dict[str, str] = {}
-
-    def on_diagnostics(msg: DiagnosticArray) -> None:
-        for status in msg.status:
-            if status.name == f"{NS}/tracker_node":
-                counters.update({kv.key: kv.value for kv in status.values})
-
-    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
+    counters = tracker_counters(node)
     pub = node.create_publisher(Detection2DArray, f"{NS}/detections", 10)
     sub = node.create_subscription(Detection2DArray, f"{NS}/tracks", received.append, 100)
     proc = start(
