@@ -137,6 +137,8 @@ def test_pck_definitions():
     assert acc["pck05"] == pytest.approx(4 / 9)  # errors <= 5 px
     assert acc["pck10"] == pytest.approx(7 / 9)  # errors <= 10 px
     assert acc["median_px"] == pytest.approx(6.0)
+    # Per keypoint: the first seven are within 10 px, the last two are not.
+    assert [acc[f"pck10/{n}"] for n in KEYPOINT_NAMES] == [1.0] * 7 + [0.0] * 2
     # A missed animal counts its keypoints as wrong.
     acc = pose_accuracy([Detections.empty()], [boxes], [kps])
     assert acc["pck10"] == 0 and acc["recall"] == 0

@@ -4,7 +4,9 @@ A prediction is matched to a ground-truth animal by box IoU (optimal
 assignment, IoU >= ``min_iou``). PCK@a counts a visible ground-truth keypoint
 as correct when its matched prediction lies within ``a`` times the larger side
 of the ground-truth box; keypoints of unmatched animals count as wrong.
-Pixel errors (median, mean) are over the matched visible keypoints.
+Pixel errors (median, mean) are over the matched visible keypoints. PCK10 is
+also given per keypoint (``pck10/<name>``, canonical order), to show where the
+misses are.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from ..core.detections import Detections
+from ..core.keypoints import KEYPOINT_NAMES
 
 
 def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -33,12 +36,14 @@ def pose_accuracy(
     gt_keypoints: Sequence[np.ndarray],
     min_iou: float = 0.3,
 ) -> dict[str, float]:
-    """PCK05, PCK10, median/mean pixel error, detection recall and precision.
+    """PCK05, PCK10 (overall and per keypoint), median/mean pixel error, detection
+    recall and precision.
 
     ``gt_keypoints[i]`` is ``(N, K, 3)`` with visibility (>= 2 visible, COCO) or
     confidence (1 visible, simulator) in the last column: > 0.5 means visible.
     """
-    errors, thresholds, n_missed_kp = [], [], 0
+    errors, thresholds, kp_index, n_missed_kp = [], [], [], 0
+    missed_per_kp = np.zeros(len(KEYPOINT_NAMES), int)
     n_gt = n_pred = n_match = 0
     for det, boxes, kps in zip(predictions, gt_boxes, gt_keypoints, strict=True):
         boxes = np.asarray(boxes, np.float64).reshape(-1, 4)
@@ -55,6 +60,7 @@ def pose_accuracy(
         n_match += len(rows)
         unmatched = np.setdiff1d(np.arange(len(boxes)), rows)
         n_missed_kp += int(visible[unmatched].sum())
+        missed_per_kp += visible[unmatched].sum(axis=0).astype(int)
         if len(rows):
             d = np.linalg.norm(det.keypoints[cols, :, :2] - kps[rows, :, :2], axis=-1)
             side = (boxes[rows, 2:] - boxes[rows, :2]).max(-1)
@@ -62,10 +68,17 @@ def pose_accuracy(
             d = np.where(np.isfinite(d), d, np.inf)
             errors.append(d[v])
             thresholds.append(np.broadcast_to(side[:, None], v.shape)[v])
+            kp_index.append(np.nonzero(v)[1])
     err = np.concatenate(errors) if errors else np.zeros(0)
     thr = np.concatenate(thresholds) if thresholds else np.zeros(0)
+    kp = np.concatenate(kp_index) if kp_index else np.zeros(0, int)
     total = len(err) + n_missed_kp
     finite = err[np.isfinite(err)]
+    hit = err <= 0.1 * thr
+    per_kp = {
+        f"pck10/{name}": float(hit[kp == k].sum() / max((kp == k).sum() + missed_per_kp[k], 1))
+        for k, name in enumerate(KEYPOINT_NAMES)
+    }
     return {
         "pck05": float((err <= 0.05 * thr).sum() / max(total, 1)),
         "pck10": float((err <= 0.1 * thr).sum() / max(total, 1)),
@@ -75,4 +88,5 @@ def pose_accuracy(
         "precision": n_match / max(n_pred, 1),
         "keypoints": int(total),
         "animals": int(n_gt),
+        **per_kp,
     }
