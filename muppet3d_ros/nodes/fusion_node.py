@@ -162,14 +162,18 @@ class FusionNode(Node):
             return float(value)
         return value
 
-    def _set_rig(self, rig: Rig, source: str) -> None:
+    def _own_cameras(self, rig: Rig, source: str) -> Rig:
+        """The fused cameras of ``rig``, in ``cameras`` order; all must be there."""
         missing = [c for c in self.cameras if c not in rig.names]
         if missing:
             raise CalibrationError(
                 f"{source}: cameras {missing} are not in the calibration (it has {rig.names}); "
                 "fix the cameras parameter or the calibration"
             )
-        self.rig = rig.subset(self.cameras)
+        return rig.subset(self.cameras)
+
+    def _set_rig(self, rig: Rig, source: str) -> None:
+        self.rig = self._own_cameras(rig, source)
         self.fusion = Fusion(self.rig, self.config)
         self.get_logger().info(f"rig calibration from {source}: {self.rig.names}")
 
@@ -194,13 +198,7 @@ class FusionNode(Node):
     def _change_rig(self, rig: Rig, source: str) -> None:
         """A new calibration while fusing (another recording's bag): identities restart."""
         assert self.fusion is not None
-        missing = [c for c in self.cameras if c not in rig.names]
-        if missing:
-            raise CalibrationError(
-                f"{source}: cameras {missing} are not in the new calibration (it has "
-                f"{rig.names}); the current calibration stays"
-            )
-        self.rig = rig.subset(self.cameras)
+        self.rig = self._own_cameras(rig, source)  # raises before anything changes
         self.fusion.set_rig(self.rig)
         self.diagnostics.count("calibration_changes")
         self.get_logger().warning(
