@@ -64,7 +64,7 @@ def run_bench(quick: bool) -> list[dict]:
         X = rng.uniform([-0.6, -0.6, 0.0], [0.6, 0.6, 0.8], size=(animals, NUM_KEYPOINTS, 3))
         pixels = rig.project(X) + rng.normal(0.0, 2.0, (len(rig), animals, NUM_KEYPOINTS, 2))
         flat = pixels.reshape(len(rig), -1, 2)
-        xy = np.stack([cam.undistort(flat[c]) for c, cam in enumerate(rig)])
+        xy = rig.undistort(flat)
         batched = _time_ms(lambda xy=xy: triangulate_dlt(P, xy), repeats)
         loop = _time_ms(lambda xy=xy: triangulate_pointwise_loop(P, xy), repeats)
         rows.append(_row("dlt_batched", animals, len(rig), batched))

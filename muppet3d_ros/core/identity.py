@@ -316,15 +316,12 @@ def reprojection_costs(
     predicted: np.ndarray,
     det: Detections,
     config: IdentityConfig,
-    projected: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Cost of every detection of one view against every predicted 3D pose.
 
     Args:
         predicted: ``(M, K, 3)`` predicted poses (m), NaN allowed.
         det: the view's ``N`` detections.
-        projected: ``(M, K, 2)`` the predicted poses already projected into camera
-            ``name`` (a slice of :meth:`Rig.project`); projected here when ``None``.
 
     Returns:
         ``(M, N)`` mean pixel distance over keypoints with enough confidence
@@ -332,8 +329,7 @@ def reprojection_costs(
         ``sqrt(w h)``; both ``inf`` where fewer than ``min_shared_keypoints``
         keypoints are shared.
     """
-    uv = rig[name].project(predicted) if projected is None else projected  # (M, K, 2)
-    return _costs(uv, det.keypoints, det.boxes, config)
+    return _costs(rig[name].project(predicted), det.keypoints, det.boxes, config)
 
 
 def _costs(
@@ -575,33 +571,21 @@ class IdentityManager:
             self._bound_once = bool(new_ids)
             return assigned, new_ids
         ids = self.ids
-        projected = self._project(views, predicted)
+        view_costs = self._view_costs(views, predicted)
         for name, det in views.items():
             binding = self._track_to_id[name]
             hits = [(j, binding[t]) for j, t in enumerate(det.track_ids.tolist()) if t in binding]
             if not hits:
                 continue
             px = np.full(len(hits), np.nan)
-            if predicted.shape[1] and len(ids):
-                cost, _ = reprojection_costs(
-                    self.rig, name, predicted, det, self.config, projected[name]
-                )
+            if name in view_costs:
                 rows = np.searchsorted(ids, [h[1] for h in hits])
-                px = cost[rows, [h[0] for h in hits]]
+                px = view_costs[name][0][rows, [h[0] for h in hits]]
             assigned[name] = {ident: (j, float(p)) for (j, ident), p in zip(hits, px, strict=True)}
             for ident, (_, p) in assigned[name].items():
                 if np.isfinite(p):
                     self._identities[ident].costs[name] = float(p)
         return assigned, new_ids
-
-    def _project(
-        self, views: Mapping[str, Detections], predicted: np.ndarray
-    ) -> dict[str, np.ndarray]:
-        """The predicted poses projected into each camera with detections: ``{name: (M, K, 2)}``."""
-        if not (len(predicted) and predicted.shape[1]):
-            return {}
-        uv = self.rig.project(predicted)
-        return {n: uv[self.rig.index(n)] for n, d in views.items() if len(d)}
 
     def _view_costs(
         self, views: Mapping[str, Detections], predicted: np.ndarray
