@@ -3,27 +3,36 @@
 Importing a node pulls in rclpy, numpy, OpenCV or torch, which takes about a
 second here; until ``rclpy.init`` installs its handlers, a SIGTERM (a launch
 file or supervisor stopping a graph that has just started) would kill the
-process with -15. This module imports nothing heavy: it makes SIGTERM raise
-``SystemExit(0)`` (a stop during start-up is a normal stop, as
-:func:`~muppet3d_ros.nodes.common.run` treats it) and only then imports the node.
+process with -15. This module imports nothing heavy: while the node imports,
+SIGTERM ends the process with exit 0 (a stop during start-up is a normal stop,
+as :func:`~muppet3d_ros.nodes.common.run` treats it). It exits at once rather
+than raising: an exception inside a native module's import (torch) aborts the
+process. Nothing is open yet, so there is nothing to close.
 """
 
 from __future__ import annotations
 
+import os
 import signal
+import sys
 from collections.abc import Callable
 from importlib import import_module
 from types import FrameType
 
 
 def _stop(signum: int, frame: FrameType | None) -> None:
-    raise SystemExit(0)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 def _entry(module: str) -> Callable[[], int]:
     def main() -> int:
         signal.signal(signal.SIGTERM, _stop)
-        return import_module(f"muppet3d_ros.nodes.{module}").main()
+        node_main = import_module(f"muppet3d_ros.nodes.{module}").main
+        # From here rclpy handles SIGTERM (and closes what the node opened).
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        return node_main()
 
     main.__doc__ = f"Console entry point ``{module}``."
     return main
