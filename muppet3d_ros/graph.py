@@ -19,6 +19,7 @@ from pathlib import Path
 import yaml
 
 PACKAGE = "muppet3d_ros"
+STACK_DUMP_WAIT_S = 2.0
 
 
 def share_dir() -> Path:
@@ -166,6 +167,15 @@ class LocalGraph:
         path = self.log_dir / f"{fqn.strip('/').replace('/', '.')}.log"
         return path.read_text(errors="replace") if path.exists() else ""
 
+    def failure_report(self, codes: dict[str, int], chars: int = 3000) -> str:
+        """Exit codes, and the end of the log of every node that did not exit 0."""
+        tails = [
+            f"--- {fqn} exited {code}:\n{self.log_text(fqn)[-chars:]}"
+            for fqn, code in codes.items()
+            if code != 0
+        ]
+        return "\n".join([str(codes), *tails])
+
     def dead(self) -> dict[str, int]:
         """Processes that have exited, with their exit codes."""
         return {k: p.returncode for k, p in self.procs.items() if p.poll() is not None}
@@ -204,6 +214,9 @@ class LocalGraph:
         try:
             code = proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
+            # Nodes print every thread's stack on SIGUSR1: the log then says where it hung.
+            proc.send_signal(signal.SIGUSR1)
+            time.sleep(STACK_DUMP_WAIT_S)
             proc.kill()
             proc.wait()
             code = -9

@@ -67,7 +67,7 @@ def live(tmp_path_factory) -> Path:
         time.sleep(2.0)
     finally:
         codes = graph.stop_all()
-    assert all(c == 0 for c in codes.values()), str(codes)
+    assert all(c == 0 for c in codes.values()), graph.failure_report(codes)
     return out / "rec"
 
 

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import signal
+import sys
 import time
 from pathlib import Path
 
 import pytest
 import rclpy
 from ros_process import ROOT, start, stop
+
+from muppet3d_ros.nodes.common import TEARDOWN_TIMEOUT_S
 
 CONFIG = ROOT / "config"
 
@@ -89,3 +92,53 @@ def test_sigterm_while_still_importing_is_a_clean_stop(
     code, out = stop(proc, signal.SIGTERM)
     assert code == 0, f"{executable} exited {code} on SIGTERM after {delay_s} s:\n{out[-3000:]}"
     assert "Traceback" not in out, out[-3000:]
+
+
+def test_sigusr1_prints_the_stacks_and_the_node_keeps_running(tmp_path: Path) -> None:
+    name, args = node_cases(tmp_path)["tracker_node"]
+    proc = start("tracker_node", ["--ros-args", *args])
+    try:
+        assert wait_for_node(name)
+        proc.send_signal(signal.SIGUSR1)
+        time.sleep(1.0)
+        alive = proc.poll() is None
+    finally:
+        code, out = stop(proc)
+    assert alive, out[-3000:]
+    assert code == 0, out[-3000:]
+    assert "most recent call first" in out and "spin" in out, out[-3000:]
+
+
+HANGING_TEARDOWN = """
+import time
+from rclpy.node import Node
+from muppet3d_ros.nodes.common import run
+
+
+class Stuck(Node):
+    def __init__(self):
+        super().__init__("stuck_teardown")
+        self.get_logger().info("up")
+
+    def destroy_node(self):
+        time.sleep(60.0)  # stands for a DDS teardown that never returns
+
+
+raise SystemExit(run(Stuck))
+"""
+
+
+def test_a_hanging_middleware_teardown_still_ends_the_node_cleanly(tmp_path: Path) -> None:
+    script = tmp_path / "stuck.py"
+    script.write_text(HANGING_TEARDOWN)
+    proc = start(sys.executable, [str(script)])
+    try:
+        assert wait_for_node("/stuck_teardown")
+    finally:
+        began = time.monotonic()
+        code, out = stop(proc, timeout=30.0)
+        took = time.monotonic() - began
+    assert code == 0, out[-3000:]
+    assert "middleware teardown did not finish" in out and "destroy_node" in out, out[-3000:]
+    # The teardown timeout plus a margin for a loaded machine; a kill would take 30 s.
+    assert took < TEARDOWN_TIMEOUT_S + 10.0, took

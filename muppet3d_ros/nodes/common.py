@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import collections
+import faulthandler
+import os
 import sys
+import threading
 import time
 from collections.abc import Callable
 
@@ -23,6 +26,9 @@ from rclpy.qos import (
 )
 
 EXIT_STARTUP_ERROR = 2
+# Longer than a healthy teardown takes here (well under 1 s), shorter than a
+# launch system's wait before it escalates to SIGTERM/SIGKILL (5 s each).
+TEARDOWN_TIMEOUT_S = 4.0
 
 RELIABILITY_CHOICES = ("reliable", "best_effort", "sensor_data")
 
@@ -67,9 +73,36 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
         close = getattr(node, "close", None)
         if callable(close):
             close()
+        watchdog = threading.Timer(TEARDOWN_TIMEOUT_S, _abandon_teardown, args=(code,))
+        watchdog.daemon = True
+        watchdog.start()
+        # A native call that hangs holding the GIL starves the timer thread;
+        # faulthandler's own thread still dumps the stacks and exits (code 1).
+        faulthandler.dump_traceback_later(2 * TEARDOWN_TIMEOUT_S, exit=True)
         node.destroy_node()
         rclpy.try_shutdown()
+        faulthandler.cancel_dump_traceback_later()
+        watchdog.cancel()
     return code
+
+
+def _abandon_teardown(code: int) -> None:
+    """Exit a node whose middleware teardown hangs, after everything it owns is closed.
+
+    Destroying DDS entities can block (a reliable writer waiting on a reader
+    that vanished in the same instant); a supervisor would then have to kill the
+    node. Its own work is done by now, so it leaves with its exit code and a
+    stack dump that shows where the middleware was stuck.
+    """
+    print(
+        f"[WARN] middleware teardown did not finish within {TEARDOWN_TIMEOUT_S:.0f} s; "
+        "exiting without it (everything the node owns is closed). Stacks:",
+        file=sys.stderr,
+        flush=True,
+    )
+    faulthandler.dump_traceback(all_threads=True)
+    sys.stdout.flush()
+    os._exit(code)
 
 
 def qos_from_params(

@@ -8,10 +8,15 @@ SIGTERM ends the process with exit 0 (a stop during start-up is a normal stop,
 as :func:`~muppet3d_ros.nodes.common.run` treats it). It exits at once rather
 than raising: an exception inside a native module's import (torch) aborts the
 process. Nothing is open yet, so there is nothing to close.
+
+Every node also prints the Python stack of all its threads on a fatal signal
+and on SIGUSR1, so a node that will not stop can be asked where it is stuck
+(:meth:`~muppet3d_ros.graph.LocalGraph.stop` does so before it kills one).
 """
 
 from __future__ import annotations
 
+import faulthandler
 import os
 import signal
 import sys
@@ -29,6 +34,8 @@ def _stop(signum: int, frame: FrameType | None) -> None:
 def _entry(module: str) -> Callable[[], int]:
     def main() -> int:
         signal.signal(signal.SIGTERM, _stop)
+        faulthandler.enable()
+        faulthandler.register(signal.SIGUSR1, all_threads=True)
         node_main = import_module(f"muppet3d_ros.nodes.{module}").main
         # From here rclpy handles SIGTERM (and closes what the node opened).
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
