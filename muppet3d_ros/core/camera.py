@@ -14,41 +14,64 @@ import cv2
 import numpy as np
 
 
-def _distort(xy: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
-    """OpenCV lens model: normalised ``xy (..., 2)`` to distorted pixels ``(..., 2)``.
+def _distort(
+    x: np.ndarray, y: np.ndarray, K: np.ndarray, dist: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """OpenCV lens model: normalised ``x, y (C, P)`` to distorted pixels ``u, v (C, P)``.
 
-    ``K (..., 3, 3)`` and ``dist (..., 8)`` are one camera's or a stack of ``C``
-    cameras'; a stack's axis broadcasts against the first axis of ``xy (C, ..., 2)``.
+    ``K (C, 3, 3)`` and ``dist (C, 8)`` are the ``C`` cameras', row ``c`` of
+    ``x, y`` is seen by camera ``c``. On a few thousand points each numpy call
+    costs more than its arithmetic, so the coordinates come as separate
+    contiguous arrays and the rational and skew terms are skipped where they are zero.
     """
-    lead = (slice(None),) + (None,) * (xy.ndim - 2) if K.ndim == 3 else ()
-    k1, k2, p1, p2, k3, k4, k5, k6 = (dist[..., i][lead] for i in range(8))
-    fx, fy, cx, cy, skew = (K[..., i, j][lead] for i, j in ((0, 0), (1, 1), (0, 2), (1, 2), (0, 1)))
-    x, y = xy[..., 0], xy[..., 1]
-    r2 = x * x + y * y
-    radial = (1 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1 + r2 * (k4 + r2 * (k5 + r2 * k6)))
-    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
-    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
-    return np.stack([fx * xd + skew * yd + cx, fy * yd + cy], axis=-1)
+    k1, k2, p1, p2, k3, k4, k5, k6 = dist.T[:, :, None]
+    fx, skew, cx, _, fy, cy = K.reshape(-1, 9).T[:6, :, None]
+    xx, yy, xy2 = x * x, y * y, 2 * x * y
+    r2 = xx + yy
+    radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    if dist[:, 5:].any():
+        radial /= 1 + r2 * (k4 + r2 * (k5 + r2 * k6))
+    xd = x * radial + p1 * xy2 + p2 * (r2 + 2 * xx)
+    yd = y * radial + p1 * (r2 + 2 * yy) + p2 * xy2
+    u = fx * xd + cx
+    if K[:, 0, 1].any():
+        u += skew * yd
+    return u, fy * yd + cy
 
 
-def _project(pc: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
-    """Camera coordinates ``(..., 3)`` to distorted pixels (see :func:`_distort`); NaN behind."""
-    z = pc[..., 2]
+def _project(R: np.ndarray, t: np.ndarray, K: np.ndarray, dist: np.ndarray, points: np.ndarray):
+    """World points ``(P, 3)`` into ``C`` cameras: distorted pixels ``(C, P, 2)``, NaN behind.
+
+    ``R (C, 3, 3)``, ``t (C, 3)``; one matrix product for all cameras, and the
+    camera coordinates kept as ``(C, 3, P)`` rows, which the lens model reads unstrided.
+    """
+    pc = (R.reshape(-1, 3) @ points.T).reshape(len(R), 3, -1) + t[:, :, None]
+    z = pc[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
-        xy = pc[..., :2] / z[..., None]
-    uv = _distort(xy, K, dist)
+        u, v = _distort(pc[:, 0] / z, pc[:, 1] / z, K, dist)
+    uv = np.stack([u, v], axis=-1)
     uv[~(z > 0)] = np.nan
     return uv
 
 
-_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
+# Stops once the redistorted point is within 1e-9 px of the pixel (a few iterations).
+_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-9)
 
 
 def _undistort_points(pixels: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
-    """Finite distorted pixels ``(P, 2)`` to normalised coordinates (OpenCV, iterative)."""
-    pts = pixels.reshape(-1, 1, 2)
-    und = cv2.undistortPointsIter(pts, K, dist, None, None, _UNDISTORT_CRITERIA)
-    return und.reshape(-1, 2)
+    """Distorted pixels ``(..., 2)`` to normalised coordinates (OpenCV, iterative).
+
+    Non-finite pixels give NaN. OpenCV is handed every point, non-finite ones
+    included (masking them out first costs more than iterating on them), and
+    its output for those is overwritten.
+    """
+    flat = np.ascontiguousarray(pixels, dtype=np.float64).reshape(-1, 1, 2)
+    if not len(flat):
+        return np.empty(pixels.shape)
+    und = cv2.undistortPointsIter(flat, K, dist, None, None, _UNDISTORT_CRITERIA)
+    und = und.reshape(pixels.shape)
+    und[~(np.isfinite(pixels[..., 0]) & np.isfinite(pixels[..., 1]))] = np.nan
+    return und
 
 
 @dataclass
@@ -109,30 +132,22 @@ class Camera:
         """World points ``(..., 3)`` to camera coordinates ``(..., 3)``."""
         return np.asarray(points, dtype=np.float64) @ self.R.T + self.t
 
-    def distort_normalized(self, xy: np.ndarray) -> np.ndarray:
-        """Apply the lens distortion to normalised coordinates ``(..., 2)``, giving pixels."""
-        return _distort(xy, self.K, self.dist)
-
     def project(self, points: np.ndarray) -> np.ndarray:
         """Project world points ``(..., 3)`` to distorted pixels ``(..., 2)``.
 
         Points behind the camera (z <= 0) and non-finite points give NaN.
         Agrees with ``cv2.projectPoints`` where both are defined.
         """
-        return _project(self.to_camera(points), self.K, self.dist)
+        pts = np.asarray(points, dtype=np.float64)
+        uv = _project(self.R[None], self.t[None], self.K[None], self.dist[None], pts.reshape(-1, 3))
+        return uv.reshape(*pts.shape[:-1], 2)
 
     def undistort(self, pixels: np.ndarray) -> np.ndarray:
         """Distorted pixels ``(..., 2)`` to undistorted normalised coordinates ``(..., 2)``.
 
         NaN pixels stay NaN. Uses OpenCV's iterative inversion.
         """
-        pixels = np.asarray(pixels, dtype=np.float64)
-        flat = pixels.reshape(-1, 2)
-        out = np.full_like(flat, np.nan)
-        ok = np.isfinite(flat[:, 0]) & np.isfinite(flat[:, 1])
-        if ok.any():
-            out[ok] = _undistort_points(flat[ok], self.K, self.dist)
-        return out.reshape(pixels.shape)
+        return _undistort_points(np.asarray(pixels, dtype=np.float64), self.K, self.dist)
 
     def in_image(self, pixels: np.ndarray) -> np.ndarray:
         """Whether pixels ``(..., 2)`` lie inside the image (False for NaN)."""
@@ -241,25 +256,20 @@ class Rig:
         """
         a = self.arrays
         pts = np.asarray(points, dtype=np.float64)
-        flat = pts.reshape(-1, 3)
-        pc = flat @ a.R.transpose(0, 2, 1) + a.t[:, None, :]  # (C, P, 3)
-        return _project(pc, a.K, a.dist).reshape(len(self), *pts.shape[:-1], 2)
+        uv = _project(a.R, a.t, a.K, a.dist, pts.reshape(-1, 3))
+        return uv.reshape(len(self), *pts.shape[:-1], 2)
 
     def undistort(self, pixels: np.ndarray) -> np.ndarray:
         """Distorted pixels ``(C, ..., 2)``, one slice per camera, to normalised coordinates.
 
-        One finiteness pass over all cameras; equals :meth:`Camera.undistort` per camera.
+        Equals :meth:`Camera.undistort` per camera.
         """
         pixels = np.asarray(pixels, dtype=np.float64)
         if pixels.ndim < 2 or pixels.shape[0] != len(self) or pixels.shape[-1] != 2:
             raise ValueError(f"pixels have shape {pixels.shape}; expected ({len(self)}, ..., 2)")
-        flat = pixels.reshape(len(self), -1, 2)
-        out = np.full_like(flat, np.nan)
-        ok = np.isfinite(flat[..., 0]) & np.isfinite(flat[..., 1])
-        for c, cam in enumerate(self.cameras):
-            if ok[c].any():
-                out[c, ok[c]] = _undistort_points(flat[c, ok[c]], cam.K, cam.dist)
-        return out.reshape(pixels.shape)
+        return np.stack(
+            [_undistort_points(p, c.K, c.dist) for p, c in zip(pixels, self.cameras, strict=True)]
+        )
 
     @property
     def extrinsics(self) -> np.ndarray:

@@ -456,7 +456,8 @@ class IdentityManager:
                 "pass one per identity of .ids, in that order"
             )
         retired = self._retire_stale(stamp_ns, events)
-        predicted = predicted[np.isin(ids_before, self.ids)]
+        if retired:
+            predicted = predicted[np.isin(ids_before, self.ids)]
         if self.config.mode == "first_frame":
             assigned, new_ids = self._follow_bindings(stamp_ns, views, predicted, events)
         else:

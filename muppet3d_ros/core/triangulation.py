@@ -28,9 +28,10 @@ DEFAULT_MIN_CONFIDENCE = 0.1
 #: Most Gauss-Newton iterations of the final refinement.
 REFINE_ITERATIONS = 3
 #: The refinement stops early once no point moved more than this (metres) in a step.
-#: From a DLT start the steps shrink about a hundredfold each (1 mm, 5 um, 0.02 um
-#: on the simulator's 1 px noise), so the step it skips is far below any keypoint's accuracy.
-REFINE_TOLERANCE_M = 1e-5
+#: From a two-view start the steps shrink about a hundredfold each (7 mm, 70 um,
+#: 0.5 um at most over the simulator's 1 px noise), so the step it skips is a
+#: micrometre, far below any keypoint's accuracy.
+REFINE_TOLERANCE_M = 1e-4
 
 
 @dataclass
@@ -172,38 +173,42 @@ def _refine(
     roughly pixels; a step is kept per point only where it lowers the cost,
     so the refinement never makes a point worse than its start. It stops after
     ``iterations`` steps, or earlier once every kept step is below
-    :data:`REFINE_TOLERANCE_M`.
+    :data:`REFINE_TOLERANCE_M`. Arrays are laid out point-major, ``(M, C, ...)``,
+    so that each point's ``2C`` residual rows form one matrix and its normal
+    equations are one batched product.
     """
     a = rig.arrays
-    R, t = a.R, a.t
+    C, M = w.shape
     focal = (a.K[:, 0, 0] + a.K[:, 1, 1]) / 2
-    wf = w * focal[:, None] ** 2  # (C, M)
-    wf4 = wf[..., None, None]
-    use3 = wf[..., None] > 0
-    use4 = wf4 > 0
+    sw = (np.sqrt(w) * focal[:, None]).T  # (M, C): square-root weights, 0 = view not used
+    unused = ~(sw > 0)
+    target = xy.transpose(1, 0, 2).copy()
+    target[unused] = 0.0
+    R_all = a.R.reshape(3 * C, 3).T  # X @ R_all: every camera's rotation in one product
+    Rxy, Rz = a.R[:, :2, :], a.R[:, 2:3, :]
     eye = np.eye(3)
-    Rxy, Rz = R[:, None, :2, :], R[:, None, 2:3, :]
-    Rt = R.transpose(0, 2, 1)
 
     def residuals(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        pc = X @ Rt + t[:, None, :]  # (C, M, 3)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        pc = (X @ R_all).reshape(M, C, 3) + a.t
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             proj = pc[..., :2] / pc[..., 2:]
-        r = np.where(use3, proj - xy, 0.0)
-        cost = (wf * (r[..., 0] * r[..., 0] + r[..., 1] * r[..., 1])).sum(axis=0)
-        return r, pc, proj, cost
+            r = (proj - target) * sw[..., None]
+        r[unused] = 0.0
+        r = r.reshape(M, 2 * C)
+        return r, pc, proj, np.einsum("mi,mi->m", r, r)
 
     X = points.copy()
     r, pc, proj, cost = residuals(X)
     for it in range(iterations):
-        # d(proj_j)/dX = (R_j - proj_j R_3) / z for j = x, y: (C, M, 2, 3).
-        with np.errstate(divide="ignore", invalid="ignore"):
-            J = (Rxy - proj[..., None] * Rz) / pc[..., 2, None, None]
-        J = np.where(use4, J, 0.0)
-        WJt = (wf4 * J).swapaxes(-1, -2)  # (C, M, 3, 2)
-        H = (WJt @ J).sum(axis=0)
-        g = (WJt @ r[..., None]).sum(axis=0)[..., 0]
-        ok = np.isfinite(H).all(axis=(1, 2)) & np.isfinite(g).all(axis=1) & np.isfinite(cost)
+        # Weighted d(proj_j)/dX = (R_j - proj_j R_3) / z for j = x, y: (M, C, 2, 3).
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            J = (Rxy - proj[..., None] * Rz) * (sw / pc[..., 2])[..., None, None]
+        J[unused] = 0.0
+        A = J.reshape(M, 2 * C, 3)
+        At = A.swapaxes(1, 2)
+        H = At @ A
+        g = (At @ r[..., None])[..., 0]
+        ok = np.isfinite(cost) & np.isfinite(H).all(axis=(1, 2)) & np.isfinite(g).all(axis=1)
         damping = 1e-9 * np.trace(H, axis1=1, axis2=2) + 1e-300
         H = np.where(ok[:, None, None], H + damping[:, None, None] * eye, eye)
         step = np.linalg.solve(H, np.where(ok[:, None], -g, 0.0)[..., None])[..., 0]
@@ -214,10 +219,9 @@ def _refine(
         moved = np.abs(np.where(better[:, None], step, 0.0)).max(initial=0.0)
         if it + 1 == iterations or moved < REFINE_TOLERANCE_M:
             break  # the residuals of the last step are not needed
-        better3 = better[None, :, None]
-        r = np.where(better3, r_new, r)
-        pc = np.where(better3, pc_new, pc)
-        proj = np.where(better3, proj_new, proj)
+        r = np.where(better[:, None], r_new, r)
+        pc = np.where(better[:, None, None], pc_new, pc)
+        proj = np.where(better[:, None, None], proj_new, proj)
         cost = np.where(better, cost_new, cost)
     return X
 
@@ -258,9 +262,9 @@ def _view_pairs(num_cameras: int) -> tuple[np.ndarray, np.ndarray]:
 
 def _consensus_views(
     rig: Rig, xy: np.ndarray, px: np.ndarray, used: np.ndarray, min_views: int, gate: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Views that agree with the best two-view hypothesis of each point, and which
-    points that settled.
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Views that agree with the best two-view hypothesis of each point, which
+    points that settled, and the hypotheses.
 
     Every pair of cameras proposes each point it sees (the midpoint of the two
     rays, closed form, all pairs and points at once); the pair whose point
@@ -268,7 +272,8 @@ def _consensus_views(
     wins, and its inlier views are kept. A single gross outlier can drag an
     all-view DLT far enough that an inlier view looks worst; a pair of inliers
     cannot be dragged. Points where no hypothesis gathers ``min_views`` inliers
-    keep all their views and are not settled: ``(C, M)`` views, ``(M,)`` settled.
+    keep all their views and are not settled: ``(C, M)`` views, ``(M,)`` settled,
+    ``(M, 3)`` the winning pair's point.
     """
     C, M = used.shape
     a, b = _view_pairs(C)
@@ -288,7 +293,7 @@ def _consensus_views(
     best = score.argmax(axis=0)
     chosen = inl[best, :, np.arange(M)].T  # (C, M)
     settled = count[best, np.arange(M)] >= min_views
-    return np.where(settled, chosen, used), settled
+    return np.where(settled, chosen, used), settled, X[best, np.arange(M)]
 
 
 def triangulate(
@@ -352,10 +357,17 @@ def triangulate(
     P = rig.extrinsics
     enough = used.sum(axis=0) >= min_views
     used &= enough
-    used, settled = _consensus_views(rig, xy, px, used, min_views, reproj_gate_px)
+    used, settled, hypotheses = _consensus_views(rig, xy, px, used, min_views, reproj_gate_px)
     points = np.full((M, 3), np.nan)
     w = np.where(used, w, 0.0)
-    points[enough] = triangulate_dlt(P, xy[:, enough], w[:, enough])
+    # The refinement takes a settled point from its two-view hypothesis to the same
+    # weighted optimum over all its inliers that it reaches from the DLT, so with
+    # refinement only the unsettled points need the DLT.
+    dlt = enough & ~settled if refine else enough
+    if refine:
+        points[settled] = hypotheses[settled]
+    if dlt.any():
+        points[dlt] = triangulate_dlt(P, xy[:, dlt], w[:, dlt])
     # Every view the consensus kept reprojects within the gate of a two-view point;
     # only the points it could not settle need the worst-view rejection.
     idx = np.flatnonzero(enough & ~settled)
