@@ -262,15 +262,17 @@ class Fusion:
         )
 
     def _gather(self, assoc: Association, views: Mapping[str, Detections]):
-        """Pixels ``(C, M, K, 2)`` and confidences ``(C, M, K)`` of the assigned detections."""
-        C, M = assoc.det_index.shape
-        pixels = np.full((C, M, NUM_KEYPOINTS, 2), np.nan)
-        conf = np.zeros((C, M, NUM_KEYPOINTS))
-        for c, name in enumerate(self.rig.names):
-            idx = assoc.det_index[c]
-            sel = idx >= 0
-            if sel.any():
-                kp = views[name].keypoints[idx[sel]]
-                pixels[c, sel] = kp[..., :2]
-                conf[c, sel] = np.nan_to_num(kp[..., 2])
-        return pixels, conf
+        """Pixels ``(C, M, K, 2)`` and confidences ``(C, M, K)`` of the assigned detections.
+
+        All views' keypoints are taken in one indexing of their concatenation
+        (a row of NaN at the end stands for "no detection").
+        """
+        names = self.rig.names
+        blocks = [views[n].keypoints for n in names if n in views]
+        sizes = [len(views[n]) if n in views else 0 for n in names]
+        offsets = np.cumsum([0, *sizes[:-1]])
+        missing = sum(sizes)
+        stacked = np.concatenate([*blocks, np.full((1, NUM_KEYPOINTS, 3), np.nan)])
+        rows = np.where(assoc.det_index >= 0, assoc.det_index + offsets[:, None], missing)
+        kp = stacked[rows]  # (C, M, K, 3)
+        return kp[..., :2], np.nan_to_num(kp[..., 2])
