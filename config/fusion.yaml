@@ -72,8 +72,13 @@
         min_views: 2
         # Views reprojecting farther than this are outliers (px).
         reproj_gate_px: 20.0
-        # Keypoints below this confidence are not triangulated.
-        min_confidence: 0.1
+        # Views of a keypoint below this confidence are not used (0: every view
+        # with a positive confidence is).
+        min_confidence: 0.0
+        # Lowest weight of a used view: confidence ranks views above it. Pose
+        # models give hidden keypoints low confidence but still place them well
+        # (core/triangulation.py DEFAULT_WEIGHT_FLOOR); 0 weighs by raw confidence.
+        weight_floor: 0.1
         # Gauss-Newton refinement after the DLT.
         refine: true
       smoothing:

@@ -142,3 +142,35 @@ def test_a_hanging_middleware_teardown_still_ends_the_node_cleanly(tmp_path: Pat
     assert "middleware teardown did not finish" in out and "destroy_node" in out, out[-3000:]
     # The teardown timeout plus a margin for a loaded machine; a kill would take 30 s.
     assert took < TEARDOWN_TIMEOUT_S + 10.0, took
+
+
+SHUTDOWN_RACE = """
+import sys
+import rclpy
+from rclpy.node import Node
+from muppet3d_ros.nodes.common import run
+
+
+def spin(node):
+    # What rclpy does when a signal shuts the context down between two waits.
+    if sys.argv[1] == "signalled":
+        rclpy.shutdown()
+    raise rclpy._rclpy_pybind11.RCLError("failed to initialize wait set: context is not valid")
+
+
+rclpy.spin = spin
+raise SystemExit(run(lambda: Node("shutdown_race"), sys.argv[:1]))
+"""
+
+
+@pytest.mark.parametrize("case", ["signalled", "not_signalled"])
+def test_a_wait_set_failing_after_a_signal_is_a_clean_stop(case: str, tmp_path: Path) -> None:
+    script = tmp_path / "race.py"
+    script.write_text(SHUTDOWN_RACE)
+    proc = start(sys.executable, [str(script), case])
+    out, _ = proc.communicate(timeout=60.0)
+    code = proc.returncode
+    if case == "signalled":
+        assert code == 0 and "Traceback" not in out, out[-3000:]
+    else:  # the same error with the context still up is a real failure
+        assert code == 1 and "RCLError" in out, out[-3000:]

@@ -109,6 +109,27 @@ def test_confidence_weights_and_threshold(rig) -> None:
     assert not dropped.used[0].any() and (dropped.num_views == 3).all()
 
 
+def test_weight_floor_keeps_hidden_views_in_play(rig) -> None:
+    # A keypoint hidden in three views (confidence 0.01, still placed well) and
+    # seen but 8 px off in one (0.3): raw weights (30:1) let that view decide it.
+    rng, X, px = _scene(rig, 1, 8)
+    noisy = px + rng.normal(0, 0.5, px.shape)
+    noisy[0] += 8.0
+    conf = np.full(px.shape[:3], 0.01)
+    conf[0] = 0.3
+    raw = triangulate(rig, noisy, conf, weight_floor=0.0).points
+    floored = triangulate(rig, noisy, conf).points
+    e_raw = np.linalg.norm(raw - X, axis=-1)
+    e_floored = np.linalg.norm(floored - X, axis=-1)
+    assert np.median(e_floored) < 0.8 * np.median(e_raw)
+    # The floor is a lower bound on the weights, nothing else.
+    np.testing.assert_allclose(
+        floored, triangulate(rig, noisy, np.maximum(conf, 0.1), weight_floor=0.0).points, atol=1e-9
+    )
+    with pytest.raises(ValueError, match="weight_floor"):
+        triangulate(rig, noisy, conf, weight_floor=1.5)
+
+
 def test_too_few_views_give_nan(rig) -> None:
     _, X, px = _scene(rig, 2, 6)
     px = px.copy()

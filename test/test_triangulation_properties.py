@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from muppet3d_ros.core.calibration import load_calibration
-from muppet3d_ros.core.triangulation import triangulate, triangulate_dlt
+from muppet3d_ros.core.triangulation import DEFAULT_MIN_CONFIDENCE, triangulate, triangulate_dlt
 
 RIG = load_calibration(Path(__file__).resolve().parents[1] / "config" / "calibration_example.yaml")
 C, N, K = len(RIG), 2, 3
@@ -32,7 +32,8 @@ def test_triangulate_any_input(pixels, confidence, refine) -> None:
     # Either a finite point or all NaN, never inf or a partly filled point.
     assert (solved | np.isnan(res.points).all(axis=-1)).all()
     # A point exists exactly where at least two usable views were used.
-    usable = np.isfinite(pixels).all(axis=-1) & np.isfinite(confidence) & (confidence >= 0.1)
+    usable = np.isfinite(pixels).all(axis=-1) & np.isfinite(confidence)
+    usable &= (confidence > 0) & (confidence >= DEFAULT_MIN_CONFIDENCE)
     assert (res.used <= usable).all()
     np.testing.assert_array_equal(res.num_views, res.used.sum(axis=0))
     np.testing.assert_array_equal(solved, res.num_views >= 2)

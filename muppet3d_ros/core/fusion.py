@@ -25,7 +25,12 @@ from .detections import Detections
 from .identity import Association, IdentityConfig, IdentityManager
 from .keypoints import NUM_KEYPOINTS
 from .smoothing import PoseFilterBank, SmoothingConfig
-from .triangulation import DEFAULT_MIN_CONFIDENCE, DEFAULT_REPROJ_GATE_PX, triangulate
+from .triangulation import (
+    DEFAULT_MIN_CONFIDENCE,
+    DEFAULT_REPROJ_GATE_PX,
+    DEFAULT_WEIGHT_FLOOR,
+    triangulate,
+)
 
 STATE_TENTATIVE = 0
 STATE_CONFIRMED = 1
@@ -40,6 +45,7 @@ class TriangulationConfig:
     reproj_gate_px: float = DEFAULT_REPROJ_GATE_PX
     min_confidence: float = DEFAULT_MIN_CONFIDENCE
     refine: bool = True
+    weight_floor: float = DEFAULT_WEIGHT_FLOOR
 
 
 @dataclass
@@ -227,7 +233,14 @@ class Fusion:
         pixels, conf = self._gather(assoc, views)
         tc = cfg.triangulation
         tri = triangulate(
-            self.rig, pixels, conf, tc.min_views, tc.reproj_gate_px, tc.min_confidence, tc.refine
+            self.rig,
+            pixels,
+            conf,
+            tc.min_views,
+            tc.reproj_gate_px,
+            tc.min_confidence,
+            tc.refine,
+            tc.weight_floor,
         )
         triangulated = np.isfinite(tri.points).all(axis=-1)  # (M, K)
         used_conf = np.where(tri.used, conf, 0.0).sum(axis=0)

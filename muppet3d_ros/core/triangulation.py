@@ -23,8 +23,16 @@ from muppet3d_ros.core.camera import Rig
 
 #: Default reprojection gate in pixels (distorted image), for outlier views.
 DEFAULT_REPROJ_GATE_PX = 20.0
-#: Default lowest keypoint confidence a view needs to be used.
-DEFAULT_MIN_CONFIDENCE = 0.1
+#: Default lowest keypoint confidence a view needs to be used (any positive one).
+DEFAULT_MIN_CONFIDENCE = 0.0
+#: Default lowest weight of a used view. A pose model's confidence mostly says
+#: whether a keypoint is hidden, not how well it is placed: on held-out
+#: simulated ten-bird images the fast model puts keypoints it gives less than
+#: 0.1 at 1.9 px median error (1 % beyond 10 px), and the bottom keel, hidden
+#: in 87 % of the views, gets a median confidence of 0.01. Weighting by raw
+#: confidence let a single visible view decide such a keypoint; with the floor,
+#: confidence still ranks the views without silencing the hidden ones.
+DEFAULT_WEIGHT_FLOOR = 0.1
 #: Most Gauss-Newton iterations of the final refinement.
 REFINE_ITERATIONS = 3
 #: The refinement stops early once no point moved more than this (metres) in a step.
@@ -304,12 +312,15 @@ def triangulate(
     reproj_gate_px: float = DEFAULT_REPROJ_GATE_PX,
     min_confidence: float = DEFAULT_MIN_CONFIDENCE,
     refine: bool = True,
+    weight_floor: float = DEFAULT_WEIGHT_FLOOR,
 ) -> TriangulationResult:
     """Robust confidence-weighted triangulation of keypoints from distorted pixels.
 
     Steps: undistort each camera's pixels; drop views with non-finite pixels or
-    confidence below ``min_confidence``; keep the views that agree (within the
-    gate) with the best two-view hypothesis; confidence-weighted DLT; then, for the
+    a confidence that is not positive or below ``min_confidence``; weigh each
+    view by its confidence, raised to at least ``weight_floor``; keep the views
+    that agree (within the gate) with the best two-view hypothesis;
+    confidence-weighted DLT; then, for the
     points no hypothesis settled, while a point has more than ``min_views`` views
     and its worst view reprojects more than ``reproj_gate_px`` away, drop that view
     and solve again (vectorised over points, at most ``C - min_views`` rounds);
@@ -318,11 +329,14 @@ def triangulate(
     Args:
         rig: the ``C`` cameras, in the order of the first axis of ``pixels``.
         pixels: ``(C, N, K, 2)`` distorted pixel coordinates; NaN = not seen.
-        confidence: ``(C, N, K)`` keypoint confidences (weights of the views).
+        confidence: ``(C, N, K)`` keypoint confidences (weights of the views;
+            0 or NaN = not seen).
         min_views: fewest views a point needs (>= 2); fewer gives NaN.
         reproj_gate_px: reprojection error above which a view is an outlier.
         min_confidence: confidence below which a view is not used.
         refine: run the Gauss-Newton refinement.
+        weight_floor: lowest weight of a used view, in [0, 1] (see
+            :data:`DEFAULT_WEIGHT_FLOOR`); 0 weighs by the raw confidence.
 
     Returns:
         :class:`TriangulationResult`; a point with a view it could not drop
@@ -330,7 +344,8 @@ def triangulate(
         to judge.
 
     Raises:
-        ValueError: shapes do not match the rig, or ``min_views < 2``.
+        ValueError: shapes do not match the rig, ``min_views < 2``, or
+            ``weight_floor`` is outside [0, 1].
     """
     pixels = np.asarray(pixels, dtype=np.float64)
     confidence = np.asarray(confidence, dtype=np.float64)
@@ -341,6 +356,8 @@ def triangulate(
         raise ValueError(f"confidence has shape {confidence.shape}; expected {pixels.shape[:3]}")
     if min_views < 2:
         raise ValueError(f"min_views is {min_views}; a point needs at least 2 views")
+    if not 0.0 <= weight_floor <= 1.0:
+        raise ValueError(f"weight_floor is {weight_floor}; it must be in [0, 1]")
     _, N, K, _ = pixels.shape
     M = N * K
     px = pixels.reshape(C, M, 2)
@@ -351,7 +368,7 @@ def triangulate(
         used &= conf >= min_confidence
         used &= conf > 0
     # Only relative confidences matter; scaling by the largest keeps the weights finite.
-    w = np.where(used, conf, 0.0)
+    w = np.where(used, np.maximum(conf, weight_floor), 0.0)
     wmax = w.max(axis=0, initial=0.0)
     w = np.divide(w, wmax, out=np.zeros_like(w), where=wmax > 0)
     P = rig.extrinsics

@@ -69,6 +69,12 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
         pass
     except SystemExit as exc:  # a node that finishes its job (a player at the end of a bag)
         code = int(exc.code or 0)
+    except Exception:
+        # rclpy's signal handler shuts the context down from another thread; one
+        # that lands between two waits makes the executor's next wait set fail
+        # ("the given context is not valid", a known rclpy race): a normal stop.
+        if rclpy.ok():
+            raise
     finally:
         close = getattr(node, "close", None)
         if callable(close):
