@@ -210,7 +210,7 @@ def time_steps(rig: Rig, frames: list[FrameSet], config: FusionConfig, skip: int
 def run_bench(quick: bool) -> list[dict]:
     """Step time for 1..50 animals x 4 views in both modes, then both modes on a simulated run."""
     rows = []
-    n_frames = 60 if quick else 300
+    n_frames = 150 if quick else 300
     sizes = (1, 10, 50) if quick else (1, 2, 5, 10, 30, 50)
     base = FusionConfig()
     modes = {m: replace(base, identity=replace(base.identity, mode=m)) for m in MODES}
