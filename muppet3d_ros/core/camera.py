@@ -39,7 +39,9 @@ def _distort(
     return u, fy * yd + cy
 
 
-def _project(R: np.ndarray, t: np.ndarray, K: np.ndarray, dist: np.ndarray, points: np.ndarray):
+def _project(
+    R: np.ndarray, t: np.ndarray, K: np.ndarray, dist: np.ndarray, points: np.ndarray
+) -> np.ndarray:
     """World points ``(P, 3)`` into ``C`` cameras: distorted pixels ``(C, P, 2)``, NaN behind.
 
     ``R (C, 3, 3)``, ``t (C, 3)``; one matrix product for all cameras, and the

@@ -2,10 +2,11 @@
 
 :func:`triangulate_dlt` is the weighted linear (DLT) solver on undistorted
 normalised coordinates. :func:`triangulate` is the pipeline's entry point: it
-undistorts distorted pixels, weights each view by its keypoint confidence,
-rejects views whose reprojection error exceeds a gate (worst view first, while
-enough views remain), and refines the points by Gauss-Newton on the
-confidence-weighted reprojection error. Everything is numpy over whole arrays;
+undistorts distorted pixels, weights each view by its keypoint confidence
+(with a floor), keeps the views that agree with the best two-view hypothesis
+or else rejects views whose reprojection error exceeds a gate (worst view
+first, while enough views remain), and refines the points by Gauss-Newton on
+the confidence-weighted reprojection error. Everything is numpy over whole arrays;
 the only Python loops run over cameras or rejection rounds, never over points.
 
 Missing data is NaN in, NaN out: a point seen by fewer than ``min_views``
@@ -30,7 +31,7 @@ DEFAULT_MIN_CONFIDENCE = 0.0
 #: simulated ten-bird images the fast model puts keypoints it gives less than
 #: 0.1 at 1.9 px median error (1 % beyond 10 px), and the bottom keel, hidden
 #: in 87 % of the views, gets a median confidence of 0.01. Weighting by raw
-#: confidence let a single visible view decide such a keypoint; with the floor,
+#: confidence lets a single visible view decide such a keypoint; with the floor,
 #: confidence still ranks the views without silencing the hidden ones.
 DEFAULT_WEIGHT_FLOOR = 0.1
 #: Most Gauss-Newton iterations of the final refinement.
@@ -319,12 +320,13 @@ def triangulate(
     Steps: undistort each camera's pixels; drop views with non-finite pixels or
     a confidence that is not positive or below ``min_confidence``; weigh each
     view by its confidence, raised to at least ``weight_floor``; keep the views
-    that agree (within the gate) with the best two-view hypothesis;
-    confidence-weighted DLT; then, for the
-    points no hypothesis settled, while a point has more than ``min_views`` views
-    and its worst view reprojects more than ``reproj_gate_px`` away, drop that view
-    and solve again (vectorised over points, at most ``C - min_views`` rounds);
-    finally (``refine``) a few Gauss-Newton steps on the weighted reprojection error.
+    that agree (within the gate) with the best two-view hypothesis; for the
+    points no hypothesis settled (and, without ``refine``, for all), a weighted
+    DLT, and while such a point has more than ``min_views`` views and its worst
+    view reprojects more than ``reproj_gate_px`` away, drop that view and solve
+    again (vectorised over points, at most ``C - min_views`` rounds); finally
+    (``refine``) a few Gauss-Newton steps on the weighted reprojection error,
+    from the DLT point or, for a settled point, from its two-view hypothesis.
 
     Args:
         rig: the ``C`` cameras, in the order of the first axis of ``pixels``.
