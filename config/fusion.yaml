@@ -70,8 +70,12 @@
       triangulation:
         # Fewest views per keypoint.
         min_views: 2
-        # Views reprojecting farther than this are outliers (px).
-        reproj_gate_px: 20.0
+        # Views reprojecting farther than this are outliers (px, for images
+        # gate_reference_width wide; each camera's gate scales with its width:
+        # 10 px at 640 is 60 px at 3840).
+        reproj_gate_px: 10.0
+        # Image width (px) the gate is given for; 0: the gate is used as it is.
+        gate_reference_width: 640.0
         # Views of a keypoint below this confidence are not used (0: every view
         # with a positive confidence is).
         min_confidence: 0.0

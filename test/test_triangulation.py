@@ -81,7 +81,7 @@ def test_outlier_views_are_rejected(rig) -> None:
         return float(np.sqrt(np.mean(np.sum((points - X) ** 2, axis=-1))))
 
     plain = rmse(triangulate_dlt(rig.extrinsics, _undistorted(rig, noisy)).reshape(X.shape))
-    res = triangulate(rig, noisy, conf, reproj_gate_px=20.0)
+    res = triangulate(rig, noisy, conf, reproj_gate_px=20.0, gate_reference_width=0)
     robust = rmse(res.points)
     print(f"\nRMSE plain all-view DLT {plain * 1000:.1f} mm, robust {robust * 1000:.1f} mm")
     assert robust <= 0.7 * plain
@@ -128,6 +128,22 @@ def test_weight_floor_keeps_hidden_views_in_play(rig) -> None:
     )
     with pytest.raises(ValueError, match="weight_floor"):
         triangulate(rig, noisy, conf, weight_floor=1.5)
+
+
+def test_the_gate_scales_with_each_cameras_image_width(rig) -> None:
+    # 1920-wide cameras: the default 10 px gate for 640-wide images is 30 px here.
+    assert {c.width for c in rig} == {1920}
+    _, X, px = _scene(rig, 1, 9)
+    off = px.copy()
+    off[0, 0, :4, 0] += 25.0  # within 30 px, beyond 10
+    off[0, 0, 4:, 0] += 90.0  # beyond both, even split over a pair of views
+    scaled = triangulate(rig, off, np.ones(px.shape[:3]))
+    assert scaled.used[0, 0, :4].all() and not scaled.used[0, 0, 4:].any()
+    fixed = triangulate(rig, off, np.ones(px.shape[:3]), gate_reference_width=0)
+    assert not fixed.used[0].any() and fixed.used[1:].all()
+    np.testing.assert_allclose(fixed.points, X, atol=1e-9)
+    with pytest.raises(ValueError, match="gate"):
+        triangulate(rig, off, np.ones(px.shape[:3]), reproj_gate_px=0.0)
 
 
 def test_too_few_views_give_nan(rig) -> None:

@@ -26,6 +26,7 @@ from .identity import Association, IdentityConfig, IdentityManager
 from .keypoints import NUM_KEYPOINTS
 from .smoothing import PoseFilterBank, SmoothingConfig
 from .triangulation import (
+    DEFAULT_GATE_REFERENCE_WIDTH,
     DEFAULT_MIN_CONFIDENCE,
     DEFAULT_REPROJ_GATE_PX,
     DEFAULT_WEIGHT_FLOOR,
@@ -46,6 +47,7 @@ class TriangulationConfig:
     min_confidence: float = DEFAULT_MIN_CONFIDENCE
     refine: bool = True
     weight_floor: float = DEFAULT_WEIGHT_FLOOR
+    gate_reference_width: float = DEFAULT_GATE_REFERENCE_WIDTH
 
 
 @dataclass
@@ -241,6 +243,7 @@ class Fusion:
             tc.min_confidence,
             tc.refine,
             tc.weight_floor,
+            tc.gate_reference_width,
         )
         triangulated = np.isfinite(tri.points).all(axis=-1)  # (M, K)
         used_conf = np.where(tri.used, conf, 0.0).sum(axis=0)

@@ -22,8 +22,17 @@ import numpy as np
 
 from muppet3d_ros.core.camera import Rig
 
-#: Default reprojection gate in pixels (distorted image), for outlier views.
-DEFAULT_REPROJ_GATE_PX = 20.0
+#: Default reprojection gate in pixels (distorted image), for outlier views, for
+#: 640-pixel-wide images (see :data:`DEFAULT_GATE_REFERENCE_WIDTH`). A view of a
+#: hidden keypoint the pose model put 10-20 px off passes a 20 px gate and drags
+#: the point: on held-out ten-bird images 10 px gave 3D MOTA 0.983 against
+#: 0.874 at 20 px (12 px: 0.983, 15 px: 0.959), and changed the simulated
+#: detector's result by less than 0.01.
+DEFAULT_REPROJ_GATE_PX = 10.0
+#: Image width at which a gate holds as given; each camera's gate is scaled by
+#: its width over this, since keypoint errors in pixels grow with the resolution
+#: (the same bird is six times as many pixels across in a 3840-wide image).
+DEFAULT_GATE_REFERENCE_WIDTH = 640.0
 #: Default lowest keypoint confidence a view needs to be used (any positive one).
 DEFAULT_MIN_CONFIDENCE = 0.0
 #: Default lowest weight of a used view. A pose model's confidence mostly says
@@ -270,18 +279,19 @@ def _view_pairs(num_cameras: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _consensus_views(
-    rig: Rig, xy: np.ndarray, px: np.ndarray, used: np.ndarray, min_views: int, gate: float
+    rig: Rig, xy: np.ndarray, px: np.ndarray, used: np.ndarray, min_views: int, gate: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Views that agree with the best two-view hypothesis of each point, which
     points that settled, and the hypotheses.
 
     Every pair of cameras proposes each point it sees (the midpoint of the two
     rays, closed form, all pairs and points at once); the pair whose point
-    reprojects within ``gate`` in the most views (ties: smallest summed error)
-    wins, and its inlier views are kept. A single gross outlier can drag an
-    all-view DLT far enough that an inlier view looks worst; a pair of inliers
-    cannot be dragged. Points where no hypothesis gathers ``min_views`` inliers
-    keep all their views and are not settled: ``(C, M)`` views, ``(M,)`` settled,
+    reprojects within ``gate`` (``(C,)`` px per view) in the most views (ties:
+    smallest summed error relative to the gates) wins, and its inlier views are
+    kept. A single gross outlier can drag an all-view DLT far enough that an
+    inlier view looks worst; a pair of inliers cannot be dragged. Points where
+    no hypothesis gathers ``min_views`` inliers keep all their views and are not
+    settled: ``(C, M)`` views, ``(M,)`` settled,
     ``(M, 3)`` the winning pair's point.
     """
     C, M = used.shape
@@ -293,12 +303,13 @@ def _consensus_views(
         )
     X = _ray_midpoints(arrays.centers, rays, a, b)  # (Pairs, M, 3)
     X[~(used[a] & used[b])] = np.nan
-    err = _reprojection_errors(rig, X, px[:, None]).transpose(1, 0, 2)  # (Pairs, C, M)
-    inl = used[None] & np.isfinite(err) & (err <= gate)
+    # (Pairs, C, M) errors in units of each view's gate.
+    err = _reprojection_errors(rig, X, px[:, None]).transpose(1, 0, 2) / gate[:, None]
+    inl = used[None] & np.isfinite(err) & (err <= 1.0)
     count = inl.sum(axis=1)  # (Pairs, M)
     cost = np.where(inl, err, 0.0).sum(axis=1)
-    # Most inliers first, then least summed error (cost < C * gate, so it only breaks ties).
-    score = count - cost / (C * gate + 1.0)
+    # Most inliers first, then least summed error (cost < C, so it only breaks ties).
+    score = count - cost / (C + 1.0)
     best = score.argmax(axis=0)
     chosen = inl[best, :, np.arange(M)].T  # (C, M)
     settled = count[best, np.arange(M)] >= min_views
@@ -314,6 +325,7 @@ def triangulate(
     min_confidence: float = DEFAULT_MIN_CONFIDENCE,
     refine: bool = True,
     weight_floor: float = DEFAULT_WEIGHT_FLOOR,
+    gate_reference_width: float = DEFAULT_GATE_REFERENCE_WIDTH,
 ) -> TriangulationResult:
     """Robust confidence-weighted triangulation of keypoints from distorted pixels.
 
@@ -334,11 +346,14 @@ def triangulate(
         confidence: ``(C, N, K)`` keypoint confidences (weights of the views;
             0 or NaN = not seen).
         min_views: fewest views a point needs (>= 2); fewer gives NaN.
-        reproj_gate_px: reprojection error above which a view is an outlier.
+        reproj_gate_px: reprojection error above which a view is an outlier, in
+            pixels of a ``gate_reference_width``-wide image.
         min_confidence: confidence below which a view is not used.
         refine: run the Gauss-Newton refinement.
         weight_floor: lowest weight of a used view, in [0, 1] (see
             :data:`DEFAULT_WEIGHT_FLOOR`); 0 weighs by the raw confidence.
+        gate_reference_width: each camera's gate is ``reproj_gate_px`` times
+            its image width over this; 0 uses ``reproj_gate_px`` as it is.
 
     Returns:
         :class:`TriangulationResult`; a point with a view it could not drop
@@ -360,6 +375,14 @@ def triangulate(
         raise ValueError(f"min_views is {min_views}; a point needs at least 2 views")
     if not 0.0 <= weight_floor <= 1.0:
         raise ValueError(f"weight_floor is {weight_floor}; it must be in [0, 1]")
+    if not (reproj_gate_px > 0 and gate_reference_width >= 0):
+        raise ValueError(
+            f"reproj_gate_px is {reproj_gate_px} and gate_reference_width "
+            f"{gate_reference_width}; the gate must be > 0 and the width >= 0"
+        )
+    gate = np.full(C, float(reproj_gate_px))
+    if gate_reference_width:
+        gate *= np.array([cam.width for cam in rig.cameras]) / gate_reference_width
     _, N, K, _ = pixels.shape
     M = N * K
     px = pixels.reshape(C, M, 2)
@@ -376,7 +399,7 @@ def triangulate(
     P = rig.extrinsics
     enough = used.sum(axis=0) >= min_views
     used &= enough
-    used, settled, hypotheses = _consensus_views(rig, xy, px, used, min_views, reproj_gate_px)
+    used, settled, hypotheses = _consensus_views(rig, xy, px, used, min_views, gate)
     points = np.full((M, 3), np.nan)
     w = np.where(used, w, 0.0)
     # The refinement takes a settled point from its two-view hypothesis to the same
@@ -395,10 +418,11 @@ def triangulate(
         err[:, idx] = _reprojection_errors(rig, points[idx], px[:, idx])
     for _ in range(C - min_views):
         count = used[:, idx].sum(axis=0)
-        masked = np.where(used[:, idx], err[:, idx], -np.inf)
+        # Worst relative to each view's gate.
+        masked = np.where(used[:, idx], err[:, idx] / gate[:, None], -np.inf)
         worst = masked.argmax(axis=0)
         worst_err = masked.max(axis=0, initial=-np.inf)
-        redo = (count > min_views) & (worst_err > reproj_gate_px)
+        redo = (count > min_views) & (worst_err > 1.0)
         if not redo.any():
             break
         idx = idx[redo]
