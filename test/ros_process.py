@@ -11,6 +11,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -54,3 +55,33 @@ def spin_until(node: Node, condition: object, timeout: float = 20.0) -> bool:
             return True
         rclpy.spin_once(node, timeout_sec=0.05)
     return bool(condition())  # type: ignore[operator]
+
+
+def node_diagnostics(node: Node, fqn: str) -> dict[str, str]:
+    """The latest ``/diagnostics`` values of node ``fqn``, kept up to date while ``node`` spins."""
+    values: dict[str, str] = {}
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name == fqn:
+                values.update({kv.key: kv.value for kv in status.values})
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
+    return values
+
+
+def matched_both_ways(values: dict[str, str], pubs: Sequence, subs: Sequence) -> bool:
+    """Whether every link between the test and a node has matched at both ends.
+
+    Our ends: our publishers see a subscription, our subscriptions a publisher.
+    The node's ends: its diagnostics (``values``, from :func:`node_diagnostics`)
+    count a publisher on each topic we publish and a subscriber on each we
+    read. Discovery finishes at the two ends at different times, and a message
+    sent before the far end has matched can be lost.
+    """
+    return (
+        all(p.get_subscription_count() > 0 for p in pubs)
+        and all(s.get_publisher_count() > 0 for s in subs)
+        and all(int(values.get(f"publishers{p.topic_name}", 0)) > 0 for p in pubs)
+        and all(int(values.get(f"subscribers{s.topic_name}", 0)) > 0 for s in subs)
+    )

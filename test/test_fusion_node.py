@@ -16,7 +16,7 @@ from muppet3d_msgs.msg import (
     Keypoint2D,
     RigCalibration,
 )
-from ros_process import ROOT, spin_until, start, stop
+from ros_process import ROOT, matched_both_ways, node_diagnostics, spin_until, start, stop
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
@@ -100,16 +100,10 @@ def test_fusion_node_fuses_four_cameras_latches_identities_and_exits_cleanly():
             "sync.stale_timeout_s:=0.3",
         ],
     )
+    fusion_values = node_diagnostics(node, "/fusion_node")
     try:
-        assert spin_until(
-            node,
-            lambda: (
-                all(p.get_subscription_count() > 0 for p in pubs.values())
-                # Matched, not merely in the graph: earlier poses would be lost.
-                and poses_sub.get_publisher_count() > 0
-            ),
-            timeout=40,
-        ), "fusion node never appeared"
+        linked = lambda: matched_both_ways(fusion_values, list(pubs.values()), [poses_sub])  # noqa: E731
+        assert spin_until(node, linked, timeout=40), f"fusion node never matched: {fusion_values}"
         frame_of = {}  # stamp of every published view -> its frame
         n_full, n_total = 30, 40
         for k in range(n_total):
@@ -135,13 +129,14 @@ def test_fusion_node_fuses_four_cameras_latches_identities_and_exits_cleanly():
         )
         assert spin_until(node, lambda: bool(tables), timeout=5), "identity table not latched"
         first_table = tables[-1]
-        # cam3 has been silent past the stale timeout: diagnostics say so
+        # cam3 has been silent past the stale timeout: diagnostics say so (the
+        # newest report: before the first frame no camera is live either)
         assert spin_until(
-            node, lambda: any(fusion_diag(d).get("live/cam3") == "False" for d in diagnostics), 5
+            node,
+            lambda: bool(diagnostics) and fusion_diag(diagnostics[-1]).get("live/cam3") == "False",
+            5,
         )
-        values = next(
-            fusion_diag(d) for d in diagnostics if fusion_diag(d).get("live/cam3") == "False"
-        )
+        values = fusion_diag(diagnostics[-1])
 
         # the bag loops: stamps jump back to the start
         before = len(poses)
@@ -246,15 +241,10 @@ def test_calibration_from_the_latched_topic():
     pubs = {c: node.create_publisher(Detection2DArray, f"/{c}/tracks", 10) for c in CAMS}
     poses_sub = node.create_subscription(AnimalPose3DArray, "/muppet3d/poses", poses.append, 50)
     proc = start("fusion_node", ["--ros-args", "--params-file", "config/fusion.yaml"])
+    fusion_values = node_diagnostics(node, "/fusion_node")
     try:
-        assert spin_until(
-            node,
-            lambda: (
-                all(p.get_subscription_count() > 0 for p in pubs.values())
-                and poses_sub.get_publisher_count() > 0
-            ),
-            timeout=40,
-        ), "fusion node never appeared"
+        linked = lambda: matched_both_ways(fusion_values, list(pubs.values()), [poses_sub])  # noqa: E731
+        assert spin_until(node, linked, timeout=40), f"fusion node never matched: {fusion_values}"
         # Before the calibration: dropped, and said so. Sent a few times, so that a
         # first message lost to discovery still leaves one for the warning.
         for _ in range(3):

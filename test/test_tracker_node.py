@@ -7,12 +7,11 @@ import signal
 
 import pytest
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
 from muppet3d_msgs.msg import Detection2D, Detection2DArray, Keypoint2D
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import qos_profile_sensor_data
-from ros_process import spin_until, start, stop
+from ros_process import matched_both_ways, node_diagnostics, spin_until, start, stop
 
 from muppet3d_ros.core.keypoints import KEYPOINT_NAMES
 
@@ -63,15 +62,7 @@ def set_parameter(node, client, name: str, value: object):
 
 def tracker_counters(node) -> dict[str, str]:
     """The tracker node's latest diagnostics values, kept up to date while ``node`` spins."""
-    counters: dict[str, str] = {}
-
-    def on_diagnostics(msg: DiagnosticArray) -> None:
-        for status in msg.status:
-            if status.name == f"{NS}/tracker_node":
-                counters.update({kv.key: kv.value for kv in status.values})
-
-    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
-    return counters
+    return node_diagnostics(node, f"{NS}/tracker_node")
 
 
 def test_tracker_node_tracks_keeps_headers_survives_bad_input_and_exits_cleanly(node) -> None:
@@ -85,12 +76,9 @@ def test_tracker_node_tracks_keeps_headers_survives_bad_input_and_exits_cleanly(
         "tracker_node", ["--ros-args", "-r", f"__ns:={NS}", "--params-file", "config/tracker.yaml"]
     )
     try:
-        assert spin_until(
-            node,
-            # Matched on both sides, not merely seen in the graph: a reply published before
-            # the subscription matches the node's publisher would be lost.
-            lambda: pub.get_subscription_count() > 0 and sub.get_publisher_count() > 0,
-        ), "tracker node never appeared"
+        assert spin_until(node, lambda: matched_both_ways(counters, [pub], [sub]), timeout=30), (
+            f"tracker node never matched: {counters}"
+        )
         sent = []
         for k in range(8):
             msg = message(k, [detection(100.0 + 5 * k, 100.0), detection(400.0 - 5 * k, 300.0)])
@@ -160,9 +148,9 @@ def test_messages_overwritten_in_a_stalled_node_are_counted(node) -> None:
         ["--ros-args", "-r", f"__ns:={NS}", "-p", "queue_depth:=5"],
     )
     try:
-        assert spin_until(
-            node, lambda: pub.get_subscription_count() > 0 and sub.get_publisher_count() > 0
-        ), "tracker node never appeared"
+        assert spin_until(node, lambda: matched_both_ways(counters, [pub], [sub]), timeout=30), (
+            f"tracker node never matched: {counters}"
+        )
         pub.publish(message(0, [detection(100.0, 100.0)]))
         assert spin_until(node, lambda: len(received) == 1, timeout=10)
         proc.send_signal(signal.SIGSTOP)  # the node stalls; its queue holds 5

@@ -31,6 +31,8 @@ EXIT_STARTUP_ERROR = 2
 TEARDOWN_TIMEOUT_S = 4.0
 
 RELIABILITY_CHOICES = ("reliable", "best_effort", "sensor_data")
+# Topics every node has, left out of the per-topic match counts.
+INFRASTRUCTURE_TOPICS = frozenset({"/diagnostics", "/rosout", "/parameter_events"})
 
 
 class StartupError(RuntimeError):
@@ -262,7 +264,10 @@ class Diagnostics:
 
     Counter names carry their reason (``rejected/nan_box``, ``dropped/stale``) so
     a drop is never silent. Rates are events per second over the last period;
-    latencies are median and p99 over the last ``window`` samples.
+    latencies are median and p99 over the last ``window`` samples. Every data
+    topic also reports how many endpoints it is matched with
+    (``publishers/<input topic>``, ``subscribers/<output topic>``): a 0 says why
+    nothing arrives, or that nobody listens.
     """
 
     def __init__(self, node: Node, period_s: float = 1.0, window: int = 300) -> None:
@@ -309,6 +314,12 @@ class Diagnostics:
                 arr = np.asarray(samples) * 1e3
                 out[f"{key}_ms_median"] = f"{np.median(arr):.2f}"
                 out[f"{key}_ms_p99"] = f"{np.percentile(arr, 99):.2f}"
+        for sub in self._node.subscriptions:
+            if sub.topic_name not in INFRASTRUCTURE_TOPICS:
+                out[f"publishers{sub.topic_name}"] = str(sub.get_publisher_count())
+        for pub in self._node.publishers:
+            if pub.topic_name not in INFRASTRUCTURE_TOPICS:
+                out[f"subscribers{pub.topic_name}"] = str(pub.get_subscription_count())
         out.update(self.values)
         return out
 
