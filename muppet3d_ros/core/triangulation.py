@@ -298,9 +298,8 @@ def _consensus_views(
     a, b = _view_pairs(C)
     arrays = rig.arrays
     with np.errstate(invalid="ignore", over="ignore"):
-        rays = np.einsum(
-            "cji,cmj->cmi", arrays.R, np.concatenate([xy, np.ones((C, M, 1))], axis=-1)
-        )
+        # World directions R^T [x, y, 1] of every view's ray.
+        rays = xy @ arrays.R[:, :2, :] + arrays.R[:, None, 2, :]
     X = _ray_midpoints(arrays.centers, rays, a, b)  # (Pairs, M, 3)
     X[~(used[a] & used[b])] = np.nan
     # (Pairs, C, M) errors in units of each view's gate.
