@@ -196,19 +196,33 @@ def timing_frames(n_animals: int, n_frames: int, seed: int = 0) -> tuple[Rig, li
     return rig, frames
 
 
-def time_steps(rig: Rig, frames: list[FrameSet], config: FusionConfig, skip: int = 10) -> dict:
-    """Median and p99 of :meth:`Fusion.step` over ``frames`` after the first ``skip``."""
-    fusion = Fusion(rig, config)
-    times = []
-    for fs in frames:
-        t0 = time.perf_counter()
-        fusion.step(fs)
-        times.append(time.perf_counter() - t0)
-    return _percentiles(np.array(times[skip:]) * 1e3)
+def time_steps(
+    rig: Rig, frames: list[FrameSet], config: FusionConfig, skip: int = 10, runs: int = 3
+) -> dict:
+    """Median and p99 of :meth:`Fusion.step` over ``frames`` after the first ``skip``.
+
+    The frames are fused ``runs`` times by fresh fusions; the run with the lowest
+    median is reported, with the highest run median beside it. On a shared
+    machine other processes only ever add time, so the best run is the closest
+    to the code's own cost (the reasoning of ``timeit``'s documentation), and
+    the worst shows how far interference went.
+    """
+    results = []
+    for _ in range(runs):
+        fusion = Fusion(rig, config)
+        times = []
+        for fs in frames:
+            t0 = time.perf_counter()
+            fusion.step(fs)
+            times.append(time.perf_counter() - t0)
+        results.append(_percentiles(np.array(times[skip:]) * 1e3))
+    best = min(results, key=lambda r: r["median_ms"])
+    return {**best, "worst_run_median_ms": max(r["median_ms"] for r in results)}
 
 
 def run_bench(quick: bool) -> list[dict]:
-    """Step time for 1..50 animals x 4 views in both modes, then both modes on a simulated run."""
+    """Step time for 1..50 animals x 4 views in both modes (best of 3 runs, see
+    :func:`time_steps`), then both modes on a simulated run."""
     rows = []
     n_frames = 150 if quick else 300
     sizes = (1, 10, 50) if quick else (1, 2, 5, 10, 30, 50)
