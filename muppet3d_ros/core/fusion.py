@@ -40,7 +40,7 @@ STATE_COASTING = 2
 
 @dataclass
 class TriangulationConfig:
-    """Parameters passed to :func:`~muppet3d_ros.core.triangulation.triangulate`."""
+    """The keyword arguments of :func:`~muppet3d_ros.core.triangulation.triangulate`."""
 
     min_views: int = 2
     reproj_gate_px: float = DEFAULT_REPROJ_GATE_PX
@@ -233,18 +233,8 @@ class Fusion:
             )
 
         pixels, conf = self._gather(assoc, views)
-        tc = cfg.triangulation
-        tri = triangulate(
-            self.rig,
-            pixels,
-            conf,
-            tc.min_views,
-            tc.reproj_gate_px,
-            tc.min_confidence,
-            tc.refine,
-            tc.weight_floor,
-            tc.gate_reference_width,
-        )
+        # TriangulationConfig's fields are triangulate's keyword arguments.
+        tri = triangulate(self.rig, pixels, conf, **vars(cfg.triangulation))
         triangulated = np.isfinite(tri.points).all(axis=-1)  # (M, K)
         used_conf = np.where(tri.used, conf, 0.0).sum(axis=0)
         nv = tri.num_views.astype(np.int64)

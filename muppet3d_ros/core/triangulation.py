@@ -309,10 +309,10 @@ def _consensus_views(
     cost = np.where(inl, err, 0.0).sum(axis=1)
     # Most inliers first, then least summed error (cost < C, so it only breaks ties).
     score = count - cost / (C + 1.0)
-    best = score.argmax(axis=0)
-    chosen = inl[best, :, np.arange(M)].T  # (C, M)
-    settled = count[best, np.arange(M)] >= min_views
-    return np.where(settled, chosen, used), settled, X[best, np.arange(M)]
+    best, points = score.argmax(axis=0), np.arange(M)
+    chosen = inl[best, :, points].T  # (C, M)
+    settled = count[best, points] >= min_views
+    return np.where(settled, chosen, used), settled, X[best, points]
 
 
 def triangulate(
