@@ -38,6 +38,7 @@ file, the camera and the field, and saying how to fix it.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import pickle
@@ -199,7 +200,29 @@ def _require(entry: Mapping[str, Any], key: str, source: str, cam: str | None) -
 # --- our YAML ---------------------------------------------------------------------------------
 
 
-def _load_yaml(path: Path, unit_scale: float | None) -> Rig:
+def _pose_only(source: str, entry: Mapping[str, Any], scale: float) -> dict[str, Any]:
+    """The validated pose of a camera entry without ``K`` (intrinsics from ``camera_info``)."""
+    # make_camera owns the rotation and translation checks; placeholder intrinsics
+    # let it run them, and only the pose of the result is kept.
+    cam = make_camera(
+        source,
+        name=entry.get("name"),
+        width=1,
+        height=1,
+        K=np.eye(3),
+        dist=[],
+        t=_require(entry, "t", source, entry.get("name")),
+        R=entry.get("R"),
+        rvec=entry.get("rvec"),
+        frame_id=entry.get("frame_id", ""),
+    )
+    return {"R": cam.R, "t": cam.t * scale, "frame_id": entry.get("frame_id", "")}
+
+
+def _read_yaml(
+    path: Path, unit_scale: float | None
+) -> tuple[list[Camera], dict[str, dict[str, Any]], str, list[str]]:
+    """Complete cameras, poses of cameras without ``K``, world frame, file's camera order."""
     source = str(path)
     try:
         doc = yaml.safe_load(path.read_text())
@@ -212,10 +235,16 @@ def _load_yaml(path: Path, unit_scale: float | None) -> Rig:
         raise _err(source, None, "cameras", "must be a list of camera mappings")
     scale = 1.0 if unit_scale is None else float(unit_scale)
     cameras = []
+    poses: dict[str, dict[str, Any]] = {}
+    order: list[str] = []
     for i, entry in enumerate(entries):
         if not isinstance(entry, dict):
             raise _err(source, f"#{i}", None, "must be a mapping of calibration fields")
         name = entry.get("name", f"#{i}")
+        order.append(name)
+        if "K" not in entry:
+            poses[name] = _pose_only(source, entry, scale)
+            continue
         fields = {
             k: _require(entry, k, source, name) for k in ("name", "width", "height", "K", "t")
         }
@@ -229,7 +258,20 @@ def _load_yaml(path: Path, unit_scale: float | None) -> Rig:
         )
         cam.t = cam.t * scale
         cameras.append(cam)
-    return _make_rig(cameras, doc.get("world_frame", "world"), source)
+    return cameras, poses, doc.get("world_frame", "world"), order
+
+
+def _load_yaml(path: Path, unit_scale: float | None) -> Rig:
+    cameras, poses, world_frame, _ = _read_yaml(path, unit_scale)
+    if poses:
+        raise _err(
+            str(path),
+            sorted(poses)[0],
+            "K",
+            "is missing; add it, or run the fusion node, which takes the intrinsics of "
+            f"cameras without K from their camera_info topics (cameras without K: {sorted(poses)})",
+        )
+    return _make_rig(cameras, world_frame, str(path))
 
 
 def _trimmed_dist(cam: Camera) -> list[float]:
@@ -547,3 +589,85 @@ def rig_from_camera_infos(
             )
         )
     return _make_rig(cameras, world_frame, "camera infos")
+
+
+# sensor_msgs/CameraInfo distortion models that are OpenCV's pinhole model.
+PINHOLE_DISTORTION_MODELS = frozenset({"", "plumb_bob", "rational_polynomial"})
+
+
+@dataclasses.dataclass
+class PartialCalibration:
+    """A calibration file that may give some cameras only their pose.
+
+    Labs often calibrate each lens once (the driver then publishes its
+    intrinsics on ``<cam>/camera_info``) and the rig's poses separately; a YAML
+    camera entry without ``K`` is such a camera, and :meth:`complete` takes its
+    intrinsics from a ``camera_info`` message.
+
+    Attributes:
+        cameras: the cameras the file calibrates completely.
+        poses: camera name -> ``{"R", "t", "frame_id"}`` (metres) of cameras without intrinsics.
+        world_frame: the frame the extrinsics refer to.
+        source: the file, for messages.
+        order: every camera name in the file's order.
+    """
+
+    cameras: list[Camera]
+    poses: dict[str, dict[str, Any]]
+    world_frame: str
+    source: str
+    order: list[str]
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.order)
+
+    def complete(self, infos: Mapping[str, Any]) -> Rig:
+        """The rig, with each pose-only camera's intrinsics from ``infos[name]`` (CameraInfo).
+
+        Raises:
+            CalibrationError: a pose-only camera has no info, or an unusable one.
+        """
+        missing = sorted(set(self.poses) - set(infos))
+        if missing:
+            raise _err(self.source, missing[0], "K", f"no intrinsics yet for {missing}")
+        for name in self.poses:
+            model = _get(infos[name], "distortion_model", "") or ""
+            if model not in PINHOLE_DISTORTION_MODELS:
+                raise _err(
+                    f"camera info {name!r}",
+                    name,
+                    "distortion_model",
+                    f"is {model!r}; only {sorted(PINHOLE_DISTORTION_MODELS - {''})} "
+                    "(OpenCV's pinhole model) are supported",
+                )
+        from_infos = rig_from_camera_infos(
+            {n: infos[n] for n in self.poses}, self.poses, self.world_frame
+        )
+        for cam in from_infos:
+            # A frame id written in the file wins over the driver's.
+            cam.frame_id = self.poses[cam.name]["frame_id"] or cam.frame_id
+        by_name = {c.name: c for c in [*self.cameras, *from_infos]}
+        return _make_rig([by_name[n] for n in self.order], self.world_frame, self.source)
+
+
+def load_partial_calibration(
+    path: str | Path, unit_scale: float | None = None
+) -> PartialCalibration:
+    """Like :func:`load_calibration`, but YAML cameras without ``K`` are kept as poses only.
+
+    Anipose and 3D-POP files always hold intrinsics, so they come back complete.
+    """
+    path = Path(path)
+    if path.suffix.lower() in (".yaml", ".yml") and path.is_file():
+        cameras, poses, world_frame, order = _read_yaml(path, unit_scale)
+        if not order:
+            raise _err(str(path), None, "cameras", "no cameras found; a rig needs at least one")
+        dupes = sorted({n for n in order if order.count(n) > 1})
+        if dupes:
+            raise _err(str(path), dupes[0], "name", f"duplicate camera names {dupes}; rename them")
+        if not isinstance(world_frame, str) or not world_frame:
+            raise _err(str(path), None, "world_frame", f"is {world_frame!r}; expected a frame name")
+        return PartialCalibration(cameras, poses, world_frame, str(path), order)
+    rig = load_calibration(path, unit_scale)
+    return PartialCalibration(list(rig), {}, rig.world_frame, str(path), rig.names)

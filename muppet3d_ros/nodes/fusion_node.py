@@ -36,9 +36,16 @@ from muppet3d_msgs.msg import (
 )
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import CameraInfo
 from visualization_msgs.msg import MarkerArray
 
-from ..core.calibration import CalibrationError, load_calibration, rig_from_camera_infos
+from ..core.calibration import (
+    CalibrationError,
+    PartialCalibration,
+    load_partial_calibration,
+    rig_from_camera_infos,
+)
 from ..core.camera import Rig
 from ..core.fusion import Fusion, FusionConfig
 from ..core.sync import FrameSet
@@ -109,11 +116,11 @@ class FusionNode(Node):
         self.poses_pub = self.create_publisher(AnimalPose3DArray, "muppet3d/poses", 10)
         self.markers_pub = self.create_publisher(MarkerArray, "muppet3d/markers", 10)
         self.table_pub = self.create_publisher(IdentityTable, "muppet3d/identities", latched_qos())
+        self._partial: PartialCalibration | None = None
+        self._infos: dict[str, CameraInfo] = {}
+        self.info_subs: dict[str, Any] = {}
         if calibration:
-            try:
-                self._set_rig(load_calibration(calibration), f"file {calibration}")
-            except CalibrationError as exc:
-                raise StartupError(f"parameter calibration: {exc}") from exc
+            self._load_file(calibration)
         else:
             self.calibration_sub = subscribe(
                 self,
@@ -176,6 +183,58 @@ class FusionNode(Node):
         self.rig = self._own_cameras(rig, source)
         self.fusion = Fusion(self.rig, self.config)
         self.get_logger().info(f"rig calibration from {source}: {self.rig.names}")
+
+    def _load_file(self, calibration: str) -> None:
+        """Load the calibration file; cameras it gives no ``K`` wait for their ``camera_info``."""
+        try:
+            partial = load_partial_calibration(calibration)
+            missing = [c for c in self.cameras if c not in partial.names]
+            if missing:
+                raise CalibrationError(
+                    f"{calibration}: cameras {missing} are not in the calibration (it has "
+                    f"{partial.names}); fix the cameras parameter or the calibration"
+                )
+            if not any(c in partial.poses for c in self.cameras):
+                self._set_rig(partial.complete({}), f"file {calibration}")
+                return
+        except CalibrationError as exc:
+            raise StartupError(f"parameter calibration: {exc}") from exc
+        self._partial = partial
+        # Drivers publish camera_info reliable or best effort; best effort takes both.
+        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        for cam in (c for c in self.cameras if c in partial.poses):
+            self.info_subs[cam] = subscribe(
+                self,
+                CameraInfo,
+                f"{cam}/camera_info",
+                lambda msg, cam=cam: self._on_camera_info(cam, msg),
+                qos,
+                "camera_info is read best effort, so any publisher QoS matches.",
+            )
+        self.get_logger().info(
+            f"{calibration} gives no intrinsics (K) for {sorted(self.info_subs)}: waiting for "
+            f"{[s.topic_name for s in self.info_subs.values()]}"
+        )
+
+    def _on_camera_info(self, cam: str, msg: CameraInfo) -> None:
+        """Intrinsics of a pose-only camera; the rig is made once every such camera has its own."""
+        assert self._partial is not None
+        self._infos[cam] = msg
+        if set(self.info_subs) - set(self._infos):
+            return
+        source = f"file {self._partial.source} + camera_info of {sorted(self.info_subs)}"
+        try:
+            rig = self._partial.complete(self._infos)
+        except CalibrationError as exc:
+            self.diagnostics.count("rejected/camera_info")
+            self._warn("camera_info", f"camera_info unusable: {exc}; calibrate the camera driver")
+            self._infos.pop(cam)
+            return
+        for sub in self.info_subs.values():
+            self.destroy_subscription(sub)
+        self.info_subs.clear()
+        self._partial = None
+        self._set_rig(rig, source)
 
     def _on_calibration(self, msg: RigCalibration) -> None:
         # A latched calibration comes again with every new publisher (a bag replayed

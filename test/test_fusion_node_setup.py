@@ -1,0 +1,81 @@
+"""The fusion node in this process: calibration sources, start-up warnings, tf, parameters."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+import yaml
+from rclpy.executors import SingleThreadedExecutor
+from sensor_msgs.msg import CameraInfo
+
+from muppet3d_ros.core.calibration import load_calibration
+from muppet3d_ros.nodes.fusion_node import FusionNode
+
+EXAMPLE = "config/calibration_example.yaml"
+CAM12 = ("cam1", "cam2")
+
+
+@pytest.fixture
+def graph():
+    """A starter: rclpy with the given parameters -> (fusion node, probe node, spin)."""
+    made: list = []
+
+    def start(*params: str):
+        rclpy.init(args=["--ros-args", "--params-file", "config/fusion.yaml", *params])
+        fusion = FusionNode()
+        probe = rclpy.create_node("fusion_setup_probe")
+        executor = SingleThreadedExecutor()
+        executor.add_node(fusion)
+        executor.add_node(probe)
+        made.extend([executor, fusion, probe])
+
+        def spin(condition, timeout: float = 10.0) -> bool:
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline and not condition():
+                executor.spin_once(timeout_sec=0.05)
+            return bool(condition())
+
+        return fusion, probe, spin
+
+    yield start
+    if made:
+        executor, *nodes = made
+        executor.shutdown()
+        for node in nodes:
+            node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def test_camera_info_gives_the_intrinsics_the_file_leaves_out(graph, tmp_path):
+    full = load_calibration(EXAMPLE)
+    doc = yaml.safe_load(Path(EXAMPLE).read_text())
+    for entry in doc["cameras"][1:3]:
+        del entry["K"], entry["dist"]
+    path = tmp_path / "extrinsics.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    fusion, probe, spin = graph("-p", f"calibration:={path}")
+    assert fusion.fusion is None and sorted(fusion.info_subs) == ["cam1", "cam2"]
+    pubs = {c: probe.create_publisher(CameraInfo, f"/{c}/camera_info", 10) for c in CAM12}
+    infos = {}
+    for cam in CAM12:
+        info = CameraInfo(width=1280, height=720, distortion_model="plumb_bob")
+        info.k = [900.0, 0.0, 640.0, 0.0, 905.0, 360.0, 0.0, 0.0, 1.0]
+        info.d = [0.01, 0.0, 0.0, 0.0, 0.0]
+        info.header.frame_id = f"{cam}_optical_frame"
+        infos[cam] = info
+
+    def publish_until_fused() -> bool:
+        for cam, pub in pubs.items():
+            pub.publish(infos[cam])
+        return fusion.fusion is not None
+
+    assert spin(publish_until_fused)
+    np.testing.assert_array_equal(fusion.rig["cam1"].K, np.reshape(infos["cam1"].k, (3, 3)))
+    assert (fusion.rig["cam2"].width, fusion.rig["cam2"].height) == (1280, 720)
+    np.testing.assert_array_equal(fusion.rig["cam0"].K, full["cam0"].K)
+    np.testing.assert_allclose(fusion.rig["cam2"].t, full["cam2"].t)
+    assert fusion.info_subs == {}  # done with camera_info once the rig is made
