@@ -1,21 +1,39 @@
 """KeypointRCNN (torchvision ResNet-50-FPN, 2 classes, 9 keypoints): the paper's 2D pose module.
 
-Loads checkpoints saved by the upstream 3D-MuPPET training code: a plain
-``state_dict``, possibly wrapped as ``{'model': ...}`` / ``{'state_dict': ...}``
-or with ``module.`` prefixes (DataParallel), with frozen batch-norm buffers
-(the upstream model was built on an ImageNet backbone, which torchvision freezes).
-Keypoints come out in the upstream order
-(:data:`~muppet3d_ros.core.keypoints.UPSTREAM_KEYPOINTRCNN_ORDER`) and are
-mapped to the canonical one by :class:`~muppet3d_ros.models.base.PoseEstimator`.
+Built, fed and read as upstream 3D-MuPPET does it (``Utils/Network_utils.py``
+``load_network`` and ``ProcessImage`` of ``Inference/KPRCNN_3DInference.py``,
+``Inference/KPRCNN_2DInference.py`` and ``Evaluation/Eval_KPRCNN.py``):
 
-Inference settings: ``preset='default'`` keeps torchvision's (images resized
-to a short side of 800, 1000 RPN proposals, 100 detections per image through
-the keypoint head); ``preset='tuned'`` sends only ``max_animals`` detections
-above ``score_threshold`` through the keypoint head and keeps half the proposals,
-which leaves the top detections unchanged (NMS is greedy by score, so boxes
-below the threshold never suppress those above it) and cuts the keypoint head,
-the dominant cost at low resolution. ``min_size``/``max_size`` set the working
-resolution for either preset.
+- architecture: ``keypointrcnn_resnet50_fpn(num_classes=2, num_keypoints=9,
+  trainable_backbone_layers=0)`` on an ImageNet backbone, which torchvision builds
+  with frozen batch norm; nothing is downloaded here, so the same layers are built
+  with ``weights_backbone=None`` and their batch norm frozen afterwards;
+- weights: upstream saves ``torch.save(net.state_dict(), path)``, a plain
+  ``state_dict``, loaded strictly. ``{'model': ...}``/``{'state_dict': ...}`` wrappers
+  and DataParallel ``module.`` prefixes are accepted too;
+- input: BGR frame -> RGB -> ``ToTensor`` ([0, 1]) -> ``Normalize((0.5,) * 3, (0.5,) * 3)``,
+  i.e. [-1, 1], one image per call; torchvision then applies its own ImageNet
+  normalisation on top, as in upstream training (``Training/KPRCNN_train.py``);
+- keypoints come out in upstream's order
+  (:data:`~muppet3d_ros.core.keypoints.UPSTREAM_KEYPOINTRCNN_ORDER`) and are mapped to
+  the canonical one by :class:`~muppet3d_ros.models.base.PoseEstimator`.
+
+Presets (detection selection and speed):
+
+- ``'upstream'``: torchvision's defaults (score >= 0.05, NMS 0.5, 100 detections,
+  1000 RPN proposals), then the ``max_animals`` best scores, with no other score cut,
+  as ``Eval_KPRCNN.py`` keeps the top N (N = number of birds in the sequence);
+- ``'default'``: torchvision's defaults, then ``score_threshold`` and ``max_animals``;
+- ``'tuned'``: torchvision drops boxes under ``score_threshold`` before NMS and sends
+  only ``max_animals`` detections through the keypoint head, the dominant cost at low
+  resolution. NMS is greedy by descending score, so boxes below the threshold never
+  suppress those above it, and the top ``max_animals`` are the same boxes: the result
+  equals ``'upstream'`` cut at ``score_threshold``. It also keeps half the RPN
+  proposals (500), which halves the box head's work; a top detection could only
+  change if it grew from a proposal ranked below 500 by objectness.
+
+``min_size``/``max_size`` set the working resolution for every preset (torchvision's
+800/1333 by default, as upstream).
 """
 
 from __future__ import annotations
@@ -32,7 +50,12 @@ from torchvision.ops.misc import FrozenBatchNorm2d
 from ..core.keypoints import NUM_KEYPOINTS, UPSTREAM_KEYPOINTRCNN_ORDER
 from .base import PoseEstimator, WeightsError, load_checkpoint, resolve_device, to_tensor_rgb
 
-PRESETS = ("default", "tuned")
+PRESETS = ("upstream", "default", "tuned")
+# Upstream's Normalize((0.5, 0.5, 0.5), (0.5, 0.5, 0.5)) after ToTensor: [0, 1] -> [-1, 1].
+UPSTREAM_MEAN = 0.5
+UPSTREAM_STD = 0.5
+# torchvision's KeypointRCNN box_score_thresh: the only score cut upstream applies.
+TORCHVISION_SCORE_THRESHOLD = 0.05
 # Proposals kept by the tuned preset: torchvision's 1000 before NMS (per level), half
 # its 1000 after NMS, which halves the box head's work.
 TUNED_RPN_PRE_NMS = 1000
@@ -69,7 +92,11 @@ def build_keypoint_rcnn(**settings: object) -> nn.Module:
 
 
 def upstream_state_dict(checkpoint: object, path: str | Path) -> dict[str, torch.Tensor]:
-    """The model ``state_dict`` inside an upstream checkpoint, ``module.`` prefixes removed."""
+    """The model ``state_dict`` of a checkpoint, ``module.`` prefixes removed.
+
+    Upstream's checkpoints are the ``state_dict`` itself; one under ``'model'``,
+    ``'state_dict'`` or ``'model_state_dict'`` (other training scripts) is taken too.
+    """
     state = checkpoint
     for key in ("model", "state_dict", "model_state_dict"):
         if isinstance(state, dict) and key in state and isinstance(state[key], dict):
@@ -90,15 +117,15 @@ def upstream_state_dict(checkpoint: object, path: str | Path) -> dict[str, torch
 
 
 def save_upstream_checkpoint(model: nn.Module, path: str | Path) -> None:
-    """Save ``model`` as the upstream training code does (``{'model': state_dict}``)."""
-    torch.save({"model": model.state_dict()}, Path(path))
+    """Save ``model`` as upstream's ``Training/KPRCNN_train.py`` does: a plain ``state_dict``."""
+    torch.save(model.state_dict(), Path(path))
 
 
 def preset_settings(
     preset: str, score_threshold: float, max_animals: int
 ) -> dict[str, int | float]:
     """torchvision ``KeypointRCNN`` keyword settings of ``preset``."""
-    if preset == "default":
+    if preset in ("upstream", "default"):
         return {}
     if preset == "tuned":
         return {
@@ -113,7 +140,11 @@ def preset_settings(
 class KeypointRCNNEstimator(PoseEstimator):
     """Upstream 3D-MuPPET KeypointRCNN behind the :class:`PoseEstimator` interface.
 
-    All images of one :meth:`predict` call go through one forward pass.
+    All images of one :meth:`predict` call go through one forward pass; torchvision
+    pads them to a common size, which changes nothing when they share one size (the
+    cameras of a rig), while upstream passes one image per call. With
+    ``preset='upstream'`` the score threshold is torchvision's 0.05, whatever
+    ``score_threshold`` says, so the selection is upstream's top ``max_animals``.
     """
 
     keypoint_names = UPSTREAM_KEYPOINTRCNN_ORDER
@@ -128,6 +159,8 @@ class KeypointRCNNEstimator(PoseEstimator):
         min_size: int = 800,
         max_size: int = 1333,
     ) -> None:
+        if preset == "upstream":
+            score_threshold = TORCHVISION_SCORE_THRESHOLD
         super().__init__(score_threshold, max_animals)
         self.device = resolve_device(device)
         self.preset = preset
@@ -146,7 +179,10 @@ class KeypointRCNNEstimator(PoseEstimator):
     def _predict_raw(
         self, images: Sequence[np.ndarray]
     ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        outputs = self.model(to_tensor_rgb(images, self.device))
+        tensors = [
+            t.sub_(UPSTREAM_MEAN).div_(UPSTREAM_STD) for t in to_tensor_rgb(images, self.device)
+        ]
+        outputs = self.model(tensors)
         result = []
         for out in outputs:
             keep = (out["labels"] == 1) & (out["scores"] >= self.score_threshold)
