@@ -7,6 +7,10 @@
     # Rig calibration: our YAML, an Anipose calibration.toml or a 3D-POP sequence
     # directory. Empty: wait for the latched muppet3d/calibration topic (bags carry it).
     calibration: ""
+    # Metres per translation unit of the calibration file; 0: the file's own (our
+    # YAML: metres; Anipose: [metadata] unit_scale, else millimetres; 3D-POP: mm).
+    # A YAML camera without K takes its intrinsics from <cam>/camera_info.
+    calibration_unit_scale: 0.0
     # Frame of the published poses and markers (REP-103, metres, z up).
     world_frame: world
     # Identity mode: reassociate | first_frame (the paper's). Empty: algorithm.identity.mode.

@@ -12,7 +12,8 @@ import yaml
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import CameraInfo
 
-from muppet3d_ros.core.calibration import load_calibration
+from muppet3d_ros.core.calibration import load_calibration, save_calibration
+from muppet3d_ros.nodes import fusion_node
 from muppet3d_ros.nodes.fusion_node import FusionNode
 
 EXAMPLE = "config/calibration_example.yaml"
@@ -79,3 +80,35 @@ def test_camera_info_gives_the_intrinsics_the_file_leaves_out(graph, tmp_path):
     np.testing.assert_array_equal(fusion.rig["cam0"].K, full["cam0"].K)
     np.testing.assert_allclose(fusion.rig["cam2"].t, full["cam2"].t)
     assert fusion.info_subs == {}  # done with camera_info once the rig is made
+
+
+def test_without_calibration_it_says_every_few_seconds_what_to_pass(graph, capfd, monkeypatch):
+    monkeypatch.setattr(fusion_node, "NO_CALIBRATION_WARN_S", 0.3)
+    _, _, spin = graph()
+    spin(lambda: False, timeout=1.0)
+    err = capfd.readouterr().err
+    assert err.count("no rig calibration after") >= 2, err
+    assert "pass -p calibration:=<rig.yaml" in err
+    assert "RigCalibration on /muppet3d/calibration" in err and "0 publishers now" in err
+
+
+def test_anipose_file_in_metres_without_unit_scale_warns_naming_the_parameter(
+    graph, capfd, tmp_path
+):
+    save_calibration(load_calibration(EXAMPLE), tmp_path / "rig.toml", unit_scale=1.0)
+    text = (tmp_path / "rig.toml").read_text().split("[metadata]")[0]
+    (tmp_path / "rig.toml").write_text(text)
+    fusion, _, _ = graph("-p", f"calibration:={tmp_path / 'rig.toml'}")
+    err = capfd.readouterr().err
+    assert "mm apart" in err and "-p calibration_unit_scale:=" in err, err
+    assert fusion.diagnostics.counters["calibration/implausible_unit"] == 1
+
+
+def test_unit_scale_parameter_fixes_it(graph, capfd, tmp_path):
+    save_calibration(load_calibration(EXAMPLE), tmp_path / "rig.toml", unit_scale=1.0)
+    text = (tmp_path / "rig.toml").read_text().split("[metadata]")[0]
+    (tmp_path / "rig.toml").write_text(text)
+    path = tmp_path / "rig.toml"
+    fusion, _, _ = graph("-p", f"calibration:={path}", "-p", "calibration_unit_scale:=1.0")
+    assert "apart" not in capfd.readouterr().err
+    np.testing.assert_allclose(fusion.rig["cam0"].t, load_calibration(EXAMPLE)["cam0"].t)

@@ -387,23 +387,41 @@ def _save_toml(rig: Rig, path: Path, unit_scale: float) -> None:
 # --- 3D-POP -----------------------------------------------------------------------------------
 
 
+def _latin1_encode(text: str, encoding: str = "latin1") -> bytes:
+    """``_codecs.encode`` as protocols 0-2 use it for ``bytes`` (latin-1 text), nothing else."""
+    if encoding.replace("-", "").replace("_", "").lower() not in ("latin1", "iso88591"):
+        raise pickle.UnpicklingError(f"refusing to decode bytes with codec {encoding!r}")
+    return text.encode("latin1")
+
+
 class _NumpyUnpickler(pickle.Unpickler):
-    """Unpickles plain containers and numpy arrays only, so a calibration file cannot run code."""
+    """Unpickles plain containers and numpy arrays only, so a calibration file cannot run code.
+
+    The globals are those numpy 1.x and 2.x pickles name for arrays, matrices, dtypes and
+    scalars under every protocol (0-5: ``_frombuffer`` is protocol 5's, the latin-1
+    ``bytes`` constructor that of protocols 0-2).
+    """
 
     _ALLOWED = frozenset(
         {
             ("numpy", "ndarray"),
             ("numpy", "dtype"),
+            ("numpy", "matrix"),
+            ("numpy.matrixlib.defmatrix", "matrix"),
             ("numpy.core.multiarray", "_reconstruct"),
             ("numpy._core.multiarray", "_reconstruct"),
             ("numpy.core.multiarray", "scalar"),
             ("numpy._core.multiarray", "scalar"),
+            ("numpy.core.numeric", "_frombuffer"),
+            ("numpy._core.numeric", "_frombuffer"),
             ("builtins", "tuple"),
             ("builtins", "list"),
         }
     )
 
     def find_class(self, module: str, name: str) -> Any:
+        if (module, name) == ("_codecs", "encode"):
+            return _latin1_encode
         if (module, name) not in self._ALLOWED:
             raise pickle.UnpicklingError(f"refusing to load {module}.{name}")
         return super().find_class(module, name)
@@ -641,8 +659,10 @@ class PartialCalibration:
                     f"is {model!r}; only {sorted(PINHOLE_DISTORTION_MODELS - {''})} "
                     "(OpenCV's pinhole model) are supported",
                 )
-        from_infos = rig_from_camera_infos(
-            {n: infos[n] for n in self.poses}, self.poses, self.world_frame
+        from_infos = (
+            list(rig_from_camera_infos({n: infos[n] for n in self.poses}, self.poses))
+            if self.poses
+            else []
         )
         for cam in from_infos:
             # A frame id written in the file wins over the driver's.
@@ -671,3 +691,59 @@ def load_partial_calibration(
         return PartialCalibration(cameras, poses, world_frame, str(path), order)
     rig = load_calibration(path, unit_scale)
     return PartialCalibration(list(rig), {}, rig.world_frame, str(path), rig.names)
+
+
+# Plausible span of a rig's camera centres (m): a loft or a lab room, not a
+# tabletop of millimetres nor kilometres (a unit read as the wrong one is 1000x off).
+PLAUSIBLE_RIG_SPAN_M = (0.05, 100.0)
+# Plausible fx / image width: a horizontal field of view between about 2 and 170 degrees.
+PLAUSIBLE_FOCAL_PER_WIDTH = (0.05, 30.0)
+
+
+def plausibility_problems(rig: Rig) -> list[tuple[str, str]]:
+    """Signs of a wrong unit or image size, as ``(kind, text)``; ``kind`` is "unit" or "intrinsics".
+
+    Nothing here is an error (a rig can be odd on purpose); a caller warns and
+    names the setting that would fix it.
+    """
+    problems: list[tuple[str, str]] = []
+    if len(rig) >= 2:
+        centres = np.array([c.center for c in rig])
+        span = float(np.linalg.norm(centres[:, None] - centres[None], axis=-1).max())
+        lo, hi = PLAUSIBLE_RIG_SPAN_M
+        if span < lo:
+            problems.append(
+                (
+                    "unit",
+                    f"camera centres are at most {span * 1000:.3g} mm apart; translations are "
+                    "likely in a larger unit than assumed (metres read as millimetres?)",
+                )
+            )
+        elif span > hi:
+            problems.append(
+                (
+                    "unit",
+                    f"camera centres are up to {span:.4g} m apart; translations are likely in "
+                    "a smaller unit than assumed (millimetres read as metres?)",
+                )
+            )
+    lo, hi = PLAUSIBLE_FOCAL_PER_WIDTH
+    for c in rig:
+        fx, cx, cy = c.K[0, 0], c.K[0, 2], c.K[1, 2]
+        if not lo <= fx / c.width <= hi:
+            problems.append(
+                (
+                    "intrinsics",
+                    f"camera {c.name!r}: focal length fx = {fx:.4g} px for an image {c.width} px "
+                    "wide is implausible (K in millimetres, or a wrong image size?)",
+                )
+            )
+        if not (0 <= cx <= c.width and 0 <= cy <= c.height):
+            problems.append(
+                (
+                    "intrinsics",
+                    f"camera {c.name!r}: principal point ({cx:.1f}, {cy:.1f}) lies outside the "
+                    f"{c.width}x{c.height} image (K calibrated at another resolution?)",
+                )
+            )
+    return problems

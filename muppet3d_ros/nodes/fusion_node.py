@@ -10,11 +10,13 @@ Topics (relative, so the node can live in a namespace):
     ``calibration`` parameter is empty; nothing is fused before it arrives. A
     different calibration later (a bag of another recording) replaces it, and the
     identities restart from the next frame set (IDs keep counting up).
+    ``<cam>/camera_info`` (sub, ``sensor_msgs/CameraInfo``): only for cameras the
+    calibration file gives no ``K``; nothing is fused before every such camera's arrives.
     ``muppet3d/poses`` (pub, ``AnimalPose3DArray``): header stamp = frame-set stamp.
     ``muppet3d/identities`` (pub, latched ``IdentityTable``): whenever the table changes.
     ``muppet3d/markers`` (pub, ``visualization_msgs/MarkerArray``).
 
-Parameters: ``cameras``, ``calibration``, ``world_frame``, ``mode`` (overrides
+Parameters: ``cameras``, ``calibration``, ``calibration_unit_scale``, ``world_frame``, ``mode`` (overrides
 ``algorithm.identity.mode`` when set), ``sync.*`` (see
 :class:`~muppet3d_ros.core.sync.FrameSynchronizer`), ``marker_lifetime_s``,
 ``tracks_reliability``, ``queue_depth`` and ``algorithm.*`` (every field of
@@ -25,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -38,23 +41,37 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo
+from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 from ..core.calibration import (
     CalibrationError,
     PartialCalibration,
     load_partial_calibration,
+    plausibility_problems,
     rig_from_camera_infos,
 )
 from ..core.camera import Rig
+from ..core.detections import Detections
 from ..core.fusion import Fusion, FusionConfig
 from ..core.sync import FrameSet
 from ..pipeline import SYNC_DEFAULTS, synchronizer
-from .common import Diagnostics, StartupError, latched_qos, qos_from_params, run, subscribe
+from .common import (
+    Diagnostics,
+    StartupError,
+    latched_qos,
+    qos_from_params,
+    run,
+    stamp_to_ns,
+    subscribe,
+)
 from .convert import detections_from_msg
 from .fusion_msgs import identity_table_to_msg, markers_to_msg, poses_to_msg
+from .local_link import LocalLink
 
 LOG_THROTTLE_S = 5.0
+# Period of the warning that no calibration has come yet (s).
+NO_CALIBRATION_WARN_S = 5.0
 # How often the graph is scanned for tracks topics of cameras this node does not fuse.
 UNKNOWN_TOPICS_PERIOD_S = 2.0
 STATE_NAMES = {0: "tentative", 1: "confirmed", 2: "coasting"}
@@ -88,6 +105,10 @@ class FusionNode(Node):
                 'e.g. -p "cameras:=[cam0, cam1, cam2, cam3]"'
             )
         calibration = p("calibration", "", "rig calibration file; empty: the latched topic")
+        unit_scale = float(
+            p("calibration_unit_scale", 0.0, "metres per unit of the file; 0: the file's own")
+        )
+        self._unit_scale = unit_scale if unit_scale > 0 else None
         self.world_frame = p("world_frame", "world", "frame of the published poses")
         mode = p("mode", "", "identity mode (reassociate | first_frame); empty: algorithm's")
         sync = {k: p(f"sync.{k}", v, "frame synchroniser") for k, v in SYNC_DEFAULTS.items()}
@@ -146,7 +167,15 @@ class FusionNode(Node):
             )
             for cam in self.cameras
         ]
+        # Captures the pose model shed (whole frame sets): counted into the next poses.
+        self._shed_since_publish = 0
+        self._newest_emitted_ns = -1
+        self.shed_sub = subscribe(
+            self, Header, "muppet3d/frames_shed", self._on_frames_shed, qos, "", self.diagnostics
+        )
         self.timer = self.create_timer(poll_period_s, self._on_timer)
+        self._started = time.monotonic()
+        self.calibration_timer = self.create_timer(NO_CALIBRATION_WARN_S, self._warn_no_calibration)
         self._unknown_topics: set[str] = set()
         self.graph_timer = self.create_timer(UNKNOWN_TOPICS_PERIOD_S, self._check_unknown_tracks)
         self.get_logger().info(
@@ -183,11 +212,55 @@ class FusionNode(Node):
         self.rig = self._own_cameras(rig, source)
         self.fusion = Fusion(self.rig, self.config)
         self.get_logger().info(f"rig calibration from {source}: {self.rig.names}")
+        self._check_plausible(source)
+
+    def _check_plausible(self, source: str) -> None:
+        """Warn of a calibration that looks like a wrong unit, naming what would fix it."""
+        from_file = source.startswith("file ")
+        fixes = {
+            "unit": "set -p calibration_unit_scale:=<metres per file unit> (1.0: metres, "
+            "0.001: millimetres)"
+            if from_file
+            else "fix the units of the calibration's publisher (metres)",
+            "intrinsics": "check K and the image size in the file given by -p calibration"
+            if from_file
+            else "check the publisher's intrinsics",
+        }
+        for kind, text in plausibility_problems(self.rig):
+            self.diagnostics.count(f"calibration/implausible_{kind}")
+            self.get_logger().warning(f"calibration from {source}: {text}; {fixes[kind]}")
+
+    def _warn_no_calibration(self) -> None:
+        """Say every few seconds, until there is a rig, why nothing is fused and what to pass."""
+        if self.fusion is not None:
+            self.destroy_timer(self.calibration_timer)
+            return
+        waited = time.monotonic() - self._started
+        if self.info_subs:
+            waiting = [
+                f"{s.topic_name} ({self.count_publishers(s.topic_name)} publishers)"
+                for cam, s in self.info_subs.items()
+                if cam not in self._infos
+            ]
+            assert self._partial is not None
+            self.get_logger().warning(
+                f"no rig calibration after {waited:.0f} s, nothing is fused: waiting for "
+                f"camera_info on {waiting}; start the camera drivers (calibrated), or add K "
+                f"and dist of these cameras to {self._partial.source}"
+            )
+            return
+        topic = self.calibration_sub.topic_name
+        self.get_logger().warning(
+            f"no rig calibration after {waited:.0f} s, nothing is fused: pass -p "
+            "calibration:=<rig.yaml | Anipose calibration.toml | 3D-POP sequence directory>, "
+            f"or publish a latched muppet3d_msgs/RigCalibration on {topic} (our bags carry "
+            f"it; {self.count_publishers(topic)} publishers now)"
+        )
 
     def _load_file(self, calibration: str) -> None:
         """Load the calibration file; cameras it gives no ``K`` wait for their ``camera_info``."""
         try:
-            partial = load_partial_calibration(calibration)
+            partial = load_partial_calibration(calibration, self._unit_scale)
             missing = [c for c in self.cameras if c not in partial.names]
             if missing:
                 raise CalibrationError(
@@ -259,6 +332,7 @@ class FusionNode(Node):
         assert self.fusion is not None
         self.rig = self._own_cameras(rig, source)  # raises before anything changes
         self.fusion.set_rig(self.rig)
+        self._check_plausible(source)
         self.diagnostics.count("calibration_changes")
         self.get_logger().warning(
             f"new rig calibration from {source}: identities and filters restart (ids continue)"
@@ -289,11 +363,36 @@ class FusionNode(Node):
             self._last_log[key] = now
             self.get_logger().warning(text)
 
+    def take_local_input(self, cam: str) -> Callable[[Detections, Any], None]:
+        """A callable that hands ``cam``'s tracks to this node inside the process.
+
+        The DDS subscription of that camera is removed, so nothing arrives twice;
+        the callable may be called from any thread (the work runs on this node's executor).
+        """
+        index = self.cameras.index(cam)
+        self.destroy_subscription(self.subs[index])
+        link = LocalLink(self, lambda det: self._on_view(cam, det), self.diagnostics)
+        return lambda det, header: link.send(det)
+
+    def take_local_shed(self) -> Callable[[Header], None]:
+        """Like :meth:`take_local_input`, for the announcements of shed frame sets."""
+        self.destroy_subscription(self.shed_sub)
+        link = LocalLink(self, self._on_frames_shed, self.diagnostics)
+        return link.send
+
+    def _on_frames_shed(self, msg: Header) -> None:
+        self.diagnostics.count("shed_frame_sets")
+        if stamp_to_ns(msg.stamp) > self._newest_emitted_ns:
+            self._shed_since_publish += 1
+
     def _on_tracks(self, cam: str, msg: Detection2DArray) -> None:
         det, problems = detections_from_msg(msg)
         for problem in problems:
             self.diagnostics.count(f"rejected/{cam}/detection")
             self._warn(f"problem/{cam}", problem)
+        self._on_view(cam, det)
+
+    def _on_view(self, cam: str, det: Detections) -> None:
         if det.camera != cam:
             self.diagnostics.count(f"renamed/{cam}/camera_name")
             self._warn(
@@ -307,7 +406,8 @@ class FusionNode(Node):
             self._warn("nocal", "tracks arrive but no rig calibration yet: dropped")
             return
         self.diagnostics.tick(f"received/{cam}")
-        # Receive time minus stamp per camera: a camera whose clock is offset stands out.
+        # Receive time minus stamp: the camera's and the upstream nodes' latency
+        # together. It is reported, never used to judge a camera's clock.
         self.diagnostics.latency(f"age_at_receive/{cam}", (self._now_ns() - det.stamp_ns) * 1e-9)
         resets = self.sync.counters["resets"]
         frame_sets = self.sync.push(det, self._now_ns())
@@ -333,7 +433,11 @@ class FusionNode(Node):
             for problem in out.problems:
                 self.diagnostics.count("fusion/problems")
                 self._warn("fusion", problem)
-            self.poses_pub.publish(poses_to_msg(out, self.world_frame, list(fs.views)))
+            msg = poses_to_msg(out, self.world_frame, list(fs.views))
+            msg.frame_sets_shed = self._shed_since_publish
+            self._shed_since_publish = 0
+            self._newest_emitted_ns = max(self._newest_emitted_ns, fs.stamp_ns)
+            self.poses_pub.publish(msg)
             self.markers_pub.publish(
                 markers_to_msg(out, self.world_frame, lifetime_s=self.marker_lifetime_s)
             )
