@@ -90,12 +90,17 @@ class PipelineConfig:
 
     fusion_yaml: Path = field(default_factory=lambda: share_dir() / "config" / "fusion.yaml")
     tracker_yaml: Path = field(default_factory=lambda: share_dir() / "config" / "tracker.yaml")
-    mode: str = ""  # identity mode override: reassociate | first_frame
+    mode: str = ""  # identity mode override: reassociate | cluster_once | paper
+    num_animals: int = 0  # animals in the recording (the paper mode needs it); 0: the YAML's
 
     def fusion(self) -> FusionConfig:
         config = FusionConfig.from_yaml(self.fusion_yaml)
-        if self.mode:
-            config.identity = replace(config.identity, mode=self.mode)
+        if self.mode or self.num_animals:
+            config.identity = replace(
+                config.identity,
+                mode=self.mode or config.identity.mode,
+                num_animals=self.num_animals or config.identity.num_animals,
+            )
         return config
 
     def sort(self) -> SortConfig:

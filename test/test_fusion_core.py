@@ -92,15 +92,15 @@ def test_runs_are_deterministic():
 
 
 def test_config_from_nested_or_dotted_keys_and_yaml():
-    nested = FusionConfig.from_dict({"identity": {"mode": "first_frame"}, "confirm_frames": 2})
-    dotted = FusionConfig.from_dict({"identity.mode": "first_frame", "confirm_frames": 2})
-    assert nested == dotted and nested.identity.mode == "first_frame"
+    nested = FusionConfig.from_dict({"identity": {"mode": "cluster_once"}, "confirm_frames": 2})
+    dotted = FusionConfig.from_dict({"identity.mode": "cluster_once", "confirm_frames": 2})
+    assert nested == dotted and nested.identity.mode == "cluster_once"
     with pytest.raises(ValueError, match="unknown keys \\['gate'\\]"):
         FusionConfig.from_dict({"identity.gate": 1})
     with pytest.raises(ValueError, match="unknown key 'foo'"):
         FusionConfig.from_dict({"foo": 1})
-    with pytest.raises(ValueError, match="mode 'paper' is unknown"):
-        FusionConfig.from_dict({"identity.mode": "paper"})
+    with pytest.raises(ValueError, match="mode 'ours' is unknown"):
+        FusionConfig.from_dict({"identity.mode": "ours"})
     # The shipped parameter file states every default explicitly.
     assert FusionConfig.from_yaml(CONFIG_YAML) == FusionConfig()
 

@@ -5,7 +5,8 @@ For each frame set: predict every identity's pose at the set's stamp
 which view feeds which identity
 (:class:`~muppet3d_ros.core.identity.IdentityManager`), triangulate all
 identities' keypoints from all views in one batch
-(:func:`~muppet3d_ros.core.triangulation.triangulate`), and fuse the result into
+(:func:`~muppet3d_ros.core.triangulation.triangulate`; in the ``paper`` identity
+mode the paper code's :func:`~muppet3d_ros.core.paper.triangulate_paper`), and fuse the result into
 the identities' filters, all in one batch. Pure numpy, deterministic, memory bounded by the active
 identities.
 """
@@ -24,6 +25,7 @@ from .camera import Rig
 from .detections import Detections
 from .identity import Association, IdentityConfig, IdentityManager
 from .keypoints import NUM_KEYPOINTS
+from .paper import triangulate_paper
 from .smoothing import PoseFilterBank, SmoothingConfig
 from .triangulation import (
     DEFAULT_GATE_REFERENCE_WIDTH,
@@ -233,8 +235,13 @@ class Fusion:
             )
 
         pixels, conf = self._gather(assoc, views)
-        # TriangulationConfig's fields are triangulate's keyword arguments.
-        tri = triangulate(self.rig, pixels, conf, **vars(cfg.triangulation))
+        if cfg.identity.mode == "paper":
+            # The paper's code triangulates every keypoint with pixels, whatever its
+            # confidence, and ignores the triangulation section.
+            tri = triangulate_paper(self.rig, pixels)
+        else:
+            # TriangulationConfig's fields are triangulate's keyword arguments.
+            tri = triangulate(self.rig, pixels, conf, **vars(cfg.triangulation))
         triangulated = np.isfinite(tri.points).all(axis=-1)  # (M, K)
         used_conf = np.where(tri.used, conf, 0.0).sum(axis=0)
         nv = tri.num_views.astype(np.int64)

@@ -1,16 +1,23 @@
 """Global identities across cameras: which per-camera track belongs to which animal.
 
-Two modes (:attr:`IdentityConfig.mode`):
+Three modes (:attr:`IdentityConfig.mode`):
 
-``first_frame`` (3D-MuPPET, after Huang et al. 2020 "dynamic matching")
+``cluster_once`` (formerly ``first_frame``, a name still accepted but deprecated)
     In the first frame set with tracked detections in at least two views, every
     pair of 2D poses from every pair of cameras is triangulated; the 3D
     candidates are clustered greedily by ascending distance while the distance
     is below ``cluster_max_distance_m``, at most one detection per camera per
-    cluster (:func:`cluster_detections`). Each cluster becomes a global identity
-    bound to one track per camera. Later frame sets only follow the bound track
-    IDs; a camera whose bound track is gone is skipped for that identity, for
-    good. Nothing is re-matched: the paper's behaviour, kept as a baseline.
+    cluster (:func:`cluster_detections`, on all keypoints, with our ray-gap and
+    confidence tests). Each cluster becomes a global identity bound to one track
+    per camera. Later frame sets only follow the bound track IDs; a camera whose
+    bound track is gone is skipped for that identity, for good. Nothing is
+    re-matched. The paper's idea of binding once, with our clustering; not the
+    paper's code (that is ``paper``).
+
+``paper`` (3D-MuPPET's public code, step by step: :mod:`muppet3d_ros.core.paper`)
+    Upstream's ``MatchingAlgorithm`` on one keypoint with the known number of
+    animals (``num_animals``), re-matched every frame set until every camera
+    has all of them bound, and its mean + 2 SD triangulation in the fusion.
 
 ``reassociate`` (default; after Chen et al. CVPR 2020 and the 4D association graph)
     Every frame set, each identity's predicted 3D pose is reprojected into every
@@ -21,7 +28,7 @@ Two modes (:attr:`IdentityConfig.mode`):
     ``switch_frames`` frame sets in a row is unbound (an ID switch in that
     view) and its detections are bound where the assignment puts them; new or
     re-created tracks are bound to the identity they reproject onto. What no
-    identity explains is clustered as in ``first_frame``: a cluster seen by at
+    identity explains is clustered as in ``cluster_once``: a cluster seen by at
     least ``min_views_new`` cameras becomes a new identity (late entry), or is
     handed back to a nearby identity that lost its views (re-acquisition).
     Identities unseen for ``retire_after_s`` are retired; IDs are never reused.
@@ -40,6 +47,7 @@ above, so a switch costs no wrong triangulations, only a late table update.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -48,8 +56,12 @@ from scipy.optimize import linear_sum_assignment
 
 from .camera import Rig
 from .detections import Detections
+from .keypoints import KEYPOINT_NAMES
+from .paper import MATCH_KEYPOINTS, PaperMatcher
 
-MODES = ("first_frame", "reassociate")
+MODES = ("reassociate", "cluster_once", "paper")
+#: Old mode names, still accepted: old name -> current name.
+DEPRECATED_MODES = {"first_frame": "cluster_once"}
 _INFEASIBLE = 1e9
 
 
@@ -58,9 +70,12 @@ class IdentityConfig:
     """Parameters of :class:`IdentityManager` (SI units, costs in box sizes).
 
     Attributes:
-        mode: ``reassociate`` (default) or ``first_frame`` (the paper's).
+        mode: ``reassociate`` (default), ``cluster_once`` or ``paper`` (see the
+            module docstring); ``first_frame`` is read as ``cluster_once``.
         cluster_max_distance_m: two 3D candidates join a cluster only when their
-            mean keypoint distance is strictly below this (the paper's 200 mm).
+            mean keypoint distance is strictly below this (the paper's 200 mm;
+            in ``paper`` mode, the distance of the matching keypoint, upstream's
+            ``DminThresh``).
         candidate_max_ray_gap_m: a pair of 2D poses is a 3D candidate only when
             the mean gap between its back-projected keypoint rays is at most
             this; pairs of different animals mostly miss each other by far more.
@@ -76,6 +91,13 @@ class IdentityConfig:
             keypoint distance) to an identity's prediction is that identity.
         require_confirmed_tracks: only confirmed tracks may found an identity.
         retire_after_s: an identity unseen for this long is retired.
+        num_animals: how many animals the recording holds; ``paper`` mode needs
+            it (upstream's ``len(SequenceObj.Subjects)``), the others ignore it.
+        paper_match_keypoint: the one keypoint ``paper`` mode matches on:
+            ``bp_tail`` as Tracking/TrackingInference.py, ``hd_nose`` as
+            Evaluation/Eval_KPRCNN.py (:data:`~muppet3d_ros.core.paper.MATCH_KEYPOINTS`).
+        paper_reference_camera: rig index of the camera ``paper`` mode re-matches
+            through: 0 as TrackingInference.py, 1 as Eval_KPRCNN.py.
     """
 
     mode: str = "reassociate"
@@ -90,8 +112,17 @@ class IdentityConfig:
     new_identity_min_separation_m: float = 0.15
     require_confirmed_tracks: bool = True
     retire_after_s: float = 3.0
+    num_animals: int = 0
+    paper_match_keypoint: str = MATCH_KEYPOINTS["TrackingInference"]
+    paper_reference_camera: int = 0
 
     def __post_init__(self) -> None:
+        if self.mode in DEPRECATED_MODES:
+            new = DEPRECATED_MODES[self.mode]
+            warnings.warn(
+                f"identity mode {self.mode!r} is now called {new!r}", DeprecationWarning, 2
+            )
+            self.mode = new
         if self.mode not in MODES:
             raise ValueError(f"identity mode {self.mode!r} is unknown; choose one of {MODES}")
         for name in (
@@ -109,6 +140,18 @@ class IdentityConfig:
             raise ValueError(
                 "IdentityConfig.min_views_new must be >= 2: one view cannot place a 3D pose"
             )
+        if self.mode == "paper" and self.num_animals < 1:
+            raise ValueError(
+                "identity mode 'paper' needs IdentityConfig.num_animals (the number of "
+                "animals in the recording), as the paper's code does"
+            )
+        if self.paper_match_keypoint not in KEYPOINT_NAMES:
+            raise ValueError(
+                f"IdentityConfig.paper_match_keypoint {self.paper_match_keypoint!r} is not "
+                f"one of {KEYPOINT_NAMES}"
+            )
+        if self.paper_reference_camera < 0:
+            raise ValueError("IdentityConfig.paper_reference_camera must be >= 0")
 
 
 @dataclass
@@ -379,6 +422,18 @@ class IdentityManager:
         self._id_to_track: dict[int, dict[str, int]] = {}
         self._disagree: dict[tuple[str, int], int] = {}
         self._bound_once = False
+        # paper mode: upstream's global index -> our identity.
+        self._paper_ids: dict[int, int] = {}
+        self._paper = (
+            PaperMatcher(
+                self.config.num_animals,
+                self.config.paper_match_keypoint,
+                self.config.cluster_max_distance_m,
+                self.config.paper_reference_camera,
+            )
+            if self.config.mode == "paper"
+            else None
+        )
         if not hasattr(self, "_next_id"):
             self._next_id = 1
 
@@ -458,8 +513,10 @@ class IdentityManager:
         retired = self._retire_stale(stamp_ns, events)
         if retired:
             predicted = predicted[np.isin(ids_before, self.ids)]
-        if self.config.mode == "first_frame":
+        if self.config.mode == "cluster_once":
             assigned, new_ids = self._follow_bindings(stamp_ns, views, predicted, events)
+        elif self.config.mode == "paper":
+            assigned, new_ids = self._paper_step(stamp_ns, views, events)
         else:
             assigned, new_ids = self._reassociate(stamp_ns, views, predicted, events)
         ids = self.ids
@@ -491,7 +548,7 @@ class IdentityManager:
         return np.array([self._identities[int(i)].frames_seen for i in ids], dtype=np.int64)
 
     def _retire_stale(self, stamp_ns: int, events: list[str]) -> list[int]:
-        if self.config.mode == "first_frame":
+        if self.config.mode != "reassociate":  # neither the paper nor cluster_once retires
             return []
         limit = self.config.retire_after_s * 1e9
         stale = [i for i, s in self._identities.items() if stamp_ns - s.last_seen_ns > limit]
@@ -586,6 +643,26 @@ class IdentityManager:
             for ident, (_, p) in assigned[name].items():
                 if np.isfinite(p):
                     self._identities[ident].costs[name] = float(p)
+        return assigned, new_ids
+
+    def _paper_step(self, stamp_ns, views, events):
+        """Upstream's bindings (:class:`~muppet3d_ros.core.paper.PaperMatcher`) as identities."""
+        views = self._tracked(views)
+        rows = self._paper.step(self.rig, views)
+        new_ids: list[int] = []
+        for name in self.rig.names:
+            for g, track in self._paper.bound[name].items():
+                ident = self._paper_ids.get(g)
+                if ident is None:
+                    ident = self._new_identity(stamp_ns, "paper matching", events)
+                    self._paper_ids[g] = ident
+                    new_ids.append(ident)
+                if self._track_to_id[name].get(track) != ident:
+                    self._bind(name, track, ident, np.nan, events)
+        assigned = {
+            name: {self._paper_ids[g]: (j, np.nan) for g, j in rows[name].items()}
+            for name in self.rig.names
+        }
         return assigned, new_ids
 
     def _view_costs(

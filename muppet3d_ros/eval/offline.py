@@ -11,6 +11,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +44,13 @@ def progress_printer(label: str, every_s: float = 2.0) -> Callable[[int, int], N
         )
 
     return report
+
+
+def with_num_animals(config: PipelineConfig, count: Callable[[], int]) -> PipelineConfig:
+    """``config`` with ``num_animals`` from ``count()`` where the paper mode needs it unset."""
+    if config.num_animals or config.mode != "paper":
+        return config
+    return replace(config, num_animals=int(count()))
 
 
 def write_outputs(
@@ -94,7 +102,12 @@ def evaluate_bag(
     estimator: Any = None,
     match: str = "assignment",
 ) -> dict:
-    """Run the pipeline over ``bag`` (its images or its ``detections`` topics) and score it."""
+    """Run the pipeline over ``bag`` (its images or its ``detections`` topics) and score it.
+
+    The ``paper`` identity mode needs the number of animals; unless ``config``
+    gives it, it is the number of animals in the bag's ground truth.
+    """
+    config = with_num_animals(config or PipelineConfig(), lambda: len(read_bag_truth(bag).ids))
     result = run_on_bag(
         bag,
         source=source,
@@ -145,6 +158,7 @@ def evaluate_pop3d(
     videos of a 3D-POP sequence start at its first annotated frame).
     """
     seq = load_sequence(sequence)
+    config = with_num_animals(config or PipelineConfig(), lambda: seq.num_individuals)
     pipeline = Pipeline(seq.rig, seq.cameras, config)
     videos = [seq.iter_video(cam) for cam in seq.cameras]
     period_ns = 1_000_000_000 // 30

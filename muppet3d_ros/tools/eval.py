@@ -19,6 +19,7 @@ import numpy as np
 
 from muppet3d_ros.bag.reader import BagError
 from muppet3d_ros.core.calibration import CalibrationError
+from muppet3d_ros.core.identity import DEPRECATED_MODES, MODES
 from muppet3d_ros.eval.mot import GATE_3D_M
 from muppet3d_ros.eval.pop3d import Pop3DError, load_sequence
 from muppet3d_ros.eval.report import evaluate, read_tracks3d_csv
@@ -36,9 +37,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--mode",
-        choices=("reassociate", "first_frame"),
+        choices=(*MODES, *DEPRECATED_MODES),
         default=None,
-        help="identity mode (default: config/fusion.yaml's)",
+        help="identity mode (default: config/fusion.yaml's); paper: the 3D-MuPPET code's "
+        "matching and triangulation (first_frame: old name of cluster_once)",
+    )
+    parser.add_argument(
+        "--animals",
+        type=int,
+        default=0,
+        help="number of animals, for --mode paper (default: the ground truth's)",
     )
     parser.add_argument("--model", choices=KINDS, default="fast", help="pose model")
     parser.add_argument("--weights", default="", help="pose weights (default: shipped)")
@@ -98,7 +106,8 @@ def run(args: argparse.Namespace) -> int:
     from muppet3d_ros.eval.offline import evaluate_bag, evaluate_pop3d
     from muppet3d_ros.pipeline import PipelineConfig
 
-    config = PipelineConfig(mode=args.mode or "")
+    mode = DEPRECATED_MODES.get(args.mode, args.mode or "")
+    config = PipelineConfig(mode=mode, num_animals=args.animals)
     try:
         needs_model = not (args.pred or (_is_bag(args.input) and args.source == "detections"))
         estimator = None
