@@ -44,6 +44,7 @@ setup(
             f"bag_player = {PACKAGE}.nodes.entry:bag_player",
             f"bag_recorder = {PACKAGE}.nodes.entry:bag_recorder",
             f"pose_follower = {PACKAGE}.nodes.entry:pose_follower",
+            f"graph_node = {PACKAGE}.nodes.entry:graph_node",
             f"muppet3d = {PACKAGE}.cli:main",
         ],
     },

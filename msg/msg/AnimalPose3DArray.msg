@@ -11,3 +11,8 @@ string[] keypoint_names
 string[] cameras
 
 AnimalPose3D[] animals
+
+# Frame sets shed upstream (the pose model could not keep up and skipped whole
+# captures) since the previous message. A shed capture has no message at all;
+# an animal missing from a published message was not seen in it.
+uint32 frame_sets_shed

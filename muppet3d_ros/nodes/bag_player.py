@@ -8,19 +8,33 @@ each entry on the command line: ``-p "remap:=['/a:=/b']"``),
 ``wait_timeout`` s, so discovery does not eat the first messages).
 Payloads are published as recorded, never deserialised. Exits 0 at the end
 of the bag (unless looping), 2 on a bad bag or parameter.
+
+``paced`` (for offline evaluation, whatever the machine's speed): the player
+keeps at most ``max_in_flight`` frame sets (camera messages of one capture,
+grouped by header stamp) ahead of the graph's output, which it watches on
+``pace_topic`` (``/muppet3d/poses``; a pose message of stamp S, or a shed
+announcement on ``/muppet3d/frames_shed``, acknowledges every set up to S).
+Recorded timing still applies when the graph keeps up; when it does not, the
+player waits instead of the graph shedding load, at most ``pace_timeout``
+seconds per set (a set the graph drops never blocks it for longer). At the end
+it waits for the last sets, so its exit means the graph has drained.
 """
 
 from __future__ import annotations
 
 import sys
 import time
+from typing import Any
 
+from muppet3d_msgs.msg import AnimalPose3DArray
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Header
 
+from muppet3d_ros.bag.pacing import STAMPED_FRAME_TYPES, Pacer, header_stamp_ns
 from muppet3d_ros.bag.playback import Timeline, latched_before, parse_remaps
 from muppet3d_ros.bag.qos import is_latched
 from muppet3d_ros.bag.rclpy_interop import message_class, playback_profile, string_list
@@ -32,13 +46,18 @@ from muppet3d_ros.nodes.common import Diagnostics, StartupError, ns_to_stamp, ru
 _HORIZON_S = 0.02
 _PROGRESS_PERIOD_S = 1.0
 _ACK_TIMEOUT_S = 5.0
+FRAMES_SHED_TOPIC = "/muppet3d/frames_shed"
 
 
 class BagPlayer(Node):
     """Publishes a bag's raw messages on their recorded topics at their recorded times."""
 
-    def __init__(self) -> None:
-        super().__init__("bag_player")
+    # Its timer sleeps until each message is due: in a shared process it gets its own thread.
+    spins_alone = True
+
+    def __init__(self, **node_options: Any) -> None:
+        # node_options (namespace, cli_args, ...) place the node in a shared process.
+        super().__init__("bag_player", **node_options)
         bag = self.declare_parameter("bag", "").value
         rate = float(self.declare_parameter("rate", 1.0).value)
         self._loop = bool(self.declare_parameter("loop", False).value)
@@ -49,6 +68,10 @@ class BagPlayer(Node):
         self._publish_clock = bool(self.declare_parameter("publish_clock", False).value)
         self._wait_n = int(self.declare_parameter("wait_for_subscribers", 0).value)
         self._wait_timeout = float(self.declare_parameter("wait_timeout", 10.0).value)
+        paced = bool(self.declare_parameter("paced", False).value)
+        max_in_flight = int(self.declare_parameter("max_in_flight", 2).value)
+        pace_topic = self.declare_parameter("pace_topic", "/muppet3d/poses").value
+        pace_timeout = float(self.declare_parameter("pace_timeout", 5.0).value)
         if not bag:
             raise StartupError("parameter 'bag' is empty; pass -p bag:=<rosbag2 dir or .mcap>")
         try:
@@ -94,6 +117,21 @@ class BagPlayer(Node):
             self.create_publisher(Clock, "/clock", 10) if self._publish_clock else None
         )
         self._diag = Diagnostics(self)
+        self._pacer: Pacer | None = None
+        if paced:
+            try:
+                self._pacer = Pacer(max_in_flight, round(pace_timeout * 1e9))
+            except ValueError as exc:
+                raise StartupError(f"bag_player parameters: {exc}") from exc
+            self._paced_topics = {
+                t for t in self._topics if self._reader.topics[t].msgtype in STAMPED_FRAME_TYPES
+            }
+            for topic, cls in ((pace_topic, AnimalPose3DArray), (FRAMES_SHED_TOPIC, Header)):
+                self.create_subscription(cls, topic, self._on_ack, QoSProfile(depth=100), raw=True)
+            self.get_logger().info(
+                f"paced: at most {max_in_flight} frame sets of {sorted(self._paced_topics)} "
+                f"ahead of {pace_topic}"
+            )
         if skipped:
             self._diag.set("skipped_topics/uninstalled_type", ",".join(skipped))
         self._count = 0
@@ -103,6 +141,7 @@ class BagPlayer(Node):
         self._pending: BagMessage | None = None
         self._messages = iter(())
         self._t0 = 0.0
+        self._blocked_since: float | None = None
         self._last_progress = 0.0
         self._timer = self.create_timer(_HORIZON_S / 2, self._tick)
 
@@ -149,8 +188,22 @@ class BagPlayer(Node):
                 return
             self._started = True
             self._start_pass()
+        if self._blocked_since is not None:
+            if self._pacer.blocked(time.monotonic_ns()):
+                return
+            # Recorded timing resumes from here: the wait is not made up for.
+            waited = time.monotonic() - self._blocked_since
+            self._t0 += waited
+            self._pacer.waited_s += waited
+            self._blocked_since = None
         horizon = time.monotonic() + _HORIZON_S
         while self._pending is not None:
+            if self._pacer is not None and self._pending.topic in self._paced_topics:
+                stamp = header_stamp_ns(self._pending.data)
+                if self._pacer.starts_set(stamp) and self._pacer.blocked(time.monotonic_ns()):
+                    self._blocked_since = time.monotonic()
+                    return
+                self._pacer.sent(stamp, time.monotonic_ns())
             due = self._t0 + self._timeline.due_s(self._pending.stamp_ns)
             now = time.monotonic()
             if due > horizon:
@@ -166,8 +219,14 @@ class BagPlayer(Node):
             stamp = min(self._timeline.bag_time_ns(elapsed), self._pending.stamp_ns)
             self._clock_pub.publish(Clock(clock=ns_to_stamp(stamp)))
         self._progress(elapsed)
-        if self._pending is None:
+        if self._pending is None and not (
+            self._pacer is not None and self._pacer.draining(time.monotonic_ns())
+        ):
             self._end_of_bag()
+
+    def _on_ack(self, data: bytes) -> None:
+        if self._pacer is not None:
+            self._pacer.acknowledged(header_stamp_ns(data), time.monotonic_ns())
 
     def _progress(self, elapsed: float, final: bool = False) -> None:
         now = time.monotonic()
@@ -191,6 +250,12 @@ class BagPlayer(Node):
             self._start_pass()
             return
         self._progress(time.monotonic() - self._t0, final=True)
+        if self._pacer is not None:
+            self._diag.set("pace/timeouts", self._pacer.timeouts)
+            self.get_logger().info(
+                f"paced: {self._pacer.sets} frame sets, waited {self._pacer.waited_s:.1f} s "
+                f"for the graph, {self._pacer.timeouts} pace timeouts"
+            )
         # Reliable subscribers get everything before the publishers go away.
         for topic, pub in self._pubs.items():
             if not pub.wait_for_all_acked(Duration(seconds=_ACK_TIMEOUT_S)):

@@ -20,6 +20,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -41,8 +42,12 @@ _DEFAULT_EXCLUDE = ("/rosout", "/parameter_events")
 class BagRecorder(Node):
     """Subscribes raw to topics and writes every message it receives to one bag."""
 
-    def __init__(self) -> None:
-        super().__init__("bag_recorder")
+    # Disk writes stay off the executor of the nodes it records in a shared process.
+    spins_alone = True
+
+    def __init__(self, **node_options: Any) -> None:
+        # node_options (namespace, cli_args, ...) place the node in a shared process.
+        super().__init__("bag_recorder", **node_options)
         default_out = time.strftime("bag_%Y%m%d_%H%M%S")
         output = Path(self.declare_parameter("output", default_out).value or default_out)
         self._wanted = string_list(

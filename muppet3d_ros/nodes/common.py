@@ -8,14 +8,14 @@ import os
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.event_handler import QoSRequestedIncompatibleQoSInfo, SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
@@ -39,17 +39,21 @@ class StartupError(RuntimeError):
     """A configuration problem found at start-up; the message says what to fix."""
 
 
-def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
-    """Initialise rclpy, build the node, spin until SIGINT/SIGTERM, shut down cleanly.
+def run(node_factory: Callable[[], Node | Sequence[Node]], args: list[str] | None = None) -> int:
+    """Initialise rclpy, build the node(s), spin until SIGINT/SIGTERM, shut down cleanly.
 
+    ``node_factory`` returns one node or several that share this process
+    (``graph_node``); several spin on one executor, except those whose
+    ``spins_alone`` attribute is true (a bag player that sleeps for accurate
+    timing, a recorder writing to disk), which get an executor thread each.
     Returns the process exit code: 0 after a normal or signalled shutdown,
-    :data:`EXIT_STARTUP_ERROR` when the node raised :class:`StartupError`.
+    :data:`EXIT_STARTUP_ERROR` when a node raised :class:`StartupError`.
     A node that holds resources (an open bag) releases them in ``close()``,
-    which is called before the node is destroyed.
+    which is called, in the order the nodes were built, before any is destroyed.
     """
     rclpy.init(args=args if args is not None else sys.argv)
     try:
-        node = node_factory()
+        built = node_factory()
     except StartupError as exc:
         print(f"[ERROR] {exc}", file=sys.stderr)
         rclpy.try_shutdown()
@@ -64,9 +68,10 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
         if not rclpy.ok():
             return 0
         raise
+    nodes = [built] if isinstance(built, Node) else list(built)
     code = 0
     try:
-        rclpy.spin(node)
+        code = _spin(nodes)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SystemExit as exc:  # a node that finishes its job (a player at the end of a bag)
@@ -78,20 +83,66 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
         if rclpy.ok():
             raise
     finally:
-        close = getattr(node, "close", None)
-        if callable(close):
-            close()
+        for node in nodes:
+            close = getattr(node, "close", None)
+            if callable(close):
+                close()
         watchdog = threading.Timer(TEARDOWN_TIMEOUT_S, _abandon_teardown, args=(code,))
         watchdog.daemon = True
         watchdog.start()
         # A native call that hangs holding the GIL starves the timer thread;
         # faulthandler's own thread still dumps the stacks and exits (code 1).
         faulthandler.dump_traceback_later(2 * TEARDOWN_TIMEOUT_S, exit=True)
-        node.destroy_node()
+        for node in nodes:
+            node.destroy_node()
         rclpy.try_shutdown()
         faulthandler.cancel_dump_traceback_later()
         watchdog.cancel()
     return code
+
+
+def _spin(nodes: list[Node]) -> int:
+    """Spin ``nodes`` until shutdown; a node ending its job raises SystemExit out of here."""
+    if len(nodes) == 1:
+        rclpy.spin(nodes[0])
+        return 0
+    alone = [n for n in nodes if getattr(n, "spins_alone", False)]
+    executors = [SingleThreadedExecutor() for _ in alone]
+    threads = [
+        threading.Thread(target=_spin_alone, args=(n, ex), name=f"spin_{n.get_name()}")
+        for n, ex in zip(alone, executors, strict=True)
+    ]
+    for thread in threads:
+        thread.start()
+    executor = SingleThreadedExecutor()
+    for node in nodes:
+        if node not in alone:
+            executor.add_node(node)
+    try:
+        executor.spin()
+    finally:
+        # Executor threads must end before the nodes are destroyed under them.
+        for ex in [executor, *executors]:
+            ex.shutdown(timeout_sec=TEARDOWN_TIMEOUT_S)
+        for thread in threads:
+            thread.join(timeout=TEARDOWN_TIMEOUT_S)
+    return 0
+
+
+def _spin_alone(node: Node, executor: SingleThreadedExecutor) -> None:
+    """One node on its own executor thread; its SystemExit (end of its job) is handed to it."""
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except SystemExit as exc:
+        finished = getattr(node, "finished", None)
+        if callable(finished):
+            finished(int(exc.code or 0))
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:
+        if rclpy.ok():
+            raise
 
 
 def _abandon_teardown(code: int) -> None:

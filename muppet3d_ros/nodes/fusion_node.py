@@ -15,9 +15,12 @@ Topics (relative, so the node can live in a namespace):
     ``muppet3d/poses`` (pub, ``AnimalPose3DArray``): header stamp = frame-set stamp.
     ``muppet3d/identities`` (pub, latched ``IdentityTable``): whenever the table changes.
     ``muppet3d/markers`` (pub, ``visualization_msgs/MarkerArray``).
+    ``/tf_static`` (pub, latched ``tf2_msgs/TFMessage``): ``<world_frame> ->
+    <cam>_optical_frame`` of every fused camera, whenever the rig is set
+    (``publish_tf``: false leaves it to another broadcaster).
 
-Parameters: ``cameras``, ``calibration``, ``calibration_unit_scale``, ``world_frame``, ``mode`` (overrides
-``algorithm.identity.mode`` when set), ``sync.*`` (see
+Parameters: ``cameras``, ``calibration``, ``calibration_unit_scale``, ``world_frame``,
+``mode`` (overrides ``algorithm.identity.mode`` when set), ``publish_tf``, ``sync.*`` (see
 :class:`~muppet3d_ros.core.sync.FrameSynchronizer`), ``marker_lifetime_s``,
 ``tracks_reliability``, ``queue_depth`` and ``algorithm.*`` (every field of
 :class:`~muppet3d_ros.core.fusion.FusionConfig`, e.g. ``algorithm.smoothing.accel_std``).
@@ -42,6 +45,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo
 from std_msgs.msg import Header
+from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from ..core.calibration import (
@@ -68,6 +72,7 @@ from .common import (
 from .convert import detections_from_msg
 from .fusion_msgs import identity_table_to_msg, markers_to_msg, poses_to_msg
 from .local_link import LocalLink
+from .tf import rig_transforms
 
 LOG_THROTTLE_S = 5.0
 # Period of the warning that no calibration has come yet (s).
@@ -114,6 +119,7 @@ class FusionNode(Node):
         sync = {k: p(f"sync.{k}", v, "frame synchroniser") for k, v in SYNC_DEFAULTS.items()}
         poll_period_s = float(p("sync.poll_period_s", 0.010, "deadline check period (s)"))
         self.marker_lifetime_s = float(p("marker_lifetime_s", 0.5, "marker lifetime (s)"))
+        publish_tf = bool(p("publish_tf", True, "cameras' frames on /tf_static"))
         depth = int(p("queue_depth", 10, "subscription queue depth per camera"))
 
         defaults = flat_fields(FusionConfig(), "")
@@ -137,6 +143,11 @@ class FusionNode(Node):
         self.poses_pub = self.create_publisher(AnimalPose3DArray, "muppet3d/poses", 10)
         self.markers_pub = self.create_publisher(MarkerArray, "muppet3d/markers", 10)
         self.table_pub = self.create_publisher(IdentityTable, "muppet3d/identities", latched_qos())
+        # tf2's static broadcaster QoS: reliable, transient local, depth 1.
+        self.tf_pub = self.create_publisher(TFMessage, "/tf_static", latched_qos())
+        if not publish_tf:
+            self.destroy_publisher(self.tf_pub)
+            self.tf_pub = None
         self._partial: PartialCalibration | None = None
         self._infos: dict[str, CameraInfo] = {}
         self.info_subs: dict[str, Any] = {}
@@ -213,6 +224,12 @@ class FusionNode(Node):
         self.fusion = Fusion(self.rig, self.config)
         self.get_logger().info(f"rig calibration from {source}: {self.rig.names}")
         self._check_plausible(source)
+        self._publish_tf()
+
+    def _publish_tf(self) -> None:
+        """The fused cameras' optical frames, so RViz and Foxglove can place them."""
+        if self.tf_pub is not None:
+            self.tf_pub.publish(rig_transforms(self.rig, self.get_clock().now().to_msg()))
 
     def _check_plausible(self, source: str) -> None:
         """Warn of a calibration that looks like a wrong unit, naming what would fix it."""
@@ -333,6 +350,7 @@ class FusionNode(Node):
         self.rig = self._own_cameras(rig, source)  # raises before anything changes
         self.fusion.set_rig(self.rig)
         self._check_plausible(source)
+        self._publish_tf()
         self.diagnostics.count("calibration_changes")
         self.get_logger().warning(
             f"new rig calibration from {source}: identities and filters restart (ids continue)"

@@ -11,6 +11,7 @@ logs the end-to-end latency from image stamp to reception.
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
@@ -23,8 +24,9 @@ from .common import Diagnostics, latched_qos, qos_from_params, run, stamp_to_ns,
 
 
 class PoseFollower(Node):
-    def __init__(self) -> None:
-        super().__init__("pose_follower")
+    def __init__(self, **node_options: Any) -> None:
+        # node_options (namespace, cli_args, ...) place the node in a shared process.
+        super().__init__("pose_follower", **node_options)
         # -1: follow the lowest confirmed id present, switching only when it disappears.
         self.follow_id = int(self.declare_parameter("follow_id", -1).value)
         self.diagnostics = Diagnostics(self)

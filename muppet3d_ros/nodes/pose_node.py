@@ -13,22 +13,31 @@ Topics: ``image_raw/compressed`` (``sensor_msgs/CompressedImage``, when
 (``muppet3d_msgs/Detection2DArray``) out, relative to the namespace, or
 ``/<cam>/...`` for each entry of ``cameras``.
 
-Only the latest frame of a camera is processed: subscriptions keep one message,
-and a frame that a newer one replaces before inference reaches it is dropped
-and counted (``dropped/stale``), so latency never grows with a queue.
+Frames are grouped by capture (:class:`~muppet3d_ros.core.frame_queue.FrameSetQueue`):
+one batch is one instant on every served camera. When the model falls behind,
+whole captures are shed, never single cameras' frames, so every processed set
+is complete and the latency stays bounded; each shed capture is counted
+(``shed/frame_sets``) and announced on ``muppet3d/frames_shed``
+(``std_msgs/Header``, the capture's stamp), so downstream can tell a capture
+that was never processed from an animal that was not seen.
 """
 
 from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
+from typing import Any
 
 import torch
 from muppet3d_msgs.msg import Detection2DArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import CompressedImage, Image
+from std_msgs.msg import Header
 
+from ..core.detections import Detections
+from ..core.frame_queue import CaptureSet, FrameSetQueue
 from ..core.images import ImageError, compressed_to_bgr, image_to_bgr
 from ..models.base import KINDS, WeightsError, load_estimator
 from .common import Diagnostics, StartupError, qos_from_params, run, stamp_to_ns, subscribe
@@ -40,8 +49,9 @@ LOG_THROTTLE_S = 5.0
 class PoseNode(Node):
     """Thin adapter around a :class:`~muppet3d_ros.models.base.PoseEstimator`."""
 
-    def __init__(self) -> None:
-        super().__init__("pose_node")
+    def __init__(self, **node_options: Any) -> None:
+        # node_options (namespace, cli_args, ...) place the node in a shared process.
+        super().__init__("pose_node", **node_options)
         ro = ParameterDescriptor(read_only=True)
         p = {
             name: self.declare_parameter(name, default, ro).value
@@ -53,6 +63,8 @@ class PoseNode(Node):
                 ("max_animals", 10),
                 ("compressed", True),
                 ("batch_wait_s", 0.02),
+                ("frame_set_slop_s", 0.015),
+                ("max_waiting_sets", 1),
                 ("threads", 1),
             )
         }
@@ -81,18 +93,21 @@ class PoseNode(Node):
             )
         except (WeightsError, RuntimeError, ValueError) as exc:
             raise StartupError(f"pose model {p['model']!r}: {exc}") from exc
-        self.batch_wait_s = float(p["batch_wait_s"])
         self.diagnostics = Diagnostics(self)
-        in_qos = qos_from_params(self, "input", "sensor_data", depth=1)
+        # Deep enough that frames of one capture (one per camera) are never
+        # overwritten before the callback sees them; the queue below sheds.
+        in_qos = qos_from_params(self, "input", "sensor_data", depth=4)
         out_qos = qos_from_params(self, "output", "reliable", depth=10)
         msg_type = CompressedImage if p["compressed"] else Image
         self._decode = compressed_to_bgr if p["compressed"] else image_to_bgr
         suffix = "image_raw/compressed" if p["compressed"] else "image_raw"
         own = [c for c in cameras if c] or [""]
-        self._pending: dict[str, object] = {}
         self._lock = threading.Condition()
         self._outputs = {}
         self._inputs = []
+        self._sinks: dict[str, Callable[[Detections, Header], None]] = {}
+        self._shed_pub = self.create_publisher(Header, "muppet3d/frames_shed", out_qos)
+        self._shed_sink: Callable[[Header], None] | None = None
         for cam in own:
             prefix = f"/{cam.strip('/')}/" if cam else ""
             name = cam.strip("/") or self.get_namespace().strip("/").split("/")[-1]
@@ -110,6 +125,15 @@ class PoseNode(Node):
                     self.diagnostics,
                 )
             )
+        try:
+            self._queue = FrameSetQueue(
+                list(self._outputs),
+                slop_ns=int(float(p["frame_set_slop_s"]) * 1e9),
+                wait_ns=int(float(p["batch_wait_s"]) * 1e9),
+                max_waiting=int(p["max_waiting_sets"]),
+            )
+        except ValueError as exc:
+            raise StartupError(f"pose_node parameters: {exc}") from exc
         self._stop = threading.Event()
         self._worker = threading.Thread(target=self._serve, name="pose_inference", daemon=True)
         self._worker.start()
@@ -123,27 +147,50 @@ class PoseNode(Node):
             )
         )
 
+    def hand_over(self, camera: str, sink: Callable[[Detections, Header], None]) -> None:
+        """Give ``camera``'s detections to ``sink`` in this process instead of serialising them.
+
+        They are still published on DDS while anything else subscribes.
+        """
+        self._sinks[camera] = sink
+
+    def hand_over_shed(self, sink: Callable[[Header], None]) -> None:
+        """Give the announcements of shed frame sets to ``sink`` in this process as well."""
+        self._shed_sink = sink
+
     def _on_image(self, camera: str, msg: object) -> None:
+        now = time.monotonic_ns()
         with self._lock:
-            if camera in self._pending:
-                self.diagnostics.count("dropped/stale")
-            self._pending[camera] = msg
+            late = self._queue.late
+            shed = self._queue.add(camera, stamp_to_ns(msg.header.stamp), msg, now)
+            if self._queue.late != late:
+                self.diagnostics.count("dropped/late_frame")
             self._lock.notify()
+        for capture in shed:
+            self._announce_shed(capture)
         self.diagnostics.tick("images")
 
+    def _announce_shed(self, capture: CaptureSet) -> None:
+        self.diagnostics.count("shed/frame_sets")
+        self.diagnostics.count("shed/frames", len(capture.items))
+        header = Header(frame_id=",".join(sorted(capture.items)))
+        header.stamp = next(iter(capture.items.values())).header.stamp
+        if self._shed_pub.get_subscription_count():
+            self._shed_pub.publish(header)
+        if self._shed_sink is not None:
+            self._shed_sink(header)
+
     def _take_batch(self) -> dict[str, object]:
-        """Wait for frames; give the other cameras up to ``batch_wait_s`` to join the batch."""
+        """Wait for the next ready capture set (see :class:`FrameSetQueue`)."""
         with self._lock:
-            while not self._pending and not self._stop.is_set():
-                self._lock.wait(0.1)
-            deadline = time.monotonic() + self.batch_wait_s
-            while len(self._pending) < len(self._outputs) and not self._stop.is_set():
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    break
-                self._lock.wait(left)
-            batch, self._pending = self._pending, {}
-        return batch
+            while not self._stop.is_set():
+                capture = self._queue.take(time.monotonic_ns())
+                if capture is not None:
+                    return capture.items
+                deadline = self._queue.next_deadline_ns()
+                left = 0.1 if deadline is None else (deadline - time.monotonic_ns()) * 1e-9
+                self._lock.wait(min(max(left, 0.0), 0.1))
+        return {}
 
     def _serve(self) -> None:
         while not self._stop.is_set():
@@ -184,7 +231,14 @@ class PoseNode(Node):
             det.camera = cam
             det.frame_id = header.frame_id
             det.stamp_ns = stamp_to_ns(header.stamp)
-            self._outputs[cam].publish(detections_to_msg(det, header))
+            pub = self._outputs[cam]
+            # Converting to a message costs more than the model's share of a
+            # small image; skip it when nobody listens over DDS.
+            if pub.get_subscription_count():
+                pub.publish(detections_to_msg(det, header))
+            sink = self._sinks.get(cam)
+            if sink is not None:
+                sink(det, header)
             diag.count("detections", len(det))
         diag.count("frames_published", len(results))
 

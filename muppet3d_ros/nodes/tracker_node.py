@@ -9,7 +9,10 @@ Topics (relative, so they live under the namespace):
     ``tracks`` (pub, ``muppet3d_msgs/Detection2DArray``): the same detections,
     ``track_id``/``track_confirmed`` filled, header copied from the input.
 
-Parameters: ``max_age``, ``min_hits``, ``iou_threshold``, ``emit_tentative``
+or one node for several cameras (``-p "cameras:=[cam0, cam1]"``: topics
+``/<cam>/detections`` -> ``/<cam>/tracks``, one SORT per camera).
+
+Parameters: ``cameras``, ``max_age``, ``min_hits``, ``iou_threshold``, ``emit_tentative``
 (changeable at run time; live tracks are kept), ``input_reliability``,
 ``output_reliability`` and ``queue_depth`` (start-up only).
 """
@@ -17,16 +20,21 @@ Parameters: ``max_age``, ``min_hits``, ``iou_threshold``, ``emit_tentative``
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import asdict, replace
+from typing import Any
 
 from muppet3d_msgs.msg import Detection2DArray
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from std_msgs.msg import Header
 
+from ..core.detections import Detections
 from ..core.sort import CameraTracker, SortConfig
 from .common import Diagnostics, StartupError, qos_from_params, run, subscribe
 from .convert import detections_from_msg, detections_to_msg
+from .local_link import LocalLink
 
 LOG_THROTTLE_S = 5.0
 
@@ -34,8 +42,9 @@ LOG_THROTTLE_S = 5.0
 class TrackerNode(Node):
     """Thin adapter around :class:`CameraTracker`: parameters, QoS, messages, counters."""
 
-    def __init__(self) -> None:
-        super().__init__("tracker_node")
+    def __init__(self, **node_options: Any) -> None:
+        # node_options (namespace, cli_args, ...) place the node in a shared process.
+        super().__init__("tracker_node", **node_options)
         defaults = SortConfig()
         for name, value in asdict(defaults).items():
             # One descriptor each: rclpy records the parameter's type in it.
@@ -56,25 +65,63 @@ class TrackerNode(Node):
             config = self._config_from(self._parameters_by_name(), defaults)
         except ValueError as exc:
             raise StartupError(f"tracker parameters: {exc}") from exc
-        self.tracker = CameraTracker(config)
+        cameras = self.declare_parameter(
+            "cameras",
+            [""],
+            ParameterDescriptor(
+                read_only=True, description="camera namespaces to serve; [''] = this node's own"
+            ),
+        ).value
+        own = [c.strip("/") for c in cameras if c.strip("/")] or [""]
+        self.trackers = {cam: CameraTracker(config) for cam in own}
         self.diagnostics = Diagnostics(self)
         in_qos = qos_from_params(self, "input", "reliable", depth)
         out_qos = qos_from_params(self, "output", "reliable", depth)
-        self.publisher = self.create_publisher(Detection2DArray, "tracks", out_qos)
-        self.subscription = subscribe(
-            self,
-            Detection2DArray,
-            "detections",
-            self._on_detections,
-            in_qos,
-            "Set input_reliability to match the publisher (best_effort accepts both).",
-            self.diagnostics,
-        )
+        self.publishers_by_camera = {}
+        self.subscriptions_by_camera = {}
+        self._sinks: dict[str, Callable[[Detections, Header], None]] = {}
+        for cam in own:
+            prefix = f"/{cam}/" if cam else ""
+            self.publishers_by_camera[cam] = self.create_publisher(
+                Detection2DArray, f"{prefix}tracks", out_qos
+            )
+            self.subscriptions_by_camera[cam] = subscribe(
+                self,
+                Detection2DArray,
+                f"{prefix}detections",
+                lambda msg, cam=cam: self._on_detections(cam, msg),
+                in_qos,
+                "Set input_reliability to match the publisher (best_effort accepts both).",
+                self.diagnostics,
+            )
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.get_logger().info(
-            f"tracking {self.subscription.topic_name} -> {self.publisher.topic_name}; "
-            f"SORT {self._describe(config)}, queue_depth={depth}"
+            ", ".join(
+                f"tracking {self.subscriptions_by_camera[c].topic_name} -> "
+                f"{self.publishers_by_camera[c].topic_name}"
+                for c in own
+            )
+            + f"; SORT {self._describe(config)}, queue_depth={depth}"
         )
+
+    @property
+    def tracker(self) -> CameraTracker:
+        """The tracker of a node serving one camera."""
+        return next(iter(self.trackers.values()))
+
+    def take_local_input(self, camera: str = "") -> Callable[[Detections, Header], None]:
+        """A callable that hands ``camera``'s detections to this node inside the process.
+
+        The DDS subscription of that camera is removed, so nothing arrives twice;
+        the callable may be called from any thread (the work runs on this node's executor).
+        """
+        self.destroy_subscription(self.subscriptions_by_camera.pop(camera))
+        link = LocalLink(self, lambda item: self._track(camera, *item), self.diagnostics)
+        return lambda det, header: link.send((det, header))
+
+    def hand_over(self, camera: str, sink: Callable[[Detections, Header], None]) -> None:
+        """Give ``camera``'s tracks to ``sink`` in this process (and DDS while others listen)."""
+        self._sinks[camera] = sink
 
     def _parameters_by_name(self) -> dict[str, object]:
         names = asdict(SortConfig()).keys()
@@ -98,27 +145,41 @@ class TrackerNode(Node):
             config = self._config_from(changes, self.tracker.config)
         except (ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        self.tracker.config = config
+        for tracker in self.trackers.values():
+            tracker.config = config
         self.get_logger().info(f"SORT settings changed: {self._describe(config)}")
         return SetParametersResult(successful=True)
 
-    def _on_detections(self, msg: Detection2DArray) -> None:
-        start = time.perf_counter()
-        diag = self.diagnostics
-        diag.tick("frames")
+    def _on_detections(self, camera: str, msg: Detection2DArray) -> None:
         try:
             det, problems = detections_from_msg(msg)
-            step = self.tracker.step(det)
         except Exception as exc:  # a message must never take the node down
-            diag.count("rejected/message")
+            self.diagnostics.count("rejected/message")
             self.get_logger().error(
-                f"message on {self.subscription.topic_name} could not be tracked: {exc!r}",
+                f"message on {self.subscriptions_by_camera[camera].topic_name} could not be "
+                f"read: {exc!r}",
                 throttle_duration_sec=LOG_THROTTLE_S,
             )
             return
         if problems:
-            diag.count("rejected/structure", len(problems))
+            self.diagnostics.count("rejected/structure", len(problems))
             self.get_logger().error("; ".join(problems), throttle_duration_sec=LOG_THROTTLE_S)
+        self._track(camera, det, msg.header)
+
+    def _track(self, camera: str, det: Detections, header: Header) -> None:
+        start = time.perf_counter()
+        diag = self.diagnostics
+        diag.tick("frames")
+        tracker = self.trackers[camera]
+        try:
+            step = tracker.step(det)
+        except Exception as exc:  # a frame must never take the node down
+            diag.count("rejected/message")
+            self.get_logger().error(
+                f"camera {det.camera!r} stamp {det.stamp_ns} could not be tracked: {exc!r}",
+                throttle_duration_sec=LOG_THROTTLE_S,
+            )
+            return
         if step.duplicate:
             diag.count("dropped/duplicate_stamp")
             self.get_logger().warning(
@@ -143,9 +204,14 @@ class TrackerNode(Node):
         tracks = step.tracks
         if tracks is None:
             return
-        self.publisher.publish(detections_to_msg(tracks, msg.header))
+        pub = self.publishers_by_camera[camera]
+        if pub.get_subscription_count():
+            pub.publish(detections_to_msg(tracks, header))
+        sink = self._sinks.get(camera)
+        if sink is not None:
+            sink(tracks, header)
         diag.count("tracks_published", len(tracks))
-        diag.set("live_tracks", self.tracker.sort.num_tracks)
+        diag.set("live_tracks", sum(t.sort.num_tracks for t in self.trackers.values()))
         diag.latency("update", time.perf_counter() - start)
 
 

@@ -1,0 +1,51 @@
+"""Hand Python objects from one node to another node of the same process.
+
+rclpy has no intra-process transport: a message between two nodes of one
+process is converted to C, serialised, passed through DDS, deserialised and
+converted back. Nodes sharing a process (``graph_node``) hand their numpy
+results over with a :class:`LocalLink` instead. The receiving work runs on the
+receiver's executor (a guard condition wakes it), so a node's callbacks never
+run on two threads at once, whichever thread sends.
+"""
+
+from __future__ import annotations
+
+import collections
+import threading
+from collections.abc import Callable
+from typing import Any
+
+from rclpy.node import Node
+
+# Items waiting for the receiver; beyond this the oldest is dropped and counted.
+MAX_QUEUED = 64
+
+
+class LocalLink:
+    """A bounded queue into ``node``'s executor: ``send`` from any thread, ``callback`` there."""
+
+    def __init__(
+        self, node: Node, callback: Callable[[Any], None], diagnostics: Any = None
+    ) -> None:
+        self._queue: collections.deque[Any] = collections.deque()
+        self._lock = threading.Lock()
+        self._callback = callback
+        self._diagnostics = diagnostics
+        self._guard = node.create_guard_condition(self._drain)
+
+    def send(self, item: Any) -> None:
+        with self._lock:
+            if len(self._queue) >= MAX_QUEUED:
+                self._queue.popleft()
+                if self._diagnostics is not None:
+                    self._diagnostics.count("dropped/local_queue_full")
+            self._queue.append(item)
+        self._guard.trigger()
+
+    def _drain(self) -> None:
+        while True:
+            with self._lock:
+                if not self._queue:
+                    return
+                item = self._queue.popleft()
+            self._callback(item)
