@@ -99,8 +99,9 @@ def flat_fields(config: Any, prefix: str) -> dict[str, Any]:
 class FusionNode(Node):
     """Thin adapter around :class:`FrameSynchronizer` and :class:`Fusion`."""
 
-    def __init__(self) -> None:
-        super().__init__("fusion_node")
+    def __init__(self, **node_options: Any) -> None:
+        # node_options (namespace, cli_args, ...) place the node in a shared process.
+        super().__init__("fusion_node", **node_options)
         p = self._param
         self.cameras: list[str] = list(p("cameras", [""], "camera names; topics <cam>/tracks"))
         self.cameras = [c for c in self.cameras if c]
@@ -178,6 +179,7 @@ class FusionNode(Node):
             )
             for cam in self.cameras
         ]
+        self.tracks_topics = [sub.topic_name for sub in self.subs]
         # Captures the pose model shed (whole frame sets): counted into the next poses.
         self._shed_since_publish = 0
         self._newest_emitted_ns = -1
@@ -190,7 +192,7 @@ class FusionNode(Node):
         self._unknown_topics: set[str] = set()
         self.graph_timer = self.create_timer(UNKNOWN_TOPICS_PERIOD_S, self._check_unknown_tracks)
         self.get_logger().info(
-            f"fusing {[s.topic_name for s in self.subs]} -> {self.poses_pub.topic_name}; "
+            f"fusing {self.tracks_topics} -> {self.poses_pub.topic_name}; "
             f"mode={self.config.identity.mode}, sync {sync}"
         )
 
@@ -472,7 +474,7 @@ class FusionNode(Node):
 
     def _check_unknown_tracks(self) -> None:
         """Warn (once per topic) and count tracks published under a namespace not in ``cameras``."""
-        known = {s.topic_name for s in self.subs}
+        known = set(self.tracks_topics)
         for name, types in self.get_topic_names_and_types():
             if (
                 name in known
