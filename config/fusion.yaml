@@ -23,17 +23,29 @@
     # Markers vanish this long after their frame set unless refreshed (s).
     marker_lifetime_s: 0.5
     sync:
-      # Largest stamp difference between the views of one frame set (s);
-      # keep it under half a frame period.
+      # Largest difference between the capture times (stamp less the camera's learned
+      # shutter phase) of the views of one frame set (s), until the frame period is
+      # learned; keep it under half a frame period.
       slop_s: 0.010
-      # Longest wait (wall clock) for a missing view after a window's first message (s).
+      # Once the frame period is learned, the window is this fraction of it (<= 0.5);
+      # 0 keeps slop_s.
+      slop_period_fraction: 0.5
+      # Wait (wall clock) for a missing view after a window's first message, beyond
+      # how much later that camera's frames typically arrive (s).
       deadline_s: 0.100
+      # Longest wait for a camera whose frames always arrive late (a slow pose node);
+      # a camera later than this is not waited for (s).
+      max_wait_s: 1.0
+      # A camera whose stamps run this far ahead of most other cameras' has a wrong
+      # clock: its frames are left out until it agrees again (s).
+      max_clock_offset_s: 0.2
       # A camera silent this long stops holding the others back until it publishes again (s).
       stale_timeout_s: 1.0
       # Fewest views a frame set needs; smaller ones are dropped (counted).
       min_views: 2
       # Messages buffered per camera; the oldest is dropped beyond it (counted).
-      max_buffer: 30
+      # Keep it above max_wait_s times the frame rate.
+      max_buffer: 60
       # A stamp this far back means the source restarted (bag loop): reset (s).
       reset_jump_s: 1.0
       # How often the deadline is checked (s).

@@ -36,8 +36,11 @@ SYNC_DEFAULTS = {
     "deadline_s": 0.100,
     "stale_timeout_s": 1.0,
     "min_views": 2,
-    "max_buffer": 30,
+    "max_buffer": 60,
     "reset_jump_s": 1.0,
+    "max_wait_s": 1.0,
+    "slop_period_fraction": 0.5,
+    "max_clock_offset_s": 0.2,
 }
 
 
@@ -62,6 +65,9 @@ def synchronizer(cameras: Sequence[str], params: dict[str, Any]) -> FrameSynchro
         min_views=int(s["min_views"]),
         max_buffer=int(s["max_buffer"]),
         reset_jump_ns=int(float(s["reset_jump_s"]) * 1e9),
+        max_wait_ns=int(float(s["max_wait_s"]) * 1e9),
+        slop_period_fraction=float(s["slop_period_fraction"]),
+        max_clock_offset_ns=int(float(s["max_clock_offset_s"]) * 1e9),
     )
 
 

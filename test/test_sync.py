@@ -215,13 +215,22 @@ def test_every_message_is_emitted_once_or_counted(msgs, min_views):
         for c, f, j, delay in msgs
     )
     out = []
+    capture_spreads = []  # (capture-time spread, window) as the sets were made
+
+    def keep(sets):
+        phases = {c: round(p * 1e9) for c, p in sync.capture_phases_s().items()}
+        for fs in sets:
+            captures = [d.stamp_ns - phases[c] for c, d in fs.views.items()]
+            capture_spreads.append((max(captures) - min(captures), sync.window_ns))
+        out.extend(sets)
+
     for now, cam, stamp in arrivals:
-        out += sync.push(det(cam, stamp), now_ns=now)
-        out += sync.poll(now_ns=now + 5 * MS)
+        keep(sync.push(det(cam, stamp), now_ns=now))
+        keep(sync.poll(now_ns=now + 5 * MS))
     stamps = [fs.stamp_ns for fs in out]
     assert all(a < b for a, b in itertools.pairwise(stamps))
     assert all(len(fs.views) >= min_views for fs in out)
-    assert all(fs.spread_ns <= sync.slop_ns for fs in out)
+    assert all(spread <= window for spread, window in capture_spreads)
     c = sync.counters
     drops = sum(v for k, v in c.items() if k.startswith("dropped_"))
     emitted_views = sum(len(fs.views) for fs in out)
@@ -291,3 +300,96 @@ def test_two_cameras_cannot_outvote_each_other():
         sync.push(det("cam0", t), now_ns=t)
         sync.push(det("cam1", t + 400 * MS), now_ns=t)
     assert sync.counters["clock_offset_detected"] == 0
+
+
+def run_rig(sync, stamps, delay_ms, frames=120, period=33 * MS, start=1000 * MS):
+    """Push ``frames`` captures in arrival order and poll every 10 ms; returns the sets.
+
+    ``stamps(f, cam)`` is a camera's stamp of capture ``f``; ``delay_ms[cam]`` how
+    long after its stamp its message arrives.
+    """
+    arrivals = sorted(
+        (stamps(f, cam) + delay_ms.get(cam, 0) * MS, i, cam, stamps(f, cam))
+        for f in range(frames)
+        for i, cam in enumerate(CAMS)
+    )
+    out = []
+    poll_at = start
+    for now, _, cam, stamp in arrivals:
+        while poll_at < now:
+            out += sync.poll(now_ns=poll_at)
+            poll_at += 10 * MS
+        out += sync.push(det(cam, stamp), now_ns=now)
+    out += sync.poll(now_ns=arrivals[-1][0] + 2000 * MS)
+    return out
+
+
+def test_a_correctly_stamped_camera_arriving_late_is_fused():
+    # cam3's pose node is slow: each of its frames arrives 300 ms after its stamp,
+    # the others' 5 ms after. Its stamps are right: nothing to flag, all to fuse.
+    sync = make(deadline_ns=100 * MS)
+    start = 1000 * MS
+    out = run_rig(sync, lambda f, cam: start + f * 33 * MS, {"cam3": 300, "cam0": 5, "cam1": 5,
+                                                             "cam2": 5})  # fmt: skip
+    c = sync.counters
+    assert c["clock_offset_detected"] == 0 and c["dropped_clock_offset"] == 0
+    assert not [e for k, e in sync.pop_events() if k == "clock_offset_detected"]
+    lag = sync.arrival_lag_s()
+    assert lag["cam3"] == pytest.approx(0.295, abs=0.002)
+    assert all(abs(lag[cam]) < 0.001 for cam in CAMS[:3])
+    # Once its lag is learned (10 messages, then the windows already emitted pass),
+    # every capture is one complete frame set.
+    settled = [fs for fs in out if fs.stamp_ns >= start + 1000 * MS]
+    assert len(settled) == 120 - 31 and all(fs.complete for fs in settled)
+    assert len(out) == 120 and c["emitted_complete"] >= 100
+
+
+def test_a_camera_later_than_max_wait_is_not_waited_for():
+    sync = make(deadline_ns=50 * MS, max_wait_ns=500 * MS, max_buffer=60)
+    start = 1000 * MS
+    out = run_rig(sync, lambda f, cam: start + f * 33 * MS, {"cam3": 700})
+    assert sync.counters["clock_offset_detected"] == 0
+    assert sync.arrival_lag_s()["cam3"] == pytest.approx(0.7, abs=0.002)
+    # The three others flow at the deadline; cam3's frames come too late for any set.
+    assert len(out) == 120 and all(fs.missing == ["cam3"] for fs in out)
+    assert sync.counters["dropped_late"] == 120
+
+
+def test_two_late_cameras_do_not_make_the_two_punctual_ones_look_ahead():
+    sync = make()
+    start = 1000 * MS
+    out = run_rig(sync, lambda f, cam: start + f * 33 * MS, {"cam2": 300, "cam3": 300})
+    assert sync.counters["clock_offset_detected"] == 0
+    assert sum(fs.complete for fs in out) >= 100
+
+
+def test_free_running_shutters_make_one_set_per_capture():
+    # No common trigger: shutters at -6, 0, +4 and +9 ms, stamps jittering 1.5 ms.
+    shutter = dict(zip(CAMS, (-6 * MS, 0, 4 * MS, 9 * MS), strict=True))
+    rng = np.random.default_rng(3)
+    jitter = np.round(rng.normal(0, 1.5 * MS, (300, 4))).astype(np.int64)
+    period = 33_333_333
+    start = 1000 * MS
+
+    def stamp(f, cam):
+        return start + f * period + shutter[cam] + int(jitter[f, CAMS.index(cam)])
+
+    def sets(**kw):
+        sync = make(slop_ns=10 * MS, deadline_ns=100 * MS, **kw)
+        return sync, run_rig(sync, stamp, {cam: 2 for cam in CAMS}, frames=300)
+
+    sync, out = sets()
+    assert len(out) == 300 and sum(fs.complete for fs in out) >= 295
+    assert sync.window_ns == pytest.approx(period / 2, abs=1 * MS)
+    # Phases centred on the rig: the shutter offsets less their circular mean (1.75 ms).
+    phases = sync.capture_phases_s()
+    for cam, offset in shutter.items():
+        assert phases[cam] == pytest.approx((offset - 1.75 * MS) * 1e-9, abs=0.001)
+    # Each view keeps its own camera's stamp.
+    f = round((out[150].stamp_ns - start) / period)
+    assert {cam: d.stamp_ns for cam, d in out[150].views.items()} == {
+        cam: stamp(f, cam) for cam in CAMS
+    }
+    # The phases do most of the work: a fixed 10 ms window on capture times holds too.
+    fixed, out = sets(slop_period_fraction=0.0)
+    assert len(out) == 300 and fixed.window_ns == 10 * MS
