@@ -205,6 +205,7 @@ class _Messages:
             keypoint_names=list(KEYPOINT_NAMES),
             cameras=[c for c, on in zip(seq.rig.names, seq.camera_active[t], strict=True) if on],
             animals=animals,
+            frame_sets_shed=0,
         )
 
 
