@@ -47,12 +47,12 @@ if step_needed deps requirements.txt requirements-nodeps.txt constraints.txt; th
   $PIP install -q -r requirements.txt -c constraints.txt
   $PIP install -q --no-deps -r requirements-nodeps.txt -c constraints.txt
   step_done deps requirements.txt requirements-nodeps.txt constraints.txt
-  rm -f "$STAMPS/msgs"
+  rm -f "$STAMPS/msgs" "$STAMPS/tf2_msgs"
 fi
 
-MSG_FILES=(msg/CMakeLists.txt msg/package.xml msg/msg/*.msg)
-if step_needed msgs "${MSG_FILES[@]}"; then
-  echo "[setup] building muppet3d_msgs into .venv"
+build_interfaces() {  # build_interfaces NAME SOURCE_DIR : CMake-build and install into the venv
+  local name=$1 src=$2
+  echo "[setup] building $name into .venv"
   PYINC=$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')
   NPINC=$("$VENV/bin/python" -c 'import numpy; print(numpy.get_include())')
   # The ROS message wheels export CMake include directories of the machine
@@ -63,14 +63,59 @@ if step_needed msgs "${MSG_FILES[@]}"; then
     xargs -r sed -i -E \
       -e "s#/opt/python/cp3[0-9]+-cp3[0-9]+/lib/python3\.[0-9]+/site-packages/numpy/_core/include#$NPINC#g" \
       -e "s#/opt/python/cp3[0-9]+-cp3[0-9]+/include/python3\.[0-9]+#$PYINC#g"
-  rm -rf build/muppet3d_msgs
-  cmake -S msg -B build/muppet3d_msgs -DCMAKE_BUILD_TYPE=Release -DBUILD_TESTING=OFF \
+  rm -rf "build/$name"
+  cmake -S "$src" -B "build/$name" -DCMAKE_BUILD_TYPE=Release -DBUILD_TESTING=OFF \
     -DCMAKE_INSTALL_PREFIX="$VENV" -DCMAKE_PREFIX_PATH="$VENV" \
-    -DPython3_EXECUTABLE="$VENV/bin/python" >build/muppet3d_msgs.log 2>&1 ||
-    { tail -40 build/muppet3d_msgs.log; exit 1; }
-  cmake --build build/muppet3d_msgs --target install -j "$(nproc)" >>build/muppet3d_msgs.log 2>&1 ||
-    { tail -40 build/muppet3d_msgs.log; exit 1; }
+    -DPython3_EXECUTABLE="$VENV/bin/python" >"build/$name.log" 2>&1 ||
+    { tail -40 "build/$name.log"; exit 1; }
+  cmake --build "build/$name" --target install -j "$(nproc)" >>"build/$name.log" 2>&1 ||
+    { tail -40 "build/$name.log"; exit 1; }
+}
+
+MSG_FILES=(msg/CMakeLists.txt msg/package.xml msg/msg/*.msg)
+if step_needed msgs "${MSG_FILES[@]}"; then
+  build_interfaces muppet3d_msgs msg
   step_done msgs "${MSG_FILES[@]}"
+fi
+
+# tf2_msgs has no wheel, and /tf_static (the cameras' frames, in our bags too)
+# is a tf2_msgs/TFMessage. Its definition is Jazzy's, field for field, so the
+# type hash matches a ROS install's; only TFMessage is built (tf2_msgs' error
+# message, service and action are not used here). The sources live under
+# build/ (colcon-ignored), so no workspace ever sees a second tf2_msgs package.
+TF2=build/tf2_msgs_src
+mkdir -p "$TF2/msg"
+echo 'geometry_msgs/TransformStamped[] transforms' >"$TF2/msg/TFMessage.msg"
+cat >"$TF2/package.xml" <<'XML'
+<?xml version="1.0"?>
+<package format="3">
+  <name>tf2_msgs</name>
+  <version>0.36.0</version>
+  <description>tf2_msgs/TFMessage only, for venvs without a ROS install.</description>
+  <maintainer email="muppet3d@example.org">muppet3d_ros maintainers</maintainer>
+  <license>BSD-3-Clause</license>
+  <buildtool_depend>ament_cmake</buildtool_depend>
+  <buildtool_depend>rosidl_default_generators</buildtool_depend>
+  <depend>geometry_msgs</depend>
+  <exec_depend>rosidl_default_runtime</exec_depend>
+  <member_of_group>rosidl_interface_packages</member_of_group>
+  <export><build_type>ament_cmake</build_type></export>
+</package>
+XML
+cat >"$TF2/CMakeLists.txt" <<'CMAKE'
+cmake_minimum_required(VERSION 3.8)
+project(tf2_msgs)
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(geometry_msgs REQUIRED)
+rosidl_generate_interfaces(${PROJECT_NAME} "msg/TFMessage.msg" DEPENDENCIES geometry_msgs)
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()
+CMAKE
+TF2_FILES=("$TF2/CMakeLists.txt" "$TF2/package.xml" "$TF2/msg/TFMessage.msg")
+if step_needed tf2_msgs "${TF2_FILES[@]}"; then
+  build_interfaces tf2_msgs "$TF2"
+  step_done tf2_msgs "${TF2_FILES[@]}"
 fi
 
 if step_needed pkg setup.py setup.cfg package.xml; then

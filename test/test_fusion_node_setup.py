@@ -10,10 +10,13 @@ import pytest
 import rclpy
 import yaml
 from rclpy.executors import SingleThreadedExecutor
+from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import CameraInfo
+from tf2_msgs.msg import TFMessage
 
 from muppet3d_ros.core.calibration import load_calibration, save_calibration
 from muppet3d_ros.nodes import fusion_node
+from muppet3d_ros.nodes.common import latched_qos
 from muppet3d_ros.nodes.fusion_node import FusionNode
 
 EXAMPLE = "config/calibration_example.yaml"
@@ -112,3 +115,24 @@ def test_unit_scale_parameter_fixes_it(graph, capfd, tmp_path):
     fusion, _, _ = graph("-p", f"calibration:={path}", "-p", "calibration_unit_scale:=1.0")
     assert "apart" not in capfd.readouterr().err
     np.testing.assert_allclose(fusion.rig["cam0"].t, load_calibration(EXAMPLE)["cam0"].t)
+
+
+def test_tf_static_carries_every_camera_pose_of_the_calibration(graph):
+    rig = load_calibration(EXAMPLE)
+    _, probe, spin = graph("-p", f"calibration:={EXAMPLE}")
+    got: list[TFMessage] = []
+    probe.create_subscription(TFMessage, "/tf_static", got.append, latched_qos())
+    assert spin(lambda: bool(got))
+    transforms = {t.child_frame_id: t for t in got[-1].transforms}
+    assert sorted(transforms) == sorted(c.frame_id for c in rig)
+    for cam in rig:
+        tf = transforms[cam.frame_id]
+        assert tf.header.frame_id == "world"
+        q = tf.transform.rotation
+        rotation = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
+        v = tf.transform.translation
+        # The transform takes camera coordinates to world ones: a point 2 m in
+        # front of the camera lands where the calibration says.
+        ahead = np.array([0.1, -0.2, 2.0])
+        world = rotation @ ahead + [v.x, v.y, v.z]
+        np.testing.assert_allclose(cam.to_camera(world), ahead, atol=1e-9)
