@@ -1,4 +1,8 @@
-"""Fusion: step time per number of animals, and simulated accuracy of both identity modes.
+"""Fusion: step time per number of animals, and simulated accuracy of every identity mode.
+
+Every mode runs in the same process on the same frames, the paper code's
+(``paper``) beside ours; ``x_default`` is a row's median step time over the
+default mode's.
 
 :func:`run_scenario` plays a simulated recording through the offline pipeline
 (detector noise -> SORT per camera -> :class:`~muppet3d_ros.core.fusion.Fusion`)
@@ -23,7 +27,7 @@ from muppet3d_ros.core.fusion import (
     FusionConfig,
     FusionOutput,
 )
-from muppet3d_ros.core.identity import MODES
+from muppet3d_ros.core.identity import MODES, IdentityConfig
 from muppet3d_ros.core.keypoints import BOTTOM_KEEL
 from muppet3d_ros.core.sort import Sort, SortConfig
 from muppet3d_ros.core.sync import FrameSet
@@ -227,23 +231,28 @@ def run_bench(quick: bool) -> list[dict]:
     n_frames = 150 if quick else 300
     sizes = (1, 10, 50) if quick else (1, 2, 5, 10, 30, 50)
     base = FusionConfig()
-    modes = {m: replace(base, identity=replace(base.identity, mode=m)) for m in MODES}
+
+    def modes(n_animals: int) -> dict[str, FusionConfig]:
+        # The paper's code is told the number of animals; the other modes ignore it.
+        return {
+            m: replace(base, identity=replace(base.identity, mode=m, num_animals=n_animals))
+            for m in MODES
+        }
+
     for n in sizes:
         rig, frames = timing_frames(n, n_frames)
-        for mode, cfg in modes.items():
-            rows.append(
-                {
-                    "case": f"step, {n} animals x 4 views",
-                    "mode": mode,
-                    **time_steps(rig, frames, cfg),
-                }
-            )
+        case = [
+            {"case": f"step, {n} animals x 4 views", "mode": mode, **time_steps(rig, frames, cfg)}
+            for mode, cfg in modes(n).items()
+        ]
+        rows += _relative_to_default(case)
     sc = Scenario(n_animals=10, duration_s=10.0 if quick else 60.0, seed=0)
     seq = generate(sc)
     tracked = tracked_views(seq)
-    for mode, cfg in modes.items():
+    case = []
+    for mode, cfg in modes(sc.n_animals).items():
         run = run_scenario(sc, cfg, seq=seq, tracked=tracked)
-        rows.append(
+        case.append(
             {
                 "case": f"sim 10 birds, {sc.duration_s:g} s, 4 views",
                 "mode": mode,
@@ -251,4 +260,10 @@ def run_bench(quick: bool) -> list[dict]:
                 **score_run(run),
             }
         )
-    return rows
+    return rows + _relative_to_default(case)
+
+
+def _relative_to_default(case: list[dict]) -> list[dict]:
+    """Each row's median step time over the default mode's, all measured in this run."""
+    default = next(r for r in case if r["mode"] == IdentityConfig().mode)
+    return [{**r, "x_default": r["median_ms"] / default["median_ms"]} for r in case]

@@ -2,10 +2,12 @@
 
 The scene: targets of pigeon size (about 120 px boxes) spread over a
 3840 x 2160 image, moving at constant velocity with 1 px detection noise, so
-every frame matches every target (the steady state of a tracked group). Two
-figures per size: ``Sort.update`` alone and the whole per-camera stage
-(``CameraTracker.step``: validation and stamp checks, then SORT). The first
-frames (track birth) are excluded. Reference rows give the published figures.
+every frame matches every target (the steady state of a tracked group). Three
+figures per size, measured in the same run on the same frames: ``Sort.update``
+alone, the whole per-camera stage (``CameraTracker.step``: validation and stamp
+checks, then SORT), and the textbook SORT with one filterpy filter per track
+(:mod:`._filterpy_sort`), whose ``x_Sort.update`` is its median over ours. The
+first frames (track birth) are excluded.
 """
 
 from __future__ import annotations
@@ -16,7 +18,8 @@ import numpy as np
 
 from ..core.detections import Detections
 from ..core.keypoints import NUM_KEYPOINTS
-from ..core.sort import CameraTracker, Sort
+from ..core.sort import CameraTracker, Sort, SortConfig
+from ._filterpy_sort import FilterpySort
 
 WIDTH, HEIGHT = 3840.0, 2160.0
 BOX = 120.0
@@ -53,39 +56,32 @@ def _time_ms(step, frames: list[Detections], warm_up: int) -> np.ndarray:
 
 
 def run_bench(quick: bool) -> list[dict]:
-    """Rows: stage, targets, frames timed, median and p99 ms per frame, µs per target."""
+    """Rows: stage, targets, frames timed, median and p99 ms per frame, µs per target, and
+    for the per-track filterpy SORT its median over ``Sort.update``'s, measured alike."""
     n_frames = 120 if quick else 600
     warm_up = 20
     rows: list[dict] = []
     for n in (10, 30, 100) if quick else (1, 2, 5, 10, 30, 50, 100):
         frames = scene(n, n_frames)
+        config = SortConfig()
+        peer = FilterpySort(config.max_age, config.min_hits, config.iou_threshold)
+        medians = {}
         for name, step in (
-            ("Sort.update", Sort().update),
-            ("CameraTracker.step", CameraTracker().step),
+            ("Sort.update", Sort(config).update),
+            ("CameraTracker.step", CameraTracker(config).step),
+            ("filterpy SORT, per-track loop", lambda det, peer=peer: peer.update(det.boxes)),
         ):
             ms = _time_ms(step, frames, warm_up)
+            medians[name] = float(np.median(ms))
             rows.append(
                 {
                     "stage": name,
                     "targets": n,
                     "frames": len(ms),
-                    "median_ms": float(np.median(ms)),
+                    "median_ms": medians[name],
                     "p99_ms": float(np.percentile(ms, 99)),
                     "us_per_target": float(np.median(ms) * 1e3 / n),
                 }
             )
-    rows.append(
-        {
-            "stage": "reference: SORT paper (Bewley 2016), MOT15, Python",
-            "targets": "MOT15",
-            "median_ms": 1e3 / 260.0,
-        }
-    )
-    rows.append(
-        {
-            "stage": "reference: filterpy SORT update, 10 targets (REFERENCE.md)",
-            "targets": 10,
-            "median_ms": 0.34,
-        }
-    )
+        rows[-1]["x_Sort.update"] = medians[rows[-1]["stage"]] / medians["Sort.update"]
     return rows

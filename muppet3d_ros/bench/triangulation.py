@@ -12,7 +12,11 @@ the same input:
 - ``robust``: :func:`triangulate` on distorted pixels (undistortion, two-view
   consensus, reprojection gating, Gauss-Newton refinement), 10 % outlier views
   (50-200 px); its RMSE is dominated by the few points with 3 of 4 views wrong,
-  which no per-point method can save, hence the median beside it.
+  which no per-point method can save, hence the median beside it;
+- ``paper``: the 3D-MuPPET code's triangulation
+  (:func:`~muppet3d_ros.core.paper.triangulate_paper`: two-view linear start,
+  least squares with distortion, mean + 2 SD rejection) on the same distorted
+  pixels; ``x_robust`` = its median over ``robust``'s.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ import numpy as np
 
 from ..core.calibration import load_calibration
 from ..core.keypoints import NUM_KEYPOINTS
+from ..core.paper import triangulate_paper
 from ..core.triangulation import triangulate, triangulate_dlt, triangulate_pointwise_loop
 
 EXAMPLE_CALIBRATION = Path(__file__).resolve().parents[2] / "config" / "calibration_example.yaml"
@@ -89,6 +94,19 @@ def run_bench(quick: bool) -> list[dict]:
                 animals,
                 len(rig),
                 robust,
+                rmse_mm=float(np.sqrt(np.nanmean(err_mm**2))),
+                median_mm=float(np.nanmedian(err_mm)),
+            )
+        )
+        paper = _time_ms(lambda noisy=noisy: triangulate_paper(rig, noisy), max(3, repeats // 10))
+        err_mm = np.linalg.norm(triangulate_paper(rig, noisy).points - X, axis=-1) * 1e3
+        rows.append(
+            _row(
+                "paper",
+                animals,
+                len(rig),
+                paper,
+                x_robust=float(np.median(paper) / np.median(robust)),
                 rmse_mm=float(np.sqrt(np.nanmean(err_mm**2))),
                 median_mm=float(np.nanmedian(err_mm)),
             )
