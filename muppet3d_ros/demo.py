@@ -13,6 +13,7 @@ import os
 import random
 import shutil
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -21,6 +22,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+import yaml
 
 from .bag.reader import BagReader
 from .core.camera import Rig
@@ -42,14 +44,54 @@ def say(text: str) -> None:
     print(f"[demo] {text}", flush=True)
 
 
-def _player_progress(graph: LocalGraph) -> str:
-    lines = [line for line in graph.log_text("/bag_player").splitlines() if "%" in line]
+def _player_progress(graph: LocalGraph, player: str) -> str:
+    lines = [
+        line
+        for line in graph.log_text(player).splitlines()
+        if "[bag_player]" in line and "%" in line
+    ]
     return lines[-1].strip() if lines else "starting"
 
 
-def run_graph(
-    bag: Path, out: Path, rate: float, mode: str, compressed: bool, weights: str = ""
-) -> Path:
+@dataclass
+class DemoOptions:
+    """How the demo runs the graph."""
+
+    rate: float = 1.0
+    mode: str = ""
+    compressed: bool = True
+    weights: str = ""
+    # One process (graph_node) or one process per node.
+    one_process: bool = True
+    # Paced replay (every frame set fused, whatever the machine's speed) or real
+    # time (the pose node sheds whole frame sets when it cannot keep up).
+    paced: bool = True
+
+
+def _overrides(opts: DemoOptions) -> dict[str, dict[str, object]]:
+    overrides: dict[str, dict[str, object]] = (
+        {"fusion_node": {"mode": opts.mode}} if opts.mode else {}
+    )
+    if opts.weights:
+        overrides["pose_node"] = {"weights": opts.weights}
+    return overrides
+
+
+def _wait_for_player(graph: LocalGraph, proc, player: str) -> None:
+    last = 0.0
+    while proc.poll() is None:
+        time.sleep(0.5)
+        if time.monotonic() - last > 5:
+            last = time.monotonic()
+            say(f"player: {_player_progress(graph, player)}")
+        dead = {k: c for k, c in graph.dead().items() if k != player}
+        if dead:
+            raise RuntimeError(f"nodes died during the replay: {dead}; see {graph.log_dir}")
+    if proc.returncode != 0:
+        raise RuntimeError(f"{player} exited {proc.returncode}; see {graph.log_dir}")
+
+
+def run_graph(bag: Path, out: Path, opts: DemoOptions) -> Path:
     """Replay ``bag`` through the graph; returns the recorded output bag."""
     rig = bag_rig(bag)
     cameras = rig.names
@@ -61,11 +103,41 @@ def run_graph(
     if recorded.exists():
         say(f"replacing the output bag of an earlier run in {recorded}")
         shutil.rmtree(recorded)
-    overrides: dict[str, dict[str, object]] = {"fusion_node": {"mode": mode}} if mode else {}
-    if weights:
-        overrides["pose_node"] = {"weights": weights}
-    specs = node_specs(cameras=cameras, calibration="", compressed=compressed, overrides=overrides)
     topics = RECORDED + [f"/{c}/{kind}" for c in cameras for kind in ("detections", "tracks")]
+    graph = LocalGraph(out / "logs", env)
+    pacing = "paced" if opts.paced else "real time, shedding load"
+    if opts.one_process:
+        overrides = out / "logs" / "overrides.yaml"
+        overrides.write_text(
+            yaml.safe_dump(
+                {f"/{name}": {"ros__parameters": p} for name, p in _overrides(opts).items()}
+            )
+        )
+        spec = NodeSpec(
+            "graph_node",
+            "graph_node",
+            params={
+                "cameras": cameras,
+                "compressed": opts.compressed,
+                "bag": str(bag),
+                "rate": opts.rate,
+                "paced": opts.paced,
+                "record": str(recorded),
+                "record_topics": topics,
+                "follower": True,
+                "params_file": str(overrides),
+            },
+        )
+        say(f"starting graph_node (all nodes in one process), ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}")
+        say(f"playing {bag} at rate {opts.rate:g}, {pacing} (images -> pose -> SORT -> fusion)")
+        try:
+            _wait_for_player(graph, graph.start(spec), "/graph_node")
+        finally:
+            codes = graph.stop_all()
+        return recorded
+    specs = node_specs(
+        cameras=cameras, calibration="", compressed=opts.compressed, overrides=_overrides(opts)
+    )
     specs += [
         NodeSpec("pose_follower", "pose_follower"),
         NodeSpec(
@@ -74,7 +146,6 @@ def run_graph(
             params={"output": str(recorded), "topics": topics, "discovery_period": 0.2},
         ),
     ]
-    graph = LocalGraph(out / "logs", env)
     say(f"starting {len(specs)} nodes, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, logs: {graph.log_dir}")
     graph.start_all(specs)
     try:
@@ -83,27 +154,23 @@ def run_graph(
             raise RuntimeError(
                 f"nodes did not start: {missing or graph.dead()}; see {graph.log_dir}"
             )
-        played = [*image_topics(cameras, compressed), CALIBRATION_TOPIC, "/tf_static"]
+        played = [*image_topics(cameras, opts.compressed), CALIBRATION_TOPIC, "/tf_static"]
         played += [f"/{c}/camera_info" for c in cameras]
         player = NodeSpec(
             "bag_player",
             "bag_player",
-            params={"bag": str(bag), "rate": rate, "topics": played, "wait_for_subscribers": 1},
+            params={
+                "bag": str(bag),
+                "rate": opts.rate,
+                "topics": played,
+                "wait_for_subscribers": 1,
+                "paced": opts.paced,
+            },
         )
-        say(f"playing {bag} at rate {rate:g} (images -> pose -> SORT -> fusion)")
-        proc = graph.start(player)
-        last = 0.0
-        while proc.poll() is None:
-            time.sleep(0.5)
-            if time.monotonic() - last > 5:
-                last = time.monotonic()
-                say(f"player: {_player_progress(graph)}")
-            dead = {k: c for k, c in graph.dead().items() if k != "/bag_player"}
-            if dead:
-                raise RuntimeError(f"nodes died during the replay: {dead}; see {graph.log_dir}")
-        if proc.returncode != 0:
-            raise RuntimeError(f"bag_player exited {proc.returncode}; see {graph.log_dir}")
-        time.sleep(3.0)  # the last frames are still in the pose node and the fusion node
+        say(f"playing {bag} at rate {opts.rate:g}, {pacing} (images -> pose -> SORT -> fusion)")
+        _wait_for_player(graph, graph.start(player), "/bag_player")
+        if not opts.paced:
+            time.sleep(3.0)  # the last frames are still in the pose node and the fusion node
         say("replay done; stopping the graph, the recorder last")
     finally:
         codes = graph.stop_all()
@@ -113,6 +180,14 @@ def run_graph(
     if bad:
         say(f"warning: nodes exited with {bad}; see {graph.log_dir}")
     return recorded
+
+
+def clock_warnings(log_dir: Path) -> int:
+    """Clock-offset warnings the fusion logged during the run."""
+    return sum(
+        path.read_text(errors="replace").count("clock (PTP/NTP)")
+        for path in Path(log_dir).glob("*.log")
+    )
 
 
 def plot_trajectories(poses: list[RecordedPoses], path: Path, truth=None) -> None:
@@ -183,7 +258,20 @@ def reprojection_sheet(bag: Path, rig: Rig, poses: list[RecordedPoses], path: Pa
     return frame.stamp_ns
 
 
-def report(bag: Path, out: Path, recorded: Path) -> dict | None:
+def live_figures(poses: list[RecordedPoses], frame_sets: int) -> dict:
+    """Share of the bag's frame sets fused, sets shed, and the rate the graph sustained."""
+    received = sorted(p.received_ns for p in poses)
+    span = (received[-1] - received[0]) * 1e-9 if len(received) > 1 else 0.0
+    return {
+        "frame_sets": frame_sets,
+        "fused": len(poses),
+        "fused_share": len(poses) / frame_sets if frame_sets else 0.0,
+        "shed": sum(p.frame_sets_shed for p in poses),
+        "rate_hz": (len(received) - 1) / span if span > 0 else 0.0,
+    }
+
+
+def report(bag: Path, out: Path, recorded: Path) -> dict:
     """tracks3d.csv, metrics (if the bag has ground truth), pictures and report.md."""
     poses = read_recorded_poses(recorded)
     if not poses:
@@ -192,18 +280,17 @@ def report(bag: Path, out: Path, recorded: Path) -> dict | None:
     tracks = tracks3d_from_outputs(poses)
     with BagReader(bag) as reader:
         has_truth = GT_POSES_TOPIC in reader.topics
-        n_images = sum(
-            reader.topics[t].message_count
-            for t in reader.topics
-            if t.endswith(("/image_raw/compressed", "/image_raw"))
-        )
+        images = [t for t in reader.topics if t.endswith(("/image_raw/compressed", "/image_raw"))]
+        counts = [reader.topics[t].message_count for t in images]
+        # One capture per frame of the camera that recorded the most.
+        n_images, frame_sets = sum(counts), max(counts, default=0)
     truth = read_bag_truth(bag) if has_truth else None
     frame_of = truth.frame_of if truth else (lambda s: np.arange(len(s)))
     write_outputs(out, PipelineResult([], {}, {}, []), tracks, frame_of)
-    metrics = None
+    metrics: dict = {"live": live_figures(poses, frame_sets)}
     if truth is not None:
         pred3d, pred_ids, _ = place_tracks3d(truth, tracks)
-        metrics = evaluate(
+        metrics |= evaluate(
             out / "eval",
             gt3d=truth.poses3d,
             gt_ids=truth.ids,
@@ -238,7 +325,16 @@ def report(bag: Path, out: Path, recorded: Path) -> dict | None:
         "![reprojection](reprojection.png)",
         "",
     ]
-    if metrics is not None:
+    live = metrics["live"]
+    lines += [
+        "## The live graph",
+        "",
+        f"{live['fused']} of {live['frame_sets']} frame sets fused "
+        f"({100 * live['fused_share']:.1f} %), {live['shed']} shed by the pose node, at a "
+        f"sustained {live['rate_hz']:.1f} frame sets/s.",
+        "",
+    ]
+    if "track3d" in metrics:
         o, t = metrics["pose3d"]["overall"], metrics["track3d"]
         lines += [
             "## Against the ground truth in the bag",
@@ -254,24 +350,24 @@ def report(bag: Path, out: Path, recorded: Path) -> dict | None:
     return metrics
 
 
-def run_demo(
-    bag: Path,
-    out: Path,
-    rate: float,
-    mode: str = "",
-    compressed: bool = True,
-    weights: str = "",
-) -> int:
+def run_demo(bag: Path, out: Path, opts: DemoOptions) -> int:
     out.mkdir(parents=True, exist_ok=True)
     start = time.monotonic()
-    recorded = run_graph(bag, out, rate, mode, compressed, weights)
+    recorded = run_graph(bag, out, opts)
     say(f"graph finished in {time.monotonic() - start:.0f} s; writing the report")
     metrics = report(bag, out, recorded)
     say(f"report:      {out / 'report.md'}")
     say(f"output bag:  {recorded}")
     say(f"3D tracks:   {out / 'tracks3d.csv'}")
     say(f"pictures:    {out / 'trajectories.png'}, {out / 'reprojection.png'}")
-    if metrics is not None:
+    live = metrics["live"]
+    say(
+        f"graph: {'one process' if opts.one_process else 'one process per node'}, "
+        f"{'paced' if opts.paced else 'real time'}; {live['fused']}/{live['frame_sets']} frame "
+        f"sets fused ({100 * live['fused_share']:.1f} %), {live['shed']} shed, sustained "
+        f"{live['rate_hz']:.1f} frame sets/s; clock-offset warnings: {clock_warnings(out / 'logs')}"
+    )
+    if "track3d" in metrics:
         o, t = metrics["pose3d"]["overall"], metrics["track3d"]
         say(
             f"headline: 3D MOTA {t['MOTA']:.3f}, IDF1 {t['IDF1']:.3f}, IDS {t['IDS']}, "

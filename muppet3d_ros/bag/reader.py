@@ -14,6 +14,8 @@ from typing import Any, NamedTuple
 
 from rosbags.interfaces import ConnectionExtRosbag2, MessageDefinitionFormat, Qos
 from rosbags.rosbag2 import Reader, ReaderError
+from rosbags.serde import SerdeError
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from muppet3d_ros.bag.typestore import make_typestore
@@ -165,7 +167,21 @@ class BagReader:
                 f"type {message.msgtype} of {message.topic} unknown to the typestore; "
                 "register it before decoding"
             )
-        return store.deserialize_cdr(message.data, message.msgtype)
+        try:
+            return store.deserialize_cdr(message.data, message.msgtype)
+        except SerdeError:
+            # Recorded with an older definition of the type: the bag carries it.
+            return self._recorded_store(message).deserialize_cdr(message.data, message.msgtype)
+
+    def _recorded_store(self, message: BagMessage) -> Typestore:
+        """A typestore with ``message``'s type as the bag recorded it (cached per topic)."""
+        cache = self.__dict__.setdefault("_recorded_stores", {})
+        if message.topic not in cache:
+            info = self.topics[message.topic]
+            store = get_typestore(Stores.ROS2_JAZZY)
+            store.register(get_types_from_msg(info.msgdef, info.msgtype))
+            cache[message.topic] = store
+        return cache[message.topic]
 
     def close(self) -> None:
         """Release the bag files."""

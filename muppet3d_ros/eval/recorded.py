@@ -24,6 +24,8 @@ class RecordedPoses:
     num_views: np.ndarray  # (M, K)
     state: np.ndarray  # (M,)
     reproj_error: np.ndarray  # (M,)
+    received_ns: int = 0  # when the recorder received it
+    frame_sets_shed: int = 0  # shed upstream since the previous message
 
 
 def read_recorded_poses(bag: Path, topic: str = POSES_TOPIC) -> list[RecordedPoses]:
@@ -55,6 +57,9 @@ def read_recorded_poses(bag: Path, topic: str = POSES_TOPIC) -> list[RecordedPos
                     num_views=views[:, index],
                     state=np.array([a.state for a in animals], dtype=np.uint8),
                     reproj_error=np.array([a.reprojection_error for a in animals], dtype=float),
+                    received_ns=message.stamp_ns,
+                    # Absent from poses recorded before the field existed.
+                    frame_sets_shed=int(getattr(msg, "frame_sets_shed", 0)),
                 )
             )
     out.sort(key=lambda p: p.stamp_ns)

@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from muppet3d_ros.core.identity import MODES
 from muppet3d_ros.graph import share_dir
 
 
@@ -17,12 +18,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--rate",
         type=float,
-        default=0.2,
-        help="replay speed; below 1 so the CPU pose model sees most frames (default 0.2)",
+        default=1.0,
+        help="replay speed (default 1: recorded timing, slower where the graph cannot keep up)",
+    )
+    parser.add_argument(
+        "--realtime",
+        action="store_true",
+        help="replay at --rate whatever the graph manages: the pose node sheds whole frame sets "
+        "(default: paced, every frame set is fused)",
+    )
+    parser.add_argument(
+        "--processes",
+        choices=("one", "many"),
+        default="one",
+        help="one: every node in one graph_node process (default, faster here); many: one "
+        "process per node",
     )
     parser.add_argument(
         "--mode",
-        choices=("reassociate", "first_frame"),
+        choices=MODES,
         default="",
         help="identity mode (default: config/fusion.yaml's)",
     )
@@ -31,7 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from muppet3d_ros.demo import run_demo
+    from muppet3d_ros.demo import DemoOptions, run_demo
 
     if not args.bag.exists():
         print(
@@ -39,7 +53,15 @@ def run(args: argparse.Namespace) -> int:
         )
         return 2
     try:
-        return run_demo(args.bag, args.out, args.rate, args.mode, not args.raw_images, args.weights)
+        opts = DemoOptions(
+            rate=args.rate,
+            mode=args.mode,
+            compressed=not args.raw_images,
+            weights=args.weights,
+            one_process=args.processes == "one",
+            paced=not args.realtime,
+        )
+        return run_demo(args.bag, args.out, opts)
     except RuntimeError as exc:
         print(f"muppet3d demo: {exc}", file=sys.stderr)
         return 1
