@@ -8,10 +8,22 @@ Layout (one sequence directory; names as in the public data set)::
         Videos/{Trial}-Cam{k}.mp4
         Annotation/{Trial}-Cam{k}-{BBox,Keypoint2D,Keypoint2DFiltered,Keypoint3D}.csv
         CalibrationInfo/{Trial}-Cam{k}-{Intrinsics,Extrinsics,SyncArray}.p
+        TrainingSplit/{Train,Val,Test}/           the data set's 60/30/10 split, one folder
+            {Trial}-Cam{k}.mp4                    each, videos and CSVs side by side
+            {Trial}-Cam{k}-{BBox,Keypoint2D,Keypoint2DFiltered,Keypoint3D}.csv
+
+A split folder is read like a sequence (upstream ``POP3D_Reader/Trial.py``
+``GenerateFileNames(Type)`` and ``load3DPopTrainingSet``): its own videos and CSVs,
+whose ``frame`` column counts its own video's frames from 0, and the calibration of
+the sequence two levels up. Upstream reads a split's 2D ground truth from
+``Keypoint2DFiltered`` (``Filter=True``) and a whole sequence's from ``Keypoint2D``
+(``load3DPopDataset(Filter=False)``); so does :func:`load_sequence` unless told.
 
 CSV columns: ``frame``, then ``{bird}_{kp}_{x,y}`` (2D, pixels, distorted
 image), ``{bird}_{kp}_{x,y,z}`` (3D, millimetres, world frame) and
-``{bird}_BBox_{x,y,w,h}``; empty or NaN where missing. The trial prefix is
+``{bird}_BBox_{x,y,w,h}``; empty or NaN where missing; the data set's files
+also carry pandas' unnamed index column and marker columns (``{bird}_bp1_x`` ...),
+which are ignored. The trial prefix is
 taken from the files themselves, so either naming (sequence name or Vicon
 trial) is read. The 3D file of the first camera is read; the 3D ground truth
 is the same motion-capture data for every view (:meth:`Pop3DSequence.reprojection_error`
@@ -33,12 +45,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from muppet3d_ros.core.calibration import load_calibration
+from muppet3d_ros.core.calibration import POP3D_IMAGE_SIZE, load_calibration
 from muppet3d_ros.core.camera import Rig
 from muppet3d_ros.core.keypoints import KEYPOINT_NAMES
 
 MM_TO_M = 0.001
 METADATA_FILE = "Pop3DMetadata.csv"
+SPLIT_FOLDER = "TrainingSplit"
+SPLITS = ("Train", "Val", "Test")
 _BOX_FIELDS = ("x", "y", "w", "h")
 
 
@@ -61,13 +75,30 @@ def read_metadata(root: str | Path) -> list[dict]:
     return rows
 
 
-def sequence_dir(root: str | Path, sequence: int) -> Path:
-    """Directory of sequence number ``sequence`` under the 3D-POP ``root``."""
+def sequence_dir(root: str | Path, sequence: int, split: str | None = None) -> Path:
+    """Directory of sequence number ``sequence`` under the 3D-POP ``root``, or of its
+    ``split`` (``'Train'``, ``'Val'``, ``'Test'``) when given."""
+    if split is not None and split not in SPLITS:
+        raise Pop3DError(f"split must be one of {SPLITS}, not {split!r}")
     for row in read_metadata(root):
         if int(row["Sequence"]) == sequence:
             n = int(row["IndividualNum"])
-            return Path(root) / f"Pigeon{n:02d}" / f"Sequence{sequence}_n{n:02d}_{row['Date']}"
+            path = Path(root) / f"Pigeon{n:02d}" / f"Sequence{sequence}_n{n:02d}_{row['Date']}"
+            return path if split is None else path / SPLIT_FOLDER / split
     raise Pop3DError(f"sequence {sequence} is not in {Path(root) / METADATA_FILE}")
+
+
+def split_of(path: str | Path) -> str | None:
+    """``'Train'``, ``'Val'`` or ``'Test'`` when ``path`` is a split folder, else None."""
+    path = Path(path)
+    return path.name if path.parent.name == SPLIT_FOLDER and path.name in SPLITS else None
+
+
+def is_pop3d(path: str | Path) -> bool:
+    """Whether ``path`` looks like a 3D-POP sequence or split folder (by its layout)."""
+    path = Path(path)
+    folder = path if split_of(path) else path / "Annotation"
+    return path.is_dir() and any(folder.glob("*-Cam*-Keypoint3D.csv"))
 
 
 @dataclass
@@ -75,7 +106,7 @@ class Pop3DSequence:
     """Ground truth of one sequence.
 
     Attributes:
-        path: sequence directory.
+        path: sequence directory, or split folder.
         trial: file-name prefix of the sequence's files.
         subjects: bird IDs; slot ``n`` of every array is ``subjects[n]``.
         cameras: camera names (``cam1``...), the order of the camera axis.
@@ -85,6 +116,7 @@ class Pop3DSequence:
         boxes: ``(C, F, N, 4)`` ``x1, y1, x2, y2`` pixels.
         rig: calibration (metres).
         num_individuals: ``IndividualNum`` from the metadata, else ``len(subjects)``.
+        split: ``'Train'``, ``'Val'`` or ``'Test'`` for a split folder, else None.
     """
 
     path: Path
@@ -97,12 +129,14 @@ class Pop3DSequence:
     boxes: np.ndarray
     rig: Rig
     num_individuals: int
+    split: str | None = None
 
     def video_path(self, camera: str) -> Path:
         """The video file of ``camera``."""
         if camera not in self.cameras:
             raise Pop3DError(f"unknown camera {camera!r}; the sequence has {self.cameras}")
-        return self.path / "Videos" / f"{self.trial}-Cam{_cam_number(camera)}.mp4"
+        folder = self.path if self.split else self.path / "Videos"
+        return folder / f"{self.trial}-Cam{_cam_number(camera)}.mp4"
 
     def iter_video(self, camera: str, start: int = 0) -> Iterator[tuple[int, np.ndarray]]:
         """Frames of ``camera``'s video as ``(index, BGR image)``, read lazily from ``start``."""
@@ -122,6 +156,34 @@ class Pop3DSequence:
                 index += 1
         finally:
             cap.release()
+
+    def annotations(self, camera: int, row: int) -> tuple[np.ndarray, np.ndarray]:
+        """Boxes ``(N, 4)`` and keypoints ``(N, K, 3)`` of the animals boxed in row ``row``
+        of camera index ``camera``; the last keypoint column is COCO visibility (2 where
+        annotated, 0 where not: 3D-POP does not mark occlusion)."""
+        boxes = self.boxes[camera, row]
+        keep = np.isfinite(boxes).all(axis=-1)
+        xy = self.keypoints2d[camera, row, keep]
+        seen = np.isfinite(xy).all(axis=-1, keepdims=True)
+        return boxes[keep], np.concatenate([np.where(seen, xy, 0.0), 2.0 * seen], axis=-1)
+
+    def iter_annotated(
+        self, every: int = 1
+    ) -> Iterator[tuple[str, int, np.ndarray, np.ndarray, np.ndarray]]:
+        """``(camera, frame, BGR image, boxes, keypoints)`` of every ``every``-th annotated
+        frame with at least one box, camera by camera (see :meth:`annotations`).
+
+        Video frame ``i`` is annotation frame ``i``, as upstream pairs them
+        (``Examples/SampleTrainingImages.py`` ``SaveImages``: ``df["frame"] == counter``).
+        """
+        for c, camera in enumerate(self.cameras):
+            for index, image in self.iter_video(camera):
+                row = int(np.searchsorted(self.frames, index))
+                if row == len(self.frames) or self.frames[row] != index or row % every:
+                    continue
+                boxes, keypoints = self.annotations(c, row)
+                if len(boxes):
+                    yield camera, index, image, boxes, keypoints
 
     def reprojection_error(self) -> np.ndarray:
         """``(C,)`` median pixel distance between the projected 3D and the 2D ground truth.
@@ -223,20 +285,40 @@ def _metadata_row(path: Path) -> dict | None:
     return next((r for r in read_metadata(root) if int(r["Sequence"]) == int(m.group(1))), None)
 
 
-def load_sequence(path: str | Path, filtered_2d: bool = False) -> Pop3DSequence:
-    """Read one 3D-POP sequence directory.
+def _video_size(path: Path) -> tuple[int, int] | None:
+    """``(width, height)`` of a video file, or None when it cannot be opened."""
+    cap = cv2.VideoCapture(str(path))
+    try:
+        if not cap.isOpened():
+            return None
+        size = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+    finally:
+        cap.release()
+    return size if min(size) > 0 else None
+
+
+def load_sequence(path: str | Path, filtered_2d: bool | None = None) -> Pop3DSequence:
+    """Read one 3D-POP sequence directory, or one of its ``TrainingSplit`` folders.
 
     Args:
-        path: the sequence directory (see the module docstring); to open by
-            number, use ``load_sequence(sequence_dir(root, number))``.
-        filtered_2d: read ``Keypoint2DFiltered`` instead of ``Keypoint2D``.
+        path: the sequence directory or a ``TrainingSplit/{Train,Val,Test}`` folder
+            (see the module docstring); to open by number, use
+            ``load_sequence(sequence_dir(root, number[, split]))``.
+        filtered_2d: read ``Keypoint2DFiltered`` instead of ``Keypoint2D``; by
+            default as upstream: filtered for a split, unfiltered for a sequence.
+
+    The cameras' image size is the first camera's video size (3840x2160 without one).
 
     Raises:
         Pop3DError: a file is missing or malformed.
         CalibrationError: the calibration pickles are invalid.
     """
     path = Path(path)
-    ann = path / "Annotation"
+    split = split_of(path)
+    sequence = path.parent.parent if split else path
+    ann = path if split else path / "Annotation"
+    if filtered_2d is None:
+        filtered_2d = split is not None
     found = sorted(ann.glob("*-Cam*-Keypoint3D.csv"))
     trials = {re.fullmatch(r"(.+)-Cam\d+-Keypoint3D\.csv", f.name).group(1) for f in found}
     if len(trials) != 1:
@@ -244,9 +326,12 @@ def load_sequence(path: str | Path, filtered_2d: bool = False) -> Pop3DSequence:
             f"{ann}: expected the Keypoint3D CSVs of exactly one trial, found {sorted(trials)}"
         )
     trial = trials.pop()
-    rig = load_calibration(path, trial=trial)
+    videos = path if split else path / "Videos"
+    clips = sorted(videos.glob(f"{trial}-Cam*.mp4"))
+    size = _video_size(clips[0]) if clips else None
+    rig = load_calibration(sequence, trial=trial, image_size=size or POP3D_IMAGE_SIZE)
     cameras = rig.names
-    meta = _metadata_row(path)
+    meta = _metadata_row(sequence)
     p3 = ann / f"{trial}-Cam{_cam_number(cameras[0])}-Keypoint3D.csv"
     h3, t3 = _read_csv(p3)
     subjects = list(meta["Subjects"]) if meta else _subjects_from_header(h3)
@@ -277,4 +362,5 @@ def load_sequence(path: str | Path, filtered_2d: bool = False) -> Pop3DSequence:
         boxes=np.stack(boxes),
         rig=rig,
         num_individuals=int(meta["IndividualNum"]) if meta else len(subjects),
+        split=split,
     )

@@ -1,4 +1,4 @@
-"""COCO-keypoints annotations: reading them for training, and writing simulator ground truth.
+"""COCO-keypoints annotations: reading them for training; writing simulator and 3D-POP truth.
 
 The format labs export from annotation tools: ``images`` (``id``,
 ``file_name``, ``width``, ``height``), ``annotations`` (``image_id``, ``bbox``
@@ -12,11 +12,15 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
 from ..core.keypoints import KEYPOINT_NAMES, NUM_KEYPOINTS, SKELETON, reorder_index
+
+if TYPE_CHECKING:
+    from ..eval.pop3d import Pop3DSequence
 
 
 @dataclass
@@ -160,6 +164,22 @@ def export_coco(seq: object, out_dir: str | Path, every: int = 1, prefix: str = 
                 str(images_dir / name), renderer.render(seq, t, cam), [cv2.IMWRITE_JPEG_QUALITY, 92]
             )
             records.append((name, camera.width, camera.height, seq.boxes[t, cam, keep], kp))
+    return records
+
+
+def export_pop3d(seq: Pop3DSequence, out_dir: str | Path, every: int = 1) -> list[Record]:
+    """Write every ``every``-th annotated frame of a 3D-POP sequence or split, every camera,
+    into ``out_dir/images`` (JPEG, quality 95); returns the COCO records.
+
+    Animals are those with a box, keypoints visible (v = 2) wherever annotated.
+    """
+    images_dir = Path(out_dir) / "images"
+    images_dir.mkdir(parents=True, exist_ok=True)
+    records: list[Record] = []
+    for camera, frame, image, boxes, keypoints in seq.iter_annotated(every):
+        name = f"{seq.trial}_{camera}_{frame:06d}.jpg"
+        cv2.imwrite(str(images_dir / name), image, [cv2.IMWRITE_JPEG_QUALITY, 95])
+        records.append((name, image.shape[1], image.shape[0], boxes, keypoints))
     return records
 
 

@@ -1,21 +1,35 @@
-"""Train the fast pose model from COCO-keypoints data (or simulator ground truth), or score one.
+"""Train the fast pose model from COCO-keypoints data, simulator or 3D-POP ground truth;
+or score a pose model's 2D accuracy on such data.
 
 Examples::
 
     muppet3d train --from-sim data/sim --seeds 0:40          # simulator -> COCO
     muppet3d train --data data/sim --out runs/fast --epochs 30 --time-limit 25
     muppet3d train --evaluate runs/fast/best.pt --data data/sim_test
+    muppet3d train --data SEQ/TrainingSplit/Train --out runs/pop3d        # 3D-POP split
+    muppet3d train --evaluate KPRCNN_3DPOP_Best.pt --model keypoint_rcnn \
+        --data SEQ/TrainingSplit/Test                          # the paper's model, its split
+
+A 3D-POP split (or sequence) folder is read with its videos; for training its frames
+are written as JPEGs with a COCO file into ``--out``/``data_<trial>_<split>``, for
+``--evaluate`` they are scored straight from the videos, every camera.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import shutil
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+import numpy as np
 import torch
+
+if TYPE_CHECKING:
+    from ..eval.pop3d import Pop3DSequence
 
 
 def _range(text: str) -> range:
@@ -34,7 +48,11 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--data", help="COCO keypoints JSON, or a folder with one and its images")
+    parser.add_argument(
+        "--data",
+        help="COCO keypoints JSON, a folder with one and its images, or a 3D-POP "
+        "TrainingSplit/{Train,Val,Test} (or sequence) folder",
+    )
     parser.add_argument("--out", help="output folder for best.pt, last.pt and train.log")
     parser.add_argument("--epochs", type=int, default=30)
     parser.add_argument("--batch-size", type=int, default=16)
@@ -51,12 +69,77 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sim.add_argument("--seeds", type=_range, default=range(0, 20), help="scenario seeds A:B")
     sim.add_argument("--animals", type=_range, default=range(1, 11), help="birds per scene A:B")
     sim.add_argument("--duration", type=float, default=2.0, help="seconds per scene")
-    sim.add_argument("--every", type=int, default=5, help="keep every N-th frame")
+    parser.add_argument(
+        "--every",
+        type=int,
+        default=None,
+        help="keep every N-th frame (simulator: default 5; 3D-POP: default 1)",
+    )
     parser.add_argument("--evaluate", metavar="CKPT", help="score CKPT on --data and exit")
+    parser.add_argument(
+        "--model",
+        choices=("fast", "keypoint_rcnn"),
+        default="fast",
+        help="--evaluate: the checkpoint's model; keypoint_rcnn keeps upstream's top-N "
+        "selection (N: the 3D-POP sequence's birds, else 10)",
+    )
     parser.add_argument(
         "--init", metavar="CKPT", help="start from this fast pose checkpoint's weights"
     )
     parser.add_argument("--ship", metavar="PT", help="copy the best checkpoint here when done")
+
+
+def _pop3d(data: str) -> Pop3DSequence | None:
+    """The 3D-POP sequence or split at ``data``, or None for COCO data."""
+    from ..eval.pop3d import is_pop3d, load_sequence
+
+    return load_sequence(data) if is_pop3d(data) else None
+
+
+def _export_pop3d(seq: Pop3DSequence, out: Path, every: int) -> Path:
+    """Write ``seq``'s frames and a COCO file under ``out``; returns that folder."""
+    from ..models.coco import export_pop3d, write_coco
+
+    folder = out / f"data_{seq.trial}_{seq.split or 'all'}"
+    records = export_pop3d(seq, folder, every)
+    write_coco(records, folder / "annotations.json")
+    print(f"wrote {len(records)} 3D-POP images to {folder}")
+    return folder
+
+
+def _visible(keypoints: np.ndarray) -> np.ndarray:
+    """COCO keypoints with 1 where visible (v = 2) and 0 elsewhere: occluded ones are not scored."""
+    out = keypoints.copy()
+    out[..., 2] = out[..., 2] >= 2
+    return out
+
+
+def _evaluate(args: argparse.Namespace, seq: Pop3DSequence | None) -> int:
+    """Score checkpoint ``args.evaluate`` on ``args.data``; prints the metrics as JSON."""
+    from ..models.base import load_estimator
+    from ..models.coco import load_coco, read_image
+    from ..models.evaluate import pose_accuracy
+
+    params: dict[str, object] = {"device": args.device}
+    if args.model == "keypoint_rcnn":
+        birds = seq.num_individuals if seq is not None else 10
+        params.update(preset="upstream", max_animals=birds)
+    est = load_estimator(args.model, args.evaluate, **params)
+    # Images are read as they are scored: a 3D-POP split holds thousands of 4K frames.
+    if seq is not None:
+        samples = ((image, b, k) for _, _, image, b, k in seq.iter_annotated(args.every or 1))
+    else:
+        samples = (
+            (read_image(im.path), im.boxes, _visible(im.keypoints)) for im in load_coco(args.data)
+        )
+    preds, gt_boxes, gt_keypoints = [], [], []
+    while batch := list(itertools.islice(samples, 8)):
+        preds += est.predict([image for image, _, _ in batch])
+        gt_boxes += [boxes for _, boxes, _ in batch]
+        gt_keypoints += [kp for _, _, kp in batch]
+    acc = pose_accuracy(preds, gt_boxes, gt_keypoints)
+    print(json.dumps({"images": len(preds), **{k: round(v, 4) for k, v in acc.items()}}))
+    return 0
 
 
 def run(args: argparse.Namespace) -> int:
@@ -69,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
         from ..models.coco import export_sim
 
         n = export_sim(
-            args.from_sim, args.seeds, args.animals, args.duration, args.every, log=print
+            args.from_sim, args.seeds, args.animals, args.duration, args.every or 5, log=print
         )
         print(f"wrote {n} images to {args.from_sim}")
         if not args.out:
@@ -79,36 +162,22 @@ def run(args: argparse.Namespace) -> int:
         print("error: --data is required (or --from-sim)", file=sys.stderr)
         return 2
     try:
-        images = load_coco(args.data)
-    except (OSError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    if args.evaluate:
-        from ..models.base import load_estimator
-        from ..models.coco import read_image
-        from ..models.evaluate import pose_accuracy
-
-        try:
-            est = load_estimator("fast", args.evaluate, device=args.device)
-        except WeightsError as exc:
-            print(f"error: {exc}", file=sys.stderr)
+        seq = _pop3d(args.data)
+        if args.evaluate:
+            return _evaluate(args, seq)
+        if not args.out:
+            print("error: --out is required for training", file=sys.stderr)
             return 2
-        preds = []
-        for i in range(0, len(images), 8):
-            preds += est.predict([read_image(im.path) for im in images[i : i + 8]])
-        gt_kp = [im.keypoints.copy() for im in images]
-        for kp in gt_kp:
-            kp[..., 2] = kp[..., 2] >= 2
-        acc = pose_accuracy(preds, [im.boxes for im in images], gt_kp)
-        print(json.dumps({k: round(v, 4) for k, v in acc.items()}))
-        return 0
-    if not args.out:
-        print("error: --out is required for training", file=sys.stderr)
+        out = Path(args.out)
+        if seq is not None:
+            args.data = _export_pop3d(seq, out, args.every or 1)
+        images = load_coco(args.data)
+    except (OSError, ValueError, WeightsError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     from ..models.fast_pose import DEFAULT_INPUT_SIZE
     from ..models.train_fast import train
 
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     log_file = open(out / "train.log", "a", encoding="utf-8")  # noqa: SIM115
 
