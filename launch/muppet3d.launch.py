@@ -3,6 +3,13 @@
     ros2 launch muppet3d_ros muppet3d.launch.py
     ros2 launch muppet3d_ros muppet3d.launch.py cameras:=cam0,cam1 calibration:=/path/rig.toml
     ros2 launch muppet3d_ros muppet3d.launch.py bag:=/path/to/bag record:=/tmp/out_bag
+    ros2 launch muppet3d_ros muppet3d.launch.py bag:=/path/to/bag use_sim_time:=true rviz:=true
+
+With bag:=, the player plays the recording's images, camera_info, calibration
+and tf; recorded detections, tracks and fused outputs are left out, as the
+graph makes its own (play_detections:=true plays the recorded detections
+instead of the images, and starts no pose node). use_sim_time:=true has the
+player publish /clock from the recording and every node follow it.
 
 Camera drivers publish /<cam>/image_raw/compressed (or image_raw with
 compressed:=false); the outputs are /muppet3d/poses, /muppet3d/identities and
@@ -15,20 +22,31 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from muppet3d_ros.graph import NodeSpec, node_specs
+from muppet3d_ros.bag.reader import BagReader
+from muppet3d_ros.bag.replay import replay_topics
+from muppet3d_ros.graph import NodeSpec, node_specs, share_dir
 
 PACKAGE = "muppet3d_ros"
 
 
-def _node(spec: NodeSpec) -> Node:
+def _node(spec: NodeSpec, sim_time: bool) -> Node:
     return Node(
         package=PACKAGE,
         executable=spec.executable,
         name=spec.name,
         namespace=spec.namespace or None,
-        parameters=[*spec.params_files, spec.params],
+        parameters=[*spec.params_files, spec.params, {"use_sim_time": sim_time}],
         output="screen",
     )
+
+
+def _player(bag: str, detections: bool, sim_time: bool) -> NodeSpec:
+    with BagReader(bag) as reader:
+        played, _ = replay_topics(
+            {t: info.msgtype for t, info in reader.topics.items()}, detections
+        )
+    params = {"bag": bag, "topics": played, "wait_for_subscribers": 1, "publish_clock": sim_time}
+    return NodeSpec("bag_player", "bag_player", params=params)
 
 
 def _graph(context):
@@ -41,16 +59,29 @@ def _graph(context):
         calibration=arg("calibration") or None,
         compressed=arg("compressed").lower() == "true",
     )
+    sim_time = arg("use_sim_time").lower() == "true"
+    detections = arg("play_detections").lower() == "true"
+    if detections:
+        specs = [s for s in specs if s.executable != "pose_node"]
+    nodes = [_node(spec, sim_time) for spec in specs]
     if arg("bag"):
-        specs.insert(
-            0,
-            NodeSpec(
-                "bag_player", "bag_player", params={"bag": arg("bag"), "wait_for_subscribers": 1}
-            ),
-        )
+        # The player keeps wall time: it is the clock's source.
+        nodes.insert(0, _node(_player(arg("bag"), detections, sim_time), False))
     if arg("record"):
-        specs.append(NodeSpec("bag_recorder", "bag_recorder", params={"output": arg("record")}))
-    return [_node(spec) for spec in specs]
+        recorder = NodeSpec("bag_recorder", "bag_recorder", params={"output": arg("record")})
+        nodes.append(_node(recorder, sim_time))
+    if arg("rviz").lower() == "true":
+        config = str(share_dir() / "config" / "muppet3d.rviz")
+        nodes.append(
+            Node(
+                package="rviz2",
+                executable="rviz2",
+                arguments=["-d", config],
+                parameters=[{"use_sim_time": sim_time}],
+                output="screen",
+            )
+        )
+    return nodes
 
 
 def generate_launch_description():
@@ -61,6 +92,15 @@ def generate_launch_description():
             DeclareLaunchArgument("compressed", default_value="true"),
             DeclareLaunchArgument("bag", default_value="", description="replay this bag"),
             DeclareLaunchArgument("record", default_value="", description="record to this bag"),
+            DeclareLaunchArgument(
+                "play_detections",
+                default_value="false",
+                description="with bag: play its recorded detections instead of its images",
+            ),
+            DeclareLaunchArgument(
+                "use_sim_time", default_value="false", description="follow the bag's /clock"
+            ),
+            DeclareLaunchArgument("rviz", default_value="false", description="start RViz"),
             OpaqueFunction(function=_graph),
         ]
     )

@@ -1,0 +1,96 @@
+"""The launch file's replay: what the bag player plays, /clock and sim time, with launch stubbed.
+
+``launch`` and ``launch_ros`` are not installable here, so this runs the launch
+file's own graph function against stand-ins that record what it asks for.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+import types
+
+import pytest
+from ros_process import ROOT
+
+SAMPLE = str(ROOT / "bags" / "sample" / "bag")
+
+
+class _Recorded:
+    def __init__(self, *args, **kwargs):
+        self.args, self.kwargs = args, kwargs
+
+
+@pytest.fixture
+def launch_file(monkeypatch):
+    launch = types.ModuleType("launch")
+    launch.LaunchDescription = _Recorded
+    actions = types.ModuleType("launch.actions")
+    actions.DeclareLaunchArgument = _Recorded
+    actions.OpaqueFunction = _Recorded
+    substitutions = types.ModuleType("launch.substitutions")
+
+    class LaunchConfiguration:
+        def __init__(self, name):
+            self.name = name
+
+        def perform(self, context):
+            return context[self.name]
+
+    substitutions.LaunchConfiguration = LaunchConfiguration
+    launch_ros = types.ModuleType("launch_ros")
+    ros_actions = types.ModuleType("launch_ros.actions")
+    ros_actions.Node = _Recorded
+    for name, module in {
+        "launch": launch,
+        "launch.actions": actions,
+        "launch.substitutions": substitutions,
+        "launch_ros": launch_ros,
+        "launch_ros.actions": ros_actions,
+    }.items():
+        monkeypatch.setitem(sys.modules, name, module)
+    spec = importlib.util.spec_from_file_location(
+        "muppet3d_launch", ROOT / "launch/muppet3d.launch.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    defaults = {
+        a.args[0]: a.kwargs["default_value"]
+        for a in module.generate_launch_description().args[0][:-1]
+    }
+
+    def nodes(**args):
+        return module._graph({**defaults, **args})
+
+    return nodes
+
+
+def _by_executable(nodes):
+    return {n.kwargs["executable"]: n for n in nodes}
+
+
+def test_bag_replay_plays_sources_not_recorded_detections(launch_file):
+    nodes = _by_executable(launch_file(bag=SAMPLE))
+    params = nodes["bag_player"].kwargs["parameters"]
+    topics = params[-2]["topics"]
+    assert "/cam0/image_raw/compressed" in topics and "/tf_static" in topics
+    assert not any(t.endswith("/detections") for t in topics)
+    assert params[-2]["publish_clock"] is False
+    assert {"pose_node", "tracker_node", "fusion_node"} <= set(nodes)
+
+
+def test_sim_time_has_the_player_publish_clock_and_the_nodes_follow_it(launch_file):
+    nodes = launch_file(bag=SAMPLE, use_sim_time="true", rviz="true")
+    by_exe = _by_executable(nodes)
+    assert by_exe["bag_player"].kwargs["parameters"][-2]["publish_clock"] is True
+    assert by_exe["bag_player"].kwargs["parameters"][-1] == {"use_sim_time": False}
+    for exe in ("pose_node", "tracker_node", "fusion_node", "rviz2"):
+        assert by_exe[exe].kwargs["parameters"][-1] == {"use_sim_time": True}, exe
+    assert by_exe["rviz2"].kwargs["arguments"][1].endswith("muppet3d.rviz")
+
+
+def test_recorded_detections_only_when_asked(launch_file):
+    nodes = _by_executable(launch_file(bag=SAMPLE, play_detections="true"))
+    topics = nodes["bag_player"].kwargs["parameters"][-2]["topics"]
+    assert "/cam0/detections" in topics and "/cam0/image_raw/compressed" not in topics
+    assert "pose_node" not in nodes
