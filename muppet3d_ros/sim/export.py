@@ -6,14 +6,16 @@
     calibration.toml            the same rig as an Anipose calibration.toml (mm)
     ground_truth.npz            every SimSequence array (stamps_ns, camera_stamps_ns,
                                 ids, present, poses3d, keypoints2d, visibility,
-                                boxes, camera_active), see :mod:`.sequence`
+                                boxes, camera_active; shutter_ns where a camera's
+                                shutter is off the nominal instant), see :mod:`.sequence`
     gt/<cam>/gt.txt             MOTChallenge 2D GT: frame,id,x,y,w,h,1,1,1
     gt/<cam>/seqinfo.ini        (1-based frames; no rows while the camera is dropped)
     gt/3d/gt.txt                3D GT of the bottom keel: frame,id,x,y,z (metres)
     bag/                        rosbag2 MCAP bag (metadata v9), unless bag=False
 
-Bag topics (header stamp = the frame's camera stamp, frame_id = the camera's
-optical frame; message log time = header stamp):
+Bag topics (header stamp = the frame's camera stamp, its shutter instant plus
+stamp jitter; frame_id = the camera's optical frame; message log time = header
+stamp):
 
 - ``/<cam>/image_raw/compressed`` sensor_msgs/CompressedImage JPEG, or
   ``/<cam>/image_raw`` sensor_msgs/Image bgr8 with ``raw_images=True``;
@@ -299,6 +301,12 @@ def write_mot_ground_truth(seq: SimSequence, out: Path) -> None:
 
 def save_ground_truth(seq: SimSequence, path: Path) -> None:
     """Every ground-truth array of ``seq`` in one ``.npz``."""
+    # Only free-running rigs add the shutter instants, so a synchronised rig's
+    # recording (bags/sample) regenerates byte for byte.
+    free_running = not np.array_equal(
+        seq.shutter_ns, np.repeat(seq.stamps_ns[:, None], len(seq.rig), 1)
+    )
+    shutter = {"shutter_ns": seq.shutter_ns} if free_running else {}
     with path.open("wb") as f:
         np.savez_compressed(
             f,
@@ -312,6 +320,7 @@ def save_ground_truth(seq: SimSequence, path: Path) -> None:
             boxes=seq.boxes,
             camera_active=seq.camera_active,
             camera_names=np.array(seq.rig.names),
+            **shutter,
         )
 
 

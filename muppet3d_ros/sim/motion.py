@@ -231,3 +231,33 @@ def simulate(
         out["behaviour"].astype(np.int8),
         scale,
     )
+
+
+def at_frames(motion: Motion, frames: np.ndarray) -> Motion:
+    """The postures at fractional frame indices ``frames`` (``(T,)``).
+
+    Linear between neighbouring frames and continued linearly past the first and
+    last ones (a shutter a few ms before the first frame); headings are unwrapped
+    first, so a bird turning through +-pi does not spin the other way. A
+    one-frame motion is returned as it is.
+    """
+    n = len(motion.position)
+    if n < 2:
+        return motion
+    lo = np.clip(np.floor(frames).astype(np.int64), 0, n - 2)
+    w = frames - lo
+
+    def lerp(a: np.ndarray) -> np.ndarray:
+        wa = w.reshape(-1, *([1] * (a.ndim - 1)))
+        return a[lo] + wa * (a[lo + 1] - a[lo])
+
+    nearest = np.clip(np.rint(frames).astype(np.int64), 0, n - 1)
+    return Motion(
+        lerp(motion.position),
+        lerp(np.unwrap(motion.heading, axis=0)),
+        lerp(motion.head_center),
+        lerp(motion.head_yaw),
+        lerp(motion.head_pitch),
+        motion.behaviour[nearest],
+        motion.scale,
+    )

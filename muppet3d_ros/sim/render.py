@@ -145,8 +145,10 @@ class Renderer:
     def render(
         self, seq: SimSequence, t: int, cam: int, buffers: bool = False
     ) -> np.ndarray | tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Image of frame ``t`` in camera ``cam`` (optionally with bird-index and depth buffers)."""
-        parts = BirdParts(seq.parts.centers[t], seq.parts.rotations[t], seq.parts.axes[t])
+        """Image of frame ``t`` in camera ``cam`` at its shutter instant (optionally with
+        bird-index and depth buffers)."""
+        view = seq.view_parts[cam]
+        parts = BirdParts(view.centers[t], view.rotations[t], view.axes[t])
         return self.render_parts(cam, parts, seq.present[t], buffers)
 
     def render_parts(

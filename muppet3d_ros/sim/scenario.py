@@ -31,9 +31,12 @@ class Scenario:
             during the window.
         crowding: > 1 shrinks the floor area the birds may use by this factor
             (denser groups, more occlusion); 1 = the whole 2 m x 1.5 m arena.
+        shutter_offsets_s: per camera, when its shutter opens relative to the
+            nominal frame instant, seconds (cameras without a common trigger); each
+            view shows the birds at its own shutter instant. Empty: all at 0.
         stamp_jitter_s: standard deviation of per-camera header-stamp jitter,
             seconds (clock and transport jitter; the images still show the
-            nominal instant).
+            shutter instant).
         start_ns: stamp of the first frame, nanoseconds.
     """
 
@@ -47,6 +50,7 @@ class Scenario:
     entries: list[tuple[int, float, float]] = field(default_factory=list)
     dropouts: list[tuple[str, float, float]] = field(default_factory=list)
     crowding: float = 1.0
+    shutter_offsets_s: list[float] = field(default_factory=list)
     stamp_jitter_s: float = 0.0
     start_ns: int = 1_700_000_000_000_000_000
 
@@ -73,8 +77,18 @@ class Scenario:
                 problems.append(f"dropout of {cam!r}: cameras are {sorted(names)}")
             if not t0 < t1:
                 problems.append(f"dropout of {cam!r}: t_start {t0} must be < t_end {t1}")
+        problems += self._shutter_problems()
         if problems:
             raise ValueError("invalid Scenario: " + "; ".join(problems))
+
+    def _shutter_problems(self) -> list[str]:
+        offsets = self.shutter_offsets_s
+        if offsets and len(offsets) != self.n_cameras:
+            return [f"shutter_offsets_s has {len(offsets)} values for {self.n_cameras} cameras"]
+        # Beyond half a period a shutter belongs to the neighbouring frame.
+        if self.fps > 0 and any(not abs(o) < 0.5 / self.fps for o in offsets):
+            return [f"shutter_offsets_s {offsets} must lie within half a frame period"]
+        return []
 
     @property
     def n_frames(self) -> int:

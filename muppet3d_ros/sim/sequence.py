@@ -10,14 +10,19 @@
 canonical order of :mod:`muppet3d_ros.core.keypoints`):
 
 - ``rig``: the :class:`~muppet3d_ros.core.camera.Rig` (``cam0..``).
-- ``stamps_ns`` ``(T,)`` int64: nominal frame stamps (the instant every camera
-  images); ``camera_stamps_ns`` ``(T, C)`` int64: the header stamp each camera
-  puts on its frame (equal to ``stamps_ns`` unless ``stamp_jitter_s`` > 0).
+- ``stamps_ns`` ``(T,)`` int64: nominal frame stamps (the instant of the 3D
+  ground truth); ``shutter_ns`` ``(T, C)`` int64: the instant each camera
+  images, the nominal stamp plus its shutter offset (equal to ``stamps_ns``
+  unless ``shutter_offsets_s`` is set); ``camera_stamps_ns`` ``(T, C)`` int64:
+  the header stamp each camera puts on its frame, the shutter instant plus
+  stamp jitter (``stamp_jitter_s``).
 - ``ids`` ``(A,)`` int64 animal ids ``1..A``; ``present`` ``(T, A)`` bool.
 - ``poses3d`` ``(T, A, 9, 3)`` metres, world frame, NaN where absent.
-- ``keypoints2d`` ``(T, C, A, 9, 2)``: ``rig[c].project(poses3d)`` with lens
-  distortion; NaN where absent or behind the camera, *not* cut at the image
-  border (use ``visibility``).
+- ``keypoints2d`` ``(T, C, A, 9, 2)``: ``rig[c].project`` of the 3D pose at
+  camera ``c``'s shutter instant (``poses3d`` where the shutter is on the
+  nominal instant), with lens distortion; NaN where absent or behind the
+  camera, *not* cut at the image border (use ``visibility``). Visibility,
+  boxes, images and simulated detections of a view are of that instant too.
 - ``visibility`` ``(T, C, A, 9)`` uint8: 0 outside the image / behind the
   camera / absent, 1 occluded (by another bird or the bird's own body), 2 visible.
 - ``boxes`` ``(T, C, A, 4)`` x1, y1, x2, y2 pixels: the box around the
@@ -27,7 +32,9 @@ canonical order of :mod:`muppet3d_ros.core.keypoints`):
 - ``camera_active`` ``(T, C)`` bool: false during a camera dropout (that
   camera delivers no image and no detections).
 - ``parts``: the birds' ellipsoids (:class:`.body.BirdParts`, leading ``(T, A)``)
-  that :mod:`.render` draws; ``motion``: the postures they came from.
+  at the nominal instants; ``motion``: the postures they came from;
+  ``view_parts``: per camera, the ellipsoids at its shutter instants, which
+  :mod:`.render` draws (``parts`` itself for a camera without shutter offset).
 
 :meth:`SimSequence.gt_detections` gives one camera frame's ground truth as
 :class:`~muppet3d_ros.core.detections.Detections` (track id = animal id).
@@ -43,7 +50,7 @@ import numpy as np
 from muppet3d_ros.core.camera import Rig
 from muppet3d_ros.core.detections import Detections
 from muppet3d_ros.sim import body
-from muppet3d_ros.sim.motion import Motion, simulate
+from muppet3d_ros.sim.motion import Motion, at_frames, simulate
 from muppet3d_ros.sim.rig import make_rig
 from muppet3d_ros.sim.scenario import Scenario
 from muppet3d_ros.sim.visibility import OUTSIDE, VISIBLE, visibility
@@ -69,6 +76,8 @@ class SimSequence:
     camera_active: np.ndarray
     parts: body.BirdParts
     motion: Motion
+    shutter_ns: np.ndarray
+    view_parts: list[body.BirdParts]
 
     @property
     def n_frames(self) -> int:
@@ -142,27 +151,27 @@ def generate(scenario: Scenario) -> SimSequence:
         camera_active[:, rig.index(cam)] &= ~_window_mask(times, t0, t1)
 
     motion = simulate(A, T, sc.fps, sc.seed, present, sc.crowding)
-    scale = np.broadcast_to(motion.scale, (T, A))
-    parts = body.build_parts(
-        motion.position,
-        motion.heading,
-        motion.head_center,
-        motion.head_yaw,
-        motion.head_pitch,
-        scale,
-    )
-    poses3d = body.keypoints(parts)
-    poses3d[~present] = np.nan
+    parts, poses3d = _posture(motion, present)
+    offsets = np.asarray(sc.shutter_offsets_s or [0.0] * C, dtype=np.float64)
 
     kp2d = np.empty((T, C, A, 9, 2))
     vis = np.empty((T, C, A, 9), dtype=np.uint8)
+    view_parts = []
     for c, camera in enumerate(rig):
-        kp2d[:, c] = camera.project(poses3d)
-        vis[:, c] = visibility(camera, poses3d, kp2d[:, c], parts, present)
+        # Each view shows the birds where they are when its own shutter opens.
+        view, view_poses = (
+            (parts, poses3d)
+            if offsets[c] == 0
+            else _posture(at_frames(motion, np.arange(T) + offsets[c] * sc.fps), present)
+        )
+        view_parts.append(view)
+        kp2d[:, c] = camera.project(view_poses)
+        vis[:, c] = visibility(camera, view_poses, kp2d[:, c], view, present)
     boxes = boxes_from_keypoints(kp2d, vis != OUTSIDE, sc.width, sc.height)
 
     stamps = sc.start_ns + np.round(times * 1e9).astype(np.int64)
-    cam_stamps = np.repeat(stamps[:, None], C, axis=1)
+    shutter = stamps[:, None] + np.round(offsets * 1e9).astype(np.int64)[None, :]
+    cam_stamps = shutter.copy()
     if sc.stamp_jitter_s > 0:
         rng = np.random.default_rng(np.random.SeedSequence([sc.seed, 0x57A3]))
         cam_stamps = cam_stamps + np.round(rng.normal(0, sc.stamp_jitter_s * 1e9, (T, C))).astype(
@@ -182,4 +191,22 @@ def generate(scenario: Scenario) -> SimSequence:
         camera_active,
         parts,
         motion,
+        shutter,
+        view_parts,
     )
+
+
+def _posture(motion: Motion, present: np.ndarray) -> tuple[body.BirdParts, np.ndarray]:
+    """Ellipsoids and keypoints ``(T, A, 9, 3)`` (NaN where absent) of ``motion``."""
+    scale = np.broadcast_to(motion.scale, present.shape)
+    parts = body.build_parts(
+        motion.position,
+        motion.heading,
+        motion.head_center,
+        motion.head_yaw,
+        motion.head_pitch,
+        scale,
+    )
+    poses3d = body.keypoints(parts)
+    poses3d[~present] = np.nan
+    return parts, poses3d

@@ -7,11 +7,16 @@ Example (the sample bag)::
 writes ``calibration.{yaml,toml}``, ``ground_truth.npz``, MOT ground truth under
 ``gt/`` and the bag under ``bag/`` (see :mod:`muppet3d_ros.sim.export` for the
 topics). ``--pop3d DIR`` also writes the sequence in the 3D-POP layout.
+
+A rig without a common trigger (shutters a few ms apart, jittering stamps)::
+
+    muppet3d sim --out /tmp/free --detections --shutter-offsets -6,0,4,9 --stamp-jitter 1.5
 """
 
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
 from pathlib import Path
@@ -40,7 +45,20 @@ def _window(kind: str, first: type):
     return parse
 
 
+def _milliseconds(text: str) -> list[float]:
+    """Parser of ``--shutter-offsets``: comma-separated milliseconds, returned in seconds."""
+    try:
+        return [float(v) * 1e-3 for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--shutter-offsets {text!r}: expected milliseconds per camera, e.g. -6,0,4,9"
+        ) from None
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    # argparse before Python 3.13 takes "--shutter-offsets -6,0,4,9" for an unknown
+    # option; its own matcher since 3.13 accepts a value starting "-<digit>".
+    parser._negative_number_matcher = re.compile(r"^-\.?\d")
     parser.add_argument("--out", type=Path, required=True, help="output directory (created)")
     parser.add_argument("--animals", type=int, default=10, help="number of pigeons (ids 1..N)")
     parser.add_argument("--duration", type=float, default=10.0, help="seconds")
@@ -50,7 +68,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--height", type=int, default=360)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--crowding", type=float, default=1.0, help=">1 shrinks the usable floor")
-    parser.add_argument("--jitter", type=float, default=0.0, help="header stamp jitter sd, s")
+    parser.add_argument(
+        "--shutter-offsets",
+        type=_milliseconds,
+        default=[],
+        metavar="MS,MS,...",
+        help="per camera, when its shutter opens after the nominal frame instant, ms "
+        "(free-running cameras, e.g. -6,0,4,9); each view shows the birds at that instant",
+    )
+    parser.add_argument(
+        "--stamp-jitter",
+        type=float,
+        default=0.0,
+        metavar="MS",
+        help="standard deviation of Gaussian header-stamp jitter per camera frame, ms",
+    )
     parser.add_argument(
         "--enter",
         action="append",
@@ -92,7 +124,8 @@ def run(args: argparse.Namespace) -> int:
             entries=list(args.enter),
             dropouts=list(args.dropout),
             crowding=args.crowding,
-            stamp_jitter_s=args.jitter,
+            shutter_offsets_s=list(args.shutter_offsets),
+            stamp_jitter_s=args.stamp_jitter * 1e-3,
         )
     except ValueError as exc:
         print(f"muppet3d sim: {exc}", file=sys.stderr)
