@@ -40,8 +40,9 @@ from muppet3d_msgs.msg import (
     IdentityTable,
     RigCalibration,
 )
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo
 from std_msgs.msg import Header
@@ -80,6 +81,28 @@ NO_CALIBRATION_WARN_S = 5.0
 # How often the graph is scanned for tracks topics of cameras this node does not fuse.
 UNKNOWN_TOPICS_PERIOD_S = 2.0
 STATE_NAMES = {0: "tentative", 1: "confirmed", 2: "coasting"}
+# algorithm.* parameters that cannot change at run time: the identity mode and its
+# paper settings and the smoothing filters are built once, from the start-up values.
+FIXED_ALGORITHM = ("identity.mode", "identity.num_animals", "identity.paper_", "smoothing.")
+FIXED_ALGORITHM_NAMES = ("confidence_window",)
+
+
+def runtime(name: str) -> bool:
+    """Whether ``algorithm.<name>`` may be set while the node runs."""
+    return name not in FIXED_ALGORITHM_NAMES and not name.startswith(FIXED_ALGORITHM)
+
+
+def _same_type(value: Any, default: Any) -> bool:
+    """A value fit for a parameter of ``default``'s type (an integer for a float too)."""
+    if isinstance(default, bool) or isinstance(value, bool):
+        return isinstance(value, bool) and isinstance(default, bool)
+    if isinstance(default, float):
+        return isinstance(value, (int, float))
+    return isinstance(value, type(default))
+
+
+def _refused(reason: str) -> SetParametersResult:
+    return SetParametersResult(successful=False, reason=reason)
 
 
 def flat_fields(config: Any, prefix: str) -> dict[str, Any]:
@@ -119,15 +142,21 @@ class FusionNode(Node):
         mode = p("mode", "", "identity mode (reassociate | first_frame); empty: algorithm's")
         sync = {k: p(f"sync.{k}", v, "frame synchroniser") for k, v in SYNC_DEFAULTS.items()}
         poll_period_s = float(p("sync.poll_period_s", 0.010, "deadline check period (s)"))
-        self.marker_lifetime_s = float(p("marker_lifetime_s", 0.5, "marker lifetime (s)"))
+        self.marker_lifetime_s = float(
+            p("marker_lifetime_s", 0.5, "marker lifetime (s)", read_only=False)
+        )
         publish_tf = bool(p("publish_tf", True, "cameras' frames on /tf_static"))
         depth = int(p("queue_depth", 10, "subscription queue depth per camera"))
 
         defaults = flat_fields(FusionConfig(), "")
         algorithm = {
-            name: self._coerce(p(f"algorithm.{name}", value, "fusion algorithm"), value)
+            name: self._coerce(
+                p(f"algorithm.{name}", value, "fusion algorithm", read_only=not runtime(name)),
+                value,
+            )
             for name, value in defaults.items()
         }
+        self._defaults = defaults
         if mode:
             algorithm["identity.mode"] = mode
         try:
@@ -136,6 +165,7 @@ class FusionNode(Node):
         except ValueError as exc:
             raise StartupError(f"fusion_node parameters: {exc}") from exc
 
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.diagnostics = Diagnostics(self)
         self.fusion: Fusion | None = None
         self._calibration_msg: RigCalibration | None = None
@@ -198,10 +228,48 @@ class FusionNode(Node):
 
     # ------------------------------------------------------------- set-up
 
-    def _param(self, name: str, default: Any, description: str) -> Any:
-        # Dynamic typing lets a YAML 30 stand for 30.0; _coerce restores the type.
-        desc = ParameterDescriptor(description=description, dynamic_typing=True)
+    def _param(self, name: str, default: Any, description: str, read_only: bool = True) -> Any:
+        # Dynamic typing lets a YAML 30 stand for 30.0; _coerce restores the type, and
+        # _on_set_parameters refuses a value of another type at run time.
+        if read_only:
+            description += " (read-only: set at start-up)"
+        desc = ParameterDescriptor(
+            description=description, dynamic_typing=True, read_only=read_only
+        )
         return self.declare_parameter(name, default, desc).value
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Validate run-time changes (read-only ones rclpy refuses first) and apply them."""
+        algorithm = flat_fields(self.config, "")
+        lifetime = self.marker_lifetime_s
+        for param in params:
+            value = param.value
+            if param.name == "marker_lifetime_s":
+                if not _same_type(value, 0.0) or not value > 0:
+                    return _refused(f"marker_lifetime_s={value!r}: expected seconds > 0")
+                lifetime = float(value)
+                continue
+            name = param.name.removeprefix("algorithm.")
+            if name not in self._defaults:
+                continue  # not one of ours (use_sim_time and the like)
+            default = self._defaults[name]
+            if not _same_type(value, default):
+                return _refused(
+                    f"{param.name}={value!r} is a {type(value).__name__}; expected a "
+                    f"{type(default).__name__} like the default {default!r}"
+                )
+            algorithm[name] = self._coerce(value, default)
+        try:
+            config = FusionConfig.from_dict(algorithm)
+        except ValueError as exc:
+            return _refused(str(exc))
+        self.config, self.marker_lifetime_s = config, lifetime
+        if self.fusion is not None:
+            # Fusion and its identity manager read these sections at every frame set.
+            self.fusion.config = config
+            self.fusion.identity.config = config.identity
+        self.get_logger().info(f"parameters set: {[(p.name, p.value) for p in params]}")
+        return SetParametersResult(successful=True)
 
     @staticmethod
     def _coerce(value: Any, default: Any) -> Any:
