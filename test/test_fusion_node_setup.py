@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 import rclpy
 import yaml
+from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import CameraInfo
 from tf2_msgs.msg import TFMessage
@@ -136,3 +138,40 @@ def test_tf_static_carries_every_camera_pose_of_the_calibration(graph):
         ahead = np.array([0.1, -0.2, 2.0])
         world = rotation @ ahead + [v.x, v.y, v.z]
         np.testing.assert_allclose(cam.to_camera(world), ahead, atol=1e-9)
+
+
+def _set(probe, spin, node: str, **values):
+    """Call ``<node>/set_parameters`` as ``ros2 param set`` does; the results, in order."""
+    client = probe.create_client(SetParameters, f"{node}/set_parameters")
+    assert spin(client.service_is_ready)
+    request = SetParameters.Request(
+        parameters=[
+            Parameter(name.replace("__", "."), value=value).to_parameter_msg()
+            for name, value in values.items()
+        ]
+    )
+    future = client.call_async(request)
+    assert spin(future.done)
+    return future.result().results
+
+
+def test_set_parameters_refuses_fixed_and_wrong_values_and_applies_the_rest(graph):
+    fusion, probe, spin = graph("-p", f"calibration:={EXAMPLE}")
+    refused = _set(
+        probe,
+        spin,
+        "/fusion_node",
+        cameras=["cam9"],
+        algorithm__smoothing__accel_std=1.0,
+    )
+    assert [r.successful for r in refused] == [False, False]
+    assert all("read-only" in r.reason for r in refused), refused
+    (banana,) = _set(probe, spin, "/fusion_node", algorithm__triangulation__reproj_gate_px="banana")
+    assert not banana.successful and "expected a float" in banana.reason
+    (negative,) = _set(probe, spin, "/fusion_node", algorithm__triangulation__min_views=0)
+    assert not negative.successful and negative.reason
+    assert fusion.config.triangulation.min_views == 2
+    (ok,) = _set(probe, spin, "/fusion_node", algorithm__triangulation__reproj_gate_px=12)
+    assert ok.successful, ok.reason
+    assert fusion.fusion.config.triangulation.reproj_gate_px == 12.0
+    assert fusion.get_parameter("cameras").value == ["cam0", "cam1", "cam2", "cam3"]

@@ -101,6 +101,18 @@ def _same_type(value: Any, default: Any) -> bool:
     return isinstance(value, type(default))
 
 
+# Ranges of the run-time settable numbers that no config class checks on
+# construction (triangulate() checks some only when called: a frame set too late).
+RUNTIME_RANGES: dict[str, tuple[float, float]] = {
+    "confirm_frames": (1, float("inf")),
+    "triangulation.min_views": (2, float("inf")),
+    "triangulation.reproj_gate_px": (0, float("inf")),
+    "triangulation.gate_reference_width": (0, float("inf")),
+    "triangulation.min_confidence": (0, 1),
+    "triangulation.weight_floor": (0, 1),
+}
+
+
 def _refused(reason: str) -> SetParametersResult:
     return SetParametersResult(successful=False, reason=reason)
 
@@ -258,6 +270,9 @@ class FusionNode(Node):
                     f"{param.name}={value!r} is a {type(value).__name__}; expected a "
                     f"{type(default).__name__} like the default {default!r}"
                 )
+            lo, hi = RUNTIME_RANGES.get(name, (-float("inf"), float("inf")))
+            if not lo <= value <= hi:
+                return _refused(f"{param.name}={value!r} is outside [{lo}, {hi}]")
             algorithm[name] = self._coerce(value, default)
         try:
             config = FusionConfig.from_dict(algorithm)
