@@ -14,6 +14,7 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.event_handler import QoSRequestedIncompatibleQoSInfo, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -177,7 +178,11 @@ def qos_from_params(
     ``depth``). Mismatched QoS silently drops messages, so the choice is logged.
     """
     param = f"{name}_reliability"
-    value = node.declare_parameter(param, default).value
+    # The QoS of an endpoint is fixed once it exists.
+    descriptor = ParameterDescriptor(
+        description=f"QoS reliability of {name}: one of {RELIABILITY_CHOICES}", read_only=True
+    )
+    value = node.declare_parameter(param, default, descriptor).value
     if value not in RELIABILITY_CHOICES:
         raise StartupError(
             f"parameter {param}={value!r} of node {node.get_fully_qualified_name()} is not one of "

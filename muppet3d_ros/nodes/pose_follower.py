@@ -16,7 +16,9 @@ from typing import Any
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from muppet3d_msgs.msg import AnimalPose3D, AnimalPose3DArray, IdentityTable
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from ..core.head import head_pose
 from ..core.keypoints import reorder_index
@@ -28,7 +30,13 @@ class PoseFollower(Node):
         # node_options (namespace, cli_args, ...) place the node in a shared process.
         super().__init__("pose_follower", **node_options)
         # -1: follow the lowest confirmed id present, switching only when it disappears.
-        self.follow_id = int(self.declare_parameter("follow_id", -1).value)
+        follow = ParameterDescriptor(
+            description="identity to follow; -1: the lowest confirmed one (settable at run time)",
+            integer_range=[IntegerRange(from_value=-1, to_value=2**31 - 1, step=1)],
+        )
+        self.follow_id = int(self.declare_parameter("follow_id", -1, follow).value)
+        # rclpy has checked type and range by the time this runs.
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.diagnostics = Diagnostics(self)
         self.table: IdentityTable | None = None
         self.current = self.follow_id
@@ -44,6 +52,13 @@ class PoseFollower(Node):
         subscribe(self, IdentityTable, "/muppet3d/identities", self.on_table, latched_qos())
         self.pub = self.create_publisher(PoseStamped, "~/head_pose", 10)
         self.get_logger().info(f"following id {self.follow_id} (-1: lowest confirmed)")
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        for param in params:
+            if param.name == "follow_id":
+                self.follow_id = self.current = int(param.value)
+                self.get_logger().info(f"now following id {self.follow_id} (-1: lowest confirmed)")
+        return SetParametersResult(successful=True)
 
     def on_table(self, msg: IdentityTable) -> None:
         self.table = msg
