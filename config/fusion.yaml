@@ -25,10 +25,10 @@
     sync:
       # Largest difference between the capture times (stamp less the camera's learned
       # shutter phase) of the views of one frame set (s), until the frame period is
-      # learned; keep it under half a frame period.
+      # learned, and the smallest after; keep it under half a frame period.
       slop_s: 0.010
-      # Once the frame period is learned, the window is this fraction of it (<= 0.5);
-      # 0 keeps slop_s.
+      # Once the frame period is learned, the window grows to this fraction of it
+      # (<= 0.5); 0 keeps slop_s.
       slop_period_fraction: 0.5
       # Wait (wall clock) for a missing view after a window's first message, beyond
       # how much later that camera's frames typically arrive (s).

@@ -201,7 +201,9 @@ class DetectionGraph:
 
     def _on_diagnostics(self, msg: Any) -> None:
         for status in msg.status:
-            self.diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
+            # Statuses are "<node>: <task>"; the figures are kept per node.
+            node = status.name.partition(": ")[0]
+            self.diagnostics.setdefault(node, {}).update({kv.key: kv.value for kv in status.values})
 
     def spin(self, seconds: float) -> None:
         end = time.monotonic() + seconds

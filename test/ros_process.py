@@ -63,7 +63,8 @@ def node_diagnostics(node: Node, fqn: str) -> dict[str, str]:
 
     def on_diagnostics(msg: DiagnosticArray) -> None:
         for status in msg.status:
-            if status.name == fqn:
+            # diagnostic_updater style: "<node>: <task>", one status per task.
+            if status.name.partition(": ")[0] == fqn:
                 values.update({kv.key: kv.value for kv in status.values})
 
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)

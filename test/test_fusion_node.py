@@ -74,7 +74,12 @@ def tracks_message(rig, cam: str, k: int, stamp_ns: int) -> Detection2DArray:
 
 
 def fusion_diag(msg: DiagnosticArray) -> dict[str, str]:
-    return {kv.key: kv.value for st in msg.status if st.name == "/fusion_node" for kv in st.values}
+    return {
+        kv.key: kv.value
+        for st in msg.status
+        if st.name.partition(": ")[0] == "/fusion_node"
+        for kv in st.values
+    }
 
 
 def test_fusion_node_fuses_four_cameras_latches_identities_and_exits_cleanly():

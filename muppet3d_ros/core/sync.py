@@ -12,12 +12,14 @@ stalls on a missing input, and it learns the rig's timing from the stream itself
   message's *capture time* (its stamp minus its camera's phase) takes that out,
   and sets are grouped on capture times. The window is anchored at the oldest
   buffered capture time (the *pivot*) and spans ``[pivot, pivot + window]``: the
-  window is ``slop`` until the frame period is known, then
+  window is ``slop`` until the frame period is known, then grows to
   ``slop_period_fraction`` of it, so one set is made per capture period however
   far apart the shutters and however much the stamps jitter.
 * **Decided views.** A set is emitted as soon as every live camera is decided for
   its window: it has a message inside it, or it already has a newer one (stamps
-  being monotonic per camera, it will never fill the window).
+  being monotonic per camera, it will never fill the window). Until the frame
+  period is known, only a message past twice the window decides its camera: one
+  just past it may be the same capture of a shutter further off than the slop.
 * **Late cameras.** Otherwise the set waits ``deadline`` after the pivot arrived
   (wall clock), plus how much later the missing camera's frames typically
   arrive than the pivot camera's (:meth:`FrameSynchronizer.arrival_lag_s`): a
@@ -87,8 +89,7 @@ def _circular_mean_ns(deltas: Iterable[float], period_ns: int) -> float:
     """Mean of ``deltas`` on the circle of one frame period, in ``(-period/2, period/2]``.
 
     Phases of shutters half a period apart wrap around; a plain mean or median
-    of such samples would mix the two sides. Plain floats: numpy costs more on
-    the few samples of one pair of cameras.
+    of such samples would mix the two sides.
     """
     k = 2 * math.pi / period_ns
     angles = [d * k for d in deltas]
@@ -97,7 +98,8 @@ def _circular_mean_ns(deltas: Iterable[float], period_ns: int) -> float:
 
 class _PhaseSamples:
     """Recent stamp differences between two cameras' frames of one capture, with the
-    running sums of their circular mean (a full re-sum per message costs too much)."""
+    running sums of their circular mean (see :func:`_circular_mean_ns`; a full
+    re-sum per message costs too much)."""
 
     def __init__(self) -> None:
         self.deltas = collections.deque[int](maxlen=LEARN_WINDOW)
@@ -226,6 +228,10 @@ class RigTiming:
         periods = [p for p in self._camera_period.values() if p is not None]
         if periods:
             self.period_ns = max(1, round(statistics.median(periods)))
+        else:
+            # Until then the smallest step seen: a dropped frame only lengthens a step,
+            # and a window from too long a period would merge two captures.
+            self.period_ns = max(1, min(step_ns, self.period_ns or step_ns))
 
     def _learn_phase(self, cam: str, stamp_ns: int, untrusted: set[str]) -> None:
         period = self.period_ns
@@ -366,8 +372,7 @@ class FrameSynchronizer:
     Args:
         cameras: camera names; frame-set views follow this order.
         slop_ns: largest capture-time difference between the views of one set
-            until the frame period is learned (and always if
-            ``slop_period_fraction`` is 0).
+            until the frame period is learned, and the smallest after.
         deadline_ns: how long (wall clock) a window waits for a missing camera after
             its oldest message arrived, beyond that camera's learned arrival lag.
         stale_timeout_ns: a camera silent this long (wall clock) stops holding the
@@ -383,9 +388,9 @@ class FrameSynchronizer:
             of it.
         max_wait_ns: longest wall-clock wait for a camera whose frames typically
             arrive later than the others' (the deadline, if that is longer).
-        slop_period_fraction: once the frame period is learned, the window is this
-            fraction of it (at most 0.5, so it never reaches the next capture); 0
-            keeps ``slop_ns``.
+        slop_period_fraction: once the frame period is learned, the window grows to
+            this fraction of it (at most 0.5, so it never reaches the next capture);
+            0 keeps ``slop_ns``.
     """
 
     def __init__(
@@ -555,9 +560,9 @@ class FrameSynchronizer:
     def window_ns(self) -> int:
         """Largest capture-time difference between the views of one set, now."""
         period = self.timing.period_ns
-        if period is None or self.slop_period_fraction == 0:
+        if period is None:
             return self.slop_ns
-        return round(self.slop_period_fraction * period)
+        return max(self.slop_ns, round(self.slop_period_fraction * period))
 
     def buffered(self) -> dict[str, int]:
         """Messages waiting per camera."""
@@ -658,10 +663,14 @@ class FrameSynchronizer:
             pivot_key, pivot = heads[pivot_cam]
             end = pivot_key + window
             present = {c: p for c, (key, p) in heads.items() if key <= end}
+            # Before the frame period is known (see the module docstring).
+            past = end if self.timing.period_ns is not None else end + window
             undecided = [
                 c
                 for c in self.cameras
-                if not (self._stale[c] or self._offset[c]) and c not in present and c not in heads
+                if not (self._stale[c] or self._offset[c])
+                and c not in present
+                and not (c in heads and heads[c][0] > past)
             ]
             if undecided and now_ns - pivot.arrival_ns < self._wait_ns(pivot_cam, undecided):
                 return out

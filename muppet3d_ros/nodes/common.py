@@ -32,6 +32,8 @@ EXIT_STARTUP_ERROR = 2
 TEARDOWN_TIMEOUT_S = 4.0
 
 RELIABILITY_CHOICES = ("reliable", "best_effort", "sensor_data")
+# An input silent this long after its last message (or the start) is WARN (s).
+STALE_INPUT_S = 3.0
 # Topics every node has, left out of the per-topic match counts.
 INFRASTRUCTURE_TOPICS = frozenset({"/diagnostics", "/rosout", "/parameter_events"})
 
@@ -277,18 +279,23 @@ def subscribe(
     """``node.create_subscription`` with :func:`qos_events` for the same topic and profile.
 
     With ``diagnostics``, messages the subscription never received
-    (:class:`SequenceGaps`) are counted as ``not_received/<topic>``.
+    (:class:`SequenceGaps`) are counted as ``not_received/<topic>``, and the
+    topic gets its own status, WARN while it has no publisher or no data
+    (:meth:`Diagnostics.watch`).
     """
     events = qos_events(node, topic, qos, fix)
     if diagnostics is None:
         return node.create_subscription(msg_type, topic, callback, qos, event_callbacks=events)
     gaps = SequenceGaps()
     key = f"not_received/{topic.lstrip('/')}"
+    resolved = node.resolve_topic_name(topic)
+    diagnostics.watch(resolved)
 
     def counted(msg: object, info: dict) -> None:
         missed = gaps.missed(info.get("publication_sequence_number"))
         if missed:
             diagnostics.count(key, missed)
+        diagnostics.received(resolved)
         callback(msg)
 
     return node.create_subscription(msg_type, topic, counted, qos, event_callbacks=events)
@@ -326,9 +333,23 @@ class Diagnostics:
     nothing arrives, or that nobody listens.
     """
 
-    def __init__(self, node: Node, period_s: float = 1.0, window: int = 300) -> None:
+    def __init__(
+        self,
+        node: Node,
+        period_s: float = 1.0,
+        window: int = 300,
+        task: str = "status",
+        stale_after_s: float = STALE_INPUT_S,
+    ) -> None:
         self._node = node
         self._name = node.get_fully_qualified_name()
+        self._task = task
+        # diagnostic_updater names the device; a node in a camera's namespace serves it.
+        self.hardware_id = node.get_namespace().strip("/").split("/")[-1] or node.get_name()
+        self._stale_after_s = stale_after_s
+        self._started = time.monotonic()
+        self._inputs: dict[str, float | None] = {}
+        self._tasks: dict[str, tuple[bytes, str, str]] = {}
         self.counters: collections.Counter[str] = collections.Counter()
         self.values: dict[str, str] = {}
         self._events: collections.Counter[str] = collections.Counter()
@@ -358,6 +379,46 @@ class Diagnostics:
         """Set the health level (``DiagnosticStatus.OK/WARN/ERROR/STALE``) and its reason."""
         self._level, self._message = level, message
 
+    def task(self, name: str, level: bytes, message: str, hardware_id: str = "") -> None:
+        """Set another status of this node, published as ``<node>: <name>``."""
+        self._tasks[name] = (level, message, hardware_id or self.hardware_id)
+
+    def watch(self, topic: str) -> None:
+        """Report input ``topic`` (resolved name) as its own status: WARN with no publisher or data."""
+        self._inputs.setdefault(topic, None)
+
+    def received(self, topic: str) -> None:
+        self._inputs[topic] = time.monotonic()
+
+    def _input_statuses(self, now: float) -> list[DiagnosticStatus]:
+        out = []
+        for topic, last in sorted(self._inputs.items()):
+            publishers = self._node.count_publishers(topic)
+            silent = now - (self._started if last is None else last)
+            if publishers == 0:
+                level, message = DiagnosticStatus.WARN, "no publisher"
+            elif silent > self._stale_after_s:
+                level, message = DiagnosticStatus.WARN, f"no data for {silent:.1f} s"
+            else:
+                level, message = DiagnosticStatus.OK, "receiving"
+            parts = topic.strip("/").split("/")
+            # /<cam>/... topics come from that camera; others from this node's device.
+            device = parts[0] if len(parts) > 1 and parts[0] != "muppet3d" else self.hardware_id
+            values = [
+                KeyValue(key="publishers", value=str(publishers)),
+                KeyValue(key="silent_s", value=f"{silent:.2f}"),
+            ]
+            out.append(
+                DiagnosticStatus(
+                    level=level,
+                    name=f"{self._name}: input {topic}",
+                    message=message,
+                    hardware_id=device,
+                    values=values,
+                )
+            )
+        return out
+
     def snapshot(self) -> dict[str, str]:
         """All figures as strings, as they are published."""
         now = time.monotonic()
@@ -385,13 +446,19 @@ class Diagnostics:
         self._last = time.monotonic()
         msg = DiagnosticArray()
         msg.header.stamp = self._node.get_clock().now().to_msg()
+        # Named "<node>: <task>" with a hardware id, as diagnostic_updater does.
         msg.status = [
             DiagnosticStatus(
                 level=self._level,
-                name=self._name,
+                name=f"{self._name}: {self._task}",
                 message=self._message,
-                hardware_id=self._node.get_name(),
+                hardware_id=self.hardware_id,
                 values=[KeyValue(key=k, value=v) for k, v in values.items()],
-            )
+            ),
+            *(
+                DiagnosticStatus(level=level, name=f"{self._name}: {name}", message=text, hardware_id=hw)
+                for name, (level, text, hw) in sorted(self._tasks.items())
+            ),
+            *self._input_statuses(time.monotonic()),
         ]
         self._pub.publish(msg)

@@ -178,7 +178,8 @@ class FusionNode(Node):
             raise StartupError(f"fusion_node parameters: {exc}") from exc
 
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.diagnostics = Diagnostics(self)
+        self.diagnostics = Diagnostics(self, task="fusion")
+        self.diagnostics.task("calibration", DiagnosticStatus.ERROR, "no rig calibration yet")
         self.fusion: Fusion | None = None
         self._calibration_msg: RigCalibration | None = None
         self._last_log: dict[str, float] = {}
@@ -308,6 +309,7 @@ class FusionNode(Node):
         self.rig = self._own_cameras(rig, source)
         self.fusion = Fusion(self.rig, self.config)
         self.get_logger().info(f"rig calibration from {source}: {self.rig.names}")
+        self.diagnostics.task("calibration", DiagnosticStatus.OK, f"from {source}")
         self._check_plausible(source)
         self._publish_tf()
 
