@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 import rclpy
 import yaml
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from muppet3d_msgs.msg import Detection2DArray
 from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -175,3 +177,29 @@ def test_set_parameters_refuses_fixed_and_wrong_values_and_applies_the_rest(grap
     assert ok.successful, ok.reason
     assert fusion.fusion.config.triangulation.reproj_gate_px == 12.0
     assert fusion.get_parameter("cameras").value == ["cam0", "cam1", "cam2", "cam3"]
+
+
+def test_diagnostics_warn_for_inputs_without_publisher_and_error_without_calibration(graph):
+    _, probe, spin = graph()
+    statuses: dict[str, DiagnosticStatus] = {}
+    probe.create_subscription(
+        DiagnosticArray,
+        "/diagnostics",
+        lambda m: statuses.update({s.name: s for s in m.status}),
+        10,
+    )
+    assert spin(lambda: "/fusion_node: input /cam1/tracks" in statuses)
+    cam1 = statuses["/fusion_node: input /cam1/tracks"]
+    assert (cam1.level, cam1.message, cam1.hardware_id) == (
+        DiagnosticStatus.WARN,
+        "no publisher",
+        "cam1",
+    )
+    calibration = statuses["/fusion_node: calibration"]
+    assert calibration.level == DiagnosticStatus.ERROR
+    assert "/fusion_node: fusion" in statuses
+    # A publisher that sends nothing: still WARN once the input has been silent too long.
+    probe.create_publisher(Detection2DArray, "/cam1/tracks", 10)
+    silent = "/fusion_node: input /cam1/tracks"
+    assert spin(lambda: statuses[silent].message.startswith("no data for"), timeout=8)
+    assert statuses[silent].level == DiagnosticStatus.WARN

@@ -384,7 +384,7 @@ class Diagnostics:
         self._tasks[name] = (level, message, hardware_id or self.hardware_id)
 
     def watch(self, topic: str) -> None:
-        """Report input ``topic`` (resolved name) as its own status: WARN with no publisher or data."""
+        """Report input ``topic`` (resolved) as its own status: WARN with no publisher or data."""
         self._inputs.setdefault(topic, None)
 
     def received(self, topic: str) -> None:
@@ -456,7 +456,9 @@ class Diagnostics:
                 values=[KeyValue(key=k, value=v) for k, v in values.items()],
             ),
             *(
-                DiagnosticStatus(level=level, name=f"{self._name}: {name}", message=text, hardware_id=hw)
+                DiagnosticStatus(
+                    level=level, name=f"{self._name}: {name}", message=text, hardware_id=hw
+                )
                 for name, (level, text, hw) in sorted(self._tasks.items())
             ),
             *self._input_statuses(time.monotonic()),
