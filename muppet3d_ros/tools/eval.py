@@ -6,7 +6,10 @@ Inputs:
                                  fusion on any detector's recorded output)
   a 3D-POP sequence directory    pose model on its videos, or --pred tracks3d.csv to
                                  score tracks made elsewhere
-Writes tracks3d.csv, mot/, metrics.json, report.md and plots into --out.
+Writes tracks3d.csv, mot/, metrics.json, report.md and plots into --out. A bag
+without /ground_truth/poses (a lab's own recording) gets tracks3d.csv, mot/ and a
+report of what is known without truth (identities, track lengths, views per
+keypoint, reprojection errors); the scores are left out and the report says so.
 """
 
 from __future__ import annotations
@@ -68,6 +71,23 @@ def _is_bag(path: Path) -> bool:
     return path.suffix == ".mcap" or (path / "metadata.yaml").exists() or any(path.glob("*.mcap"))
 
 
+def _has_truth(bag: Path) -> bool:
+    from muppet3d_ros.bag.reader import BagReader
+
+    with BagReader(bag) as reader:
+        return "/ground_truth/poses" in reader.topics
+
+
+def _print_no_truth(summary: dict, out: Path) -> None:
+    ids, reproj = summary["identities"], summary["reprojection_error_px"]
+    median = reproj["median"]
+    print(
+        f"{summary['frame_sets']} frame sets, {ids['count']} identities, reprojection error "
+        f"median {'-' if median is None else f'{median:.2f}'} px; {summary['scores']} "
+        f"-> {out}/report.md"
+    )
+
+
 def _score_csv(args: argparse.Namespace) -> dict:
     seq = load_sequence(args.input)
     pred = read_tracks3d_csv(args.pred)
@@ -115,6 +135,12 @@ def run(args: argparse.Namespace) -> int:
             from muppet3d_ros.models.base import load_estimator
 
             estimator = load_estimator(args.model, args.weights or None, device=args.device)
+        if _is_bag(args.input) and not _has_truth(args.input):
+            from muppet3d_ros.eval.no_truth import describe_bag
+
+            summary = describe_bag(args.input, args.out, args.source, config, estimator)
+            _print_no_truth(summary, args.out)
+            return 0
         if _is_bag(args.input):
             metrics = evaluate_bag(args.input, args.out, args.source, config, estimator, args.match)
         elif args.pred:
