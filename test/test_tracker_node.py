@@ -171,3 +171,31 @@ def test_messages_overwritten_in_a_stalled_node_are_counted(node) -> None:
     frames = int(counters["frames"])
     assert frames < 31
     assert int(counters["not_received/detections"]) == 31 - frames, counters
+
+
+def test_one_tracker_node_serves_several_cameras(node) -> None:
+    cams = ["cam0", "cam1"]
+    received: dict[str, list[Detection2DArray]] = {c: [] for c in cams}
+    counters = node_diagnostics(node, "/tracker_node")
+    pubs = [node.create_publisher(Detection2DArray, f"/{c}/detections", 10) for c in cams]
+    subs = [
+        node.create_subscription(Detection2DArray, f"/{c}/tracks", received[c].append, 10)
+        for c in cams
+    ]
+    proc = start("tracker_node", ["--ros-args", "-p", "cameras:=[cam0, cam1]"])
+    try:
+        assert spin_until(node, lambda: matched_both_ways(counters, pubs, subs), timeout=30), (
+            f"tracker node never matched: {counters}"
+        )
+        for k in range(5):
+            # Different scenes per camera: each camera's SORT must keep its own tracks.
+            pubs[0].publish(message(k, [detection(100.0 + 5 * k, 100.0)]))
+            pubs[1].publish(message(k, [detection(400.0, 300.0), detection(200.0, 50.0)]))
+            assert spin_until(
+                node, lambda k=k: all(len(r) == k + 1 for r in received.values()), timeout=10
+            ), f"no tracks for frame {k}: {[len(r) for r in received.values()]}"
+    finally:
+        code, out = stop(proc)
+    assert code == 0, out
+    assert [d.track_id for d in received["cam0"][-1].detections] == [1]
+    assert sorted(d.track_id for d in received["cam1"][-1].detections) == [1, 2]
