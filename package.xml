@@ -7,8 +7,6 @@
   <maintainer email="muppet3d@example.org">muppet3d_ros maintainers</maintainer>
   <license>MIT</license>
 
-  <buildtool_depend>ament_python</buildtool_depend>
-
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
@@ -28,16 +26,18 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-pandas</exec_depend>
-  <exec_depend>python3-pytorch-pip</exec_depend>
-  <exec_depend>python3-torchvision-pip</exec_depend>
+  <exec_depend>rviz2</exec_depend>
+  <!-- Ubuntu 24.04's apt torch and torchvision, built against its numpy 1.26. -->
+  <exec_depend>python3-torch</exec_depend>
+  <exec_depend>python3-torchvision</exec_depend>
   <exec_depend>python3-filterpy-pip</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
-  <exec_depend>python3-motmetrics-pip</exec_depend>
-  <exec_depend>python3-trackeval-pip</exec_depend>
+  <!-- motmetrics, trackeval and aniposelib (evaluation only) have no rosdep key:
+       pip install -r requirements.txt -c constraints.txt installs them (README). -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
-  <test_depend>python3-mcap-ros2-support-pip</test_depend>
+  <test_depend>mcap-ros2-support</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
