@@ -60,7 +60,8 @@ def launch_file(monkeypatch):
     }
 
     def nodes(**args):
-        return module._graph({**defaults, **args})
+        # A process per node, so that each node's parameters can be seen.
+        return module._graph({**defaults, "one_process": "false", **args})
 
     return nodes
 
