@@ -208,3 +208,36 @@ def test_noise_outliers_misses_false_positives(seq):
     # About one false positive per image, and some misses.
     assert n_gt - 0.3 * n_gt < n_det - n_frames < n_gt
     assert all((d.track_ids == -1).all() for f in dets for d in f)
+
+
+def _errors_and_confidences(seq, noise):
+    """Per in-image keypoint of every detected animal: pixel error and confidence."""
+    dets = noisy_sequence(seq, noise, seed=2)
+    errs, confs = [], []
+    for t in range(0, seq.n_frames, 4):
+        for c in range(len(seq.rig)):
+            gt, d = seq.gt_detections(t, c), dets[t][c]
+            cg = (gt.boxes[:, :2] + gt.boxes[:, 2:]) / 2
+            cd = (d.boxes[:, :2] + d.boxes[:, 2:]) / 2
+            j = np.argmin(np.linalg.norm(cg[:, None] - cd[None], axis=-1), axis=1)
+            inside = np.isfinite(gt.keypoints[..., 0])
+            e = np.linalg.norm(d.keypoints[j, :, :2] - gt.keypoints[..., :2], axis=-1)
+            errs.append(e[inside])
+            confs.append(d.keypoints[j, :, 2][inside])
+    return np.concatenate(errs), np.concatenate(confs)
+
+
+def test_confidence_modes_mean_different_things(seq):
+    exact = dict(
+        outlier_rate=0.0, swap_rate=0.0, false_positives=0.0, miss_rate=0.0, occluded_miss_rate=0.0
+    )
+    err, conf = _errors_and_confidences(seq, DetectionNoise(**exact))
+    low, high = conf < 0.3, conf > 0.7
+    visibility_ratio = np.median(err[low]) / np.median(err[high])
+    err, conf = _errors_and_confidences(seq, DetectionNoise(confidence="error", **exact))
+    low, high = conf < 0.3, conf > 0.7
+    # Error: a low confidence marks a point much farther off than it does for visibility.
+    assert low.mean() > 0.05
+    assert np.median(err[low]) / np.median(err[high]) > 2 * visibility_ratio
+    with pytest.raises(ValueError, match="confidence mode"):
+        DetectionNoise(confidence="guess")

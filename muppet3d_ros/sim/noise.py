@@ -15,9 +15,15 @@ What it does to each ground-truth animal in a view (see :class:`DetectionNoise`)
   probability ``outlier_rate``;
 - swaps left/right eyes and shoulders with probability ``swap_rate``;
 - keypoints outside the image are NaN with confidence 0;
-- confidence falls with the error (``exp(-e^2 / 2 s^2)`` with ``s`` =
-  ``confidence_scale`` x the jitter sigma) plus a little noise, so
-  confidence-weighted triangulation has something to work with;
+- ``confidence="visibility"`` (default; a pose model's habit): confidence
+  falls with the error (``exp(-e^2 / 2 s^2)`` with ``s`` =
+  ``confidence_scale`` x the jitter sigma) and is lower where occluded, plus a
+  little noise, so a hidden keypoint gets a low confidence but stays placed
+  close to the truth;
+- ``confidence="error"`` (other detectors): each keypoint draws a quality,
+  lower where occluded, that sets both its confidence and its jitter (up to
+  ``0.6 + error_mode_spread`` times the sigma at quality 0), and gross outliers
+  get a low confidence: a low confidence means a wrong point;
 - box corners jitter by ``box_noise`` of the box size; score is high for
   well-visible animals, lower for occluded ones;
 - adds Poisson(``false_positives``) spurious detections per image with low
@@ -39,6 +45,8 @@ from muppet3d_ros.sim.sequence import SimSequence
 from muppet3d_ros.sim.visibility import OCCLUDED, OUTSIDE
 
 _RAYLEIGH_MEDIAN = np.sqrt(2 * np.log(2))  # median radius of a unit 2D Gaussian
+#: What a detection's keypoint confidence follows (see the module docstring).
+CONFIDENCE_MODES = ("visibility", "error")
 
 
 @dataclass
@@ -54,6 +62,14 @@ class DetectionNoise:
     swap_rate: float = 0.01
     box_noise: float = 0.03
     confidence_scale: float = 3.0
+    confidence: str = "visibility"
+    error_mode_spread: float = 12.0
+
+    def __post_init__(self) -> None:
+        if self.confidence not in CONFIDENCE_MODES:
+            raise ValueError(
+                f"confidence mode {self.confidence!r}; expected one of {CONFIDENCE_MODES}"
+            )
 
     def sigma_px(self, width: int) -> float:
         """Per-axis keypoint jitter sigma at image width ``width``."""
@@ -89,24 +105,15 @@ def noisy_detections(
     occ_frac = (vis == OCCLUDED).sum(1) / np.maximum(inside.sum(1), 1)
     detected = rng.random(n) >= noise.miss_rate + noise.occluded_miss_rate * occ_frac
 
-    sigma = noise.sigma_px(W) * np.where(vis == OCCLUDED, noise.occluded_error_factor, 1.0)
-    offset = rng.normal(size=(n, NUM_KEYPOINTS, 2)) * sigma[..., None]
-    size = (box[:, 2:] - box[:, :2])[:, None, :]
-    outlier = rng.random((n, NUM_KEYPOINTS)) < noise.outlier_rate
-    gross = box[:, None, :2] + rng.random((n, NUM_KEYPOINTS, 2)) * size - xy
-    offset = np.where(outlier[..., None], gross, offset)
-    xy_noisy = xy + offset
-    swap = rng.random(n) < noise.swap_rate
-    for a, b in FLIP_PAIRS:
-        xy_noisy[swap, a], xy_noisy[swap, b] = xy_noisy[swap, b].copy(), xy_noisy[swap, a].copy()
-    err = np.linalg.norm(xy_noisy - xy, axis=-1)
-    conf_sigma = noise.confidence_scale * noise.sigma_px(W)
-    conf = np.exp(-0.5 * (err / conf_sigma) ** 2) * np.where(vis == OCCLUDED, 0.6, 1.0)
-    conf = np.clip(conf + rng.normal(0, 0.05, conf.shape), 0.01, 1.0)
+    if noise.confidence == "error":
+        xy_noisy, conf = _error_following(xy, vis, box, rng, noise, W)
+    else:
+        xy_noisy, conf = _visibility_following(xy, vis, box, rng, noise, W)
     xy_noisy[~inside] = np.nan
     conf[~inside] = 0.0
 
-    box_noisy = box + rng.normal(size=box.shape) * noise.box_noise * np.tile(size[:, 0], 2)
+    size = box[:, 2:] - box[:, :2]
+    box_noisy = box + rng.normal(size=box.shape) * noise.box_noise * np.tile(size, 2)
     box_noisy = np.clip(box_noisy, 0, [W, H, W, H])
     score = np.clip(0.97 - 0.4 * occ_frac + rng.normal(0, 0.02, n), 0.05, 1.0)
     kp = np.concatenate([xy_noisy, conf[..., None]], axis=-1)
@@ -124,6 +131,73 @@ def noisy_detections(
     kps = np.concatenate([kp[detected], fp_kp])
     order = rng.permutation(len(boxes))
     return Detections(boxes[order], scores[order], kps[order], **meta)
+
+
+def _jitter_and_swap(
+    xy: np.ndarray,
+    offset: np.ndarray,
+    box: np.ndarray,
+    outlier: np.ndarray,
+    rng: np.random.Generator,
+    noise: DetectionNoise,
+) -> np.ndarray:
+    """``xy`` moved by ``offset``, gross outliers anywhere in the box, left/right swaps."""
+    size = (box[:, 2:] - box[:, :2])[:, None, :]
+    gross = box[:, None, :2] + rng.random((len(xy), NUM_KEYPOINTS, 2)) * size - xy
+    offset = np.where(outlier[..., None], gross, offset)
+    xy_noisy = xy + offset
+    swap = rng.random(len(xy)) < noise.swap_rate
+    for a, b in FLIP_PAIRS:
+        xy_noisy[swap, a], xy_noisy[swap, b] = xy_noisy[swap, b].copy(), xy_noisy[swap, a].copy()
+    return xy_noisy
+
+
+def _visibility_following(
+    xy: np.ndarray,
+    vis: np.ndarray,
+    box: np.ndarray,
+    rng: np.random.Generator,
+    noise: DetectionNoise,
+    W: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Noisy keypoints and confidences that mostly say whether a keypoint is hidden."""
+    n = len(xy)
+    sigma = noise.sigma_px(W) * np.where(vis == OCCLUDED, noise.occluded_error_factor, 1.0)
+    offset = rng.normal(size=(n, NUM_KEYPOINTS, 2)) * sigma[..., None]
+    outlier = rng.random((n, NUM_KEYPOINTS)) < noise.outlier_rate
+    xy_noisy = _jitter_and_swap(xy, offset, box, outlier, rng, noise)
+    err = np.linalg.norm(xy_noisy - xy, axis=-1)
+    conf_sigma = noise.confidence_scale * noise.sigma_px(W)
+    conf = np.exp(-0.5 * (err / conf_sigma) ** 2) * np.where(vis == OCCLUDED, 0.6, 1.0)
+    conf = np.clip(conf + rng.normal(0, 0.05, conf.shape), 0.01, 1.0)
+    return xy_noisy, conf
+
+
+def _error_following(
+    xy: np.ndarray,
+    vis: np.ndarray,
+    box: np.ndarray,
+    rng: np.random.Generator,
+    noise: DetectionNoise,
+    W: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Noisy keypoints and confidences where a low confidence means a large error.
+
+    A quality ``q`` per keypoint (Beta, mean 0.8 visible, 0.44 occluded) is the
+    confidence and widens the jitter to ``0.6 + spread (1 - q)^2`` sigmas, so a
+    hidden keypoint is both low-confidence and badly placed; gross outliers keep
+    only a fraction of their quality.
+    """
+    n = len(xy)
+    occluded = vis == OCCLUDED
+    q = np.where(occluded, rng.beta(2.0, 2.5, occluded.shape), rng.beta(6.0, 1.5, vis.shape))
+    sigma = noise.sigma_px(W) * (0.6 + noise.error_mode_spread * (1.0 - q) ** 2)
+    offset = rng.normal(size=(n, NUM_KEYPOINTS, 2)) * sigma[..., None]
+    outlier = rng.random((n, NUM_KEYPOINTS)) < noise.outlier_rate
+    q = np.where(outlier, q * rng.uniform(0.05, 0.5, q.shape), q)
+    xy_noisy = _jitter_and_swap(xy, offset, box, outlier, rng, noise)
+    conf = np.clip(q + rng.normal(0, 0.05, q.shape), 0.01, 1.0)
+    return xy_noisy, conf
 
 
 def frame_rng(seed: int, t: int, cam: int) -> np.random.Generator:

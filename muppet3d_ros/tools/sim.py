@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from muppet3d_ros.sim.export import JPEG_QUALITY, export, export_pop3d
-from muppet3d_ros.sim.noise import DetectionNoise
+from muppet3d_ros.sim.noise import CONFIDENCE_MODES, DetectionNoise
 from muppet3d_ros.sim.scenario import Scenario
 from muppet3d_ros.sim.sequence import generate
 
@@ -108,6 +108,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--detections", action="store_true", help="add /<cam>/detections from the noise model"
     )
+    parser.add_argument(
+        "--confidence",
+        choices=CONFIDENCE_MODES,
+        default="visibility",
+        help="what the simulated detector's keypoint confidence follows: visibility "
+        "(hidden keypoints low but well placed) or error (low means badly placed)",
+    )
     parser.add_argument("--pop3d", type=Path, help="also write the 3D-POP layout under this root")
 
 
@@ -146,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
         images=not args.no_images,
         raw_images=args.raw_images,
         detections=args.detections,
-        noise=DetectionNoise(),
+        noise=DetectionNoise(confidence=args.confidence),
         jpeg_quality=args.jpeg_quality,
     )
     t2 = time.perf_counter()
