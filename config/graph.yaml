@@ -7,3 +7,8 @@ batch_pose: true
 # Rig calibration (our YAML or an Anipose calibration.toml); empty: the fusion
 # node takes it from the latched /muppet3d/calibration topic (bags carry it).
 calibration: ""
+# Run the pose, tracker and fusion nodes in one graph_node process (true) or
+# one process per node (false). One process hands detections and tracks over
+# in memory and saves an interpreter per node; on the 2-core machine measured
+# in the README it fuses more frame sets per second (`muppet3d bench live`).
+one_process: true

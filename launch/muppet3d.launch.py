@@ -14,7 +14,8 @@ player publish /clock from the recording and every node follow it.
 Camera drivers publish /<cam>/image_raw/compressed (or image_raw with
 compressed:=false); the outputs are /muppet3d/poses, /muppet3d/identities and
 /muppet3d/markers. The node list comes from muppet3d_ros.graph.node_specs, the
-same list `muppet3d demo` starts without a launch system.
+same list `muppet3d demo` starts without a launch system; with one_process
+(config/graph.yaml's default) those nodes run inside one graph_node.
 """
 
 from launch import LaunchDescription
@@ -24,7 +25,7 @@ from launch_ros.actions import Node
 
 from muppet3d_ros.bag.reader import BagReader
 from muppet3d_ros.bag.replay import replay_topics
-from muppet3d_ros.graph import NodeSpec, node_specs, share_dir
+from muppet3d_ros.graph import NodeSpec, load_graph_config, node_specs, share_dir
 
 PACKAGE = "muppet3d_ros"
 
@@ -63,6 +64,16 @@ def _graph(context):
     detections = arg("play_detections").lower() == "true"
     if detections:
         specs = [s for s in specs if s.executable != "pose_node"]
+    one = arg("one_process").lower() or str(load_graph_config().get("one_process", True))
+    if one.lower() == "true":
+        fusion = next(s for s in specs if s.executable == "fusion_node")
+        params = {
+            "cameras": fusion.params["cameras"],
+            "calibration": fusion.params["calibration"],
+            "compressed": arg("compressed").lower() == "true",
+            "pose": not detections,
+        }
+        specs = [NodeSpec("graph_node", "graph_node", params=params)]
     nodes = [_node(spec, sim_time) for spec in specs]
     if arg("bag"):
         # The player keeps wall time: it is the clock's source.
@@ -101,6 +112,12 @@ def generate_launch_description():
                 "use_sim_time", default_value="false", description="follow the bag's /clock"
             ),
             DeclareLaunchArgument("rviz", default_value="false", description="start RViz"),
+            DeclareLaunchArgument(
+                "one_process",
+                default_value="",
+                description="true: pose, tracker and fusion nodes in one graph_node process; "
+                "false: a process per node (default: config/graph.yaml)",
+            ),
             OpaqueFunction(function=_graph),
         ]
     )

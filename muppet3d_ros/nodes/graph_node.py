@@ -17,7 +17,8 @@ Parameters (its own; the nodes inside read theirs from their files, and from
 ``params_file``, a parameters YAML with keys ``/fusion_node``,
 ``/cam0/tracker_node``, ...: the process's own ``--ros-args`` are not passed
 on, as a ``-p cameras:=...`` meant for this node would reach every tracker):
-``cameras``, ``calibration``, ``compressed``, ``params_file``; replay
+``cameras``, ``calibration``, ``compressed``, ``params_file``, ``pose``
+(false: no pose node, the trackers take ``/<cam>/detections`` from DDS); replay
 ``bag``, ``rate``, ``paced``, ``max_in_flight``, ``exit_after_bag``,
 ``drain_s``; ``record`` (output bag) with ``record_topics``; ``follower``
 (start the example ``pose_follower``).
@@ -71,6 +72,7 @@ class GraphNode(Node):
         self.record_topics = declare("record_topics", Parameter.Type.STRING_ARRAY).value
         self.follower = bool(declare("follower", False).value)
         self.params_file = declare("params_file", "").value
+        self.pose = bool(declare("pose", True).value)
         if not self.cameras:
             raise StartupError('parameter cameras is empty; e.g. -p "cameras:=[cam0, cam1]"')
         self.nodes: list[Node] = []
@@ -86,6 +88,8 @@ class GraphNode(Node):
             compressed=self.compressed,
             batch_pose=True,
         )
+        if not self.pose:
+            specs = [s for s in specs if s.executable != "pose_node"]
         if self.follower:
             specs.append(NodeSpec("pose_follower", "pose_follower"))
         if self.record:
@@ -117,13 +121,15 @@ class GraphNode(Node):
             for s in specs
         }
         self.nodes = list(built.values())
-        pose = built["/pose_node"]
+        pose = built.get("/pose_node")
         fusion = built["/fusion_node"]
         for cam in self.cameras:
             tracker = built[f"/{cam}/tracker_node"]
-            pose.hand_over(cam, tracker.take_local_input())
+            if pose is not None:
+                pose.hand_over(cam, tracker.take_local_input())
             tracker.hand_over("", fusion.take_local_input(cam))
-        pose.hand_over_shed(fusion.take_local_shed())
+        if pose is not None:
+            pose.hand_over_shed(fusion.take_local_shed())
         self.fusion = fusion
         if "/bag_player" in built:
             built["/bag_player"].finished = self._on_bag_done
