@@ -290,6 +290,46 @@ def test_stamp_skew_beyond_the_sync_window(graph, tmp_path):
     assert len(late) == 4, timeline(recs, seq)
 
 
+def delay_topic(src, dst, topic: str, delay_ns: int) -> None:
+    """Copy a bag with ``topic`` logged (so played) ``delay_ns`` later; stamps unchanged."""
+    from muppet3d_ros.bag.qos import is_latched
+    from muppet3d_ros.bag.writer import BagWriter
+
+    store = make_typestore()
+    with BagReader(src, store) as reader, BagWriter(dst, store) as writer:
+        for name, info in reader.topics.items():
+            writer.add_topic(name, info.msgtype, latched=is_latched(info.qos))
+        messages = [
+            (m.stamp_ns + (delay_ns if m.topic == topic else 0), m.topic, m.data)
+            for m in reader.messages(list(reader.topics))
+        ]
+        for log_ns, name, data in sorted(messages, key=lambda m: m[0]):
+            writer.write_raw(name, log_ns, data)
+
+
+def test_a_correctly_stamped_camera_arriving_late_is_fused(graph, tmp_path):
+    seq, bag = scenario_bag(tmp_path, duration_s=8.0, seed=8)
+    late = tmp_path / "late"
+    lag_ns = 300_000_000
+    delay_topic(bag, late, "/cam3/detections", lag_ns)
+    before, after = play(graph, late)
+    assert_trackers_got_all(before, after, late)
+    # Lateness is latency: never a clock fault, never a reason to leave the camera out.
+    assert delta(before, after, FUSION, "sync/clock_offset_detected") == 0
+    assert delta(before, after, FUSION, "sync/dropped_clock_offset") == 0
+    lag_ms = float(after[FUSION]["arrival_lag_ms/cam3"])
+    assert abs(lag_ms - lag_ns * 1e-6) < 100, after[FUSION]
+    recs = poses_between(graph, at(seq, 1.5), at(seq, 8.0))
+    with_cam3 = np.mean([set(p.cameras) == set(CAMS) for p in recs])
+    assert with_cam3 > 0.95, with_cam3
+    MATRIX["cam3 frames 0.3 s late, stamps exact"] = {
+        "recovery_s": "n/a (no outage)",
+        "lost": 0,
+        "did": f"sync waits for cam3 (arrival lag {lag_ms:.0f} ms, reported as latency); "
+        f"{with_cam3:.0%} of sets fused from all 4 cameras, no clock warning",
+    }
+
+
 def bad_detection(kind: str, good):
     """A copy of the (rosbags) detection ``good``, broken the way ``kind`` says."""
     d = dataclasses.replace(good, score=0.9, keypoints=list(good.keypoints))

@@ -593,6 +593,11 @@ class FusionNode(Node):
         for cam, age in self.sync.staleness_s(now).items():
             self.diagnostics.set(f"staleness_s/{cam}", f"{age:.3f}")
             self.diagnostics.set(f"live/{cam}", cam in live)
+        # Upstream lag is latency, waited for; it never marks a camera as faulty.
+        for cam, lag in self.sync.arrival_lag_s().items():
+            self.diagnostics.set(f"arrival_lag_ms/{cam}", f"{lag * 1e3:.1f}")
+        for cam, phase in self.sync.capture_phases_s().items():
+            self.diagnostics.set(f"capture_phase_ms/{cam}", f"{phase * 1e3:.2f}")
         for kind, event in self.sync.pop_events():
             if kind in ("went_stale", "rejoined", "resets"):
                 self.get_logger().info(f"sync: {event}")
