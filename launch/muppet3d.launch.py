@@ -13,7 +13,7 @@ player publish /clock from the recording and every node follow it.
 
 Camera drivers publish /<cam>/image_raw/compressed (or image_raw with
 compressed:=false); the outputs are /muppet3d/poses, /muppet3d/identities and
-/muppet3d/markers. The node list comes from muppet3d_ros.graph.node_specs, the
+/muppet3d/markers. The node list comes from muppet3d_ros.live.graph.node_specs, the
 same list `muppet3d demo` starts without a launch system; with one_process
 (config/graph.yaml's default) those nodes run inside one graph_node.
 """
@@ -25,7 +25,7 @@ from launch_ros.actions import Node
 
 from muppet3d_ros.bag.reader import BagReader
 from muppet3d_ros.bag.replay import replay_topics
-from muppet3d_ros.graph import NodeSpec, load_graph_config, node_specs, share_dir
+from muppet3d_ros.live.graph import NodeSpec, load_graph_config, node_specs, share_dir
 
 PACKAGE = "muppet3d_ros"
 

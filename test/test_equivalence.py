@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from muppet3d_ros.eval.pipeline import run_on_bag
 from muppet3d_ros.eval.recorded import read_recorded_poses
-from muppet3d_ros.graph import LocalGraph, NodeSpec, node_specs
-from muppet3d_ros.pipeline import run_on_bag
+from muppet3d_ros.live.graph import LocalGraph, NodeSpec, node_specs
 
 ROOT = Path(__file__).resolve().parents[1]
 BAG = ROOT / "bags" / "sample" / "bag"

@@ -78,7 +78,7 @@ def test_eval_command_scores_detections_of_a_bag(sim_bag, tmp_path: Path) -> Non
     assert "## 3D tracking" in (out / "report.md").read_text()
 
 
-def test_eval_command_says_what_is_wrong_with_a_bag_without_truth(tmp_path: Path) -> None:
+def test_eval_command_on_a_bag_without_truth_says_the_scores_are_left_out(tmp_path: Path) -> None:
     seq = generate(Scenario(n_animals=1, duration_s=0.2, seed=1))
     from muppet3d_ros.bag.writer import BagWriter
     from muppet3d_ros.sim.export import write_bag
@@ -108,12 +108,12 @@ def test_eval_command_says_what_is_wrong_with_a_bag_without_truth(tmp_path: Path
         text=True,
         timeout=300,
     )
-    assert run.returncode == 2
-    assert "no /ground_truth/poses topic" in run.stderr
+    assert run.returncode == 0, run.stderr
+    assert "Scores left out" in (tmp_path / "o" / "report.md").read_text()
 
 
 def test_an_interrupted_run_keeps_the_frames_it_processed(sim_bag) -> None:
-    from muppet3d_ros.pipeline import run_on_bag
+    from muppet3d_ros.eval.pipeline import run_on_bag
 
     bag, seq = sim_bag
 

@@ -69,7 +69,7 @@ def test_every_node_entry_point_resolves() -> None:
 
 
 def test_launch_file_compiles_and_names_existing_executables() -> None:
-    from muppet3d_ros.graph import node_specs
+    from muppet3d_ros.live.graph import node_specs
 
     source = (ROOT / "launch" / "muppet3d.launch.py").read_text()
     tree = ast.parse(source)

@@ -24,11 +24,16 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from muppet3d_ros.bag.reader import BagReader
 from muppet3d_ros.bag.typestore import make_typestore
+from muppet3d_ros.live.detection_graph import (
+    DetectionGraph,
+    bag_counts,
+    detections_topic,
+    rewrite_bag,
+)
 from muppet3d_ros.nodes.common import stamp_to_ns
 from muppet3d_ros.sim.export import export
 from muppet3d_ros.sim.scenario import Scenario
 from muppet3d_ros.sim.sequence import generate
-from muppet3d_ros.soak import DetectionGraph, bag_counts, detections_topic, rewrite_bag
 
 CAMS = ["cam0", "cam1", "cam2", "cam3"]
 BASE_NS = 1_700_000_000_000_000_000

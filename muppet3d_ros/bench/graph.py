@@ -20,8 +20,8 @@ import cv2
 import numpy as np
 
 from ..core.calibration import save_calibration
-from ..graph import LocalGraph, node_specs
-from ..pipeline import Pipeline
+from ..eval.pipeline import Pipeline
+from ..live.graph import LocalGraph, node_specs
 from ..sim.noise import noisy_sequence
 from ..sim.scenario import Scenario
 from ..sim.sequence import generate

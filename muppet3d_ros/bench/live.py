@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 
 from ..core.calibration import save_calibration
-from ..graph import LocalGraph, NodeSpec, node_specs
+from ..live.graph import LocalGraph, NodeSpec, node_specs
 from ..sim.noise import noisy_sequence
 from ..sim.render import Renderer
 from ..sim.scenario import Scenario
@@ -158,8 +158,8 @@ def handover_rows(seq, frames, repeats: int) -> list[dict]:
     from rclpy.serialization import deserialize_message, serialize_message
     from std_msgs.msg import Header
 
+    from ..eval.pipeline import as_transmitted
     from ..nodes.convert import detections_from_msg, detections_to_msg
-    from ..pipeline import as_transmitted
 
     det = frames[0][0]
     header = Header(frame_id=seq.rig[0].frame_id)

@@ -64,6 +64,7 @@ import math
 import statistics
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 from .detections import Detections
 
@@ -718,3 +719,34 @@ class FrameSynchronizer:
                     f"(ending {self._horizon_ns} ns): camera faster than the window allows",
                     n,
                 )
+
+
+# The fusion node's ``sync.*`` parameters (seconds) and their defaults.
+SYNC_DEFAULTS = {
+    "slop_s": 0.010,
+    "deadline_s": 0.100,
+    "stale_timeout_s": 1.0,
+    "min_views": 2,
+    "max_buffer": 60,
+    "reset_jump_s": 1.0,
+    "max_wait_s": 1.0,
+    "slop_period_fraction": 0.5,
+    "max_clock_offset_s": 0.2,
+}
+
+
+def synchronizer(cameras: Sequence[str], params: dict[str, Any]) -> FrameSynchronizer:
+    """A synchroniser from the fusion node's ``sync`` parameters (seconds)."""
+    s = {**SYNC_DEFAULTS, **params}
+    return FrameSynchronizer(
+        list(cameras),
+        slop_ns=int(float(s["slop_s"]) * 1e9),
+        deadline_ns=int(float(s["deadline_s"]) * 1e9),
+        stale_timeout_ns=int(float(s["stale_timeout_s"]) * 1e9),
+        min_views=int(s["min_views"]),
+        max_buffer=int(s["max_buffer"]),
+        reset_jump_ns=int(float(s["reset_jump_s"]) * 1e9),
+        max_wait_ns=int(float(s["max_wait_s"]) * 1e9),
+        slop_period_fraction=float(s["slop_period_fraction"]),
+        max_clock_offset_ns=int(float(s["max_clock_offset_s"]) * 1e9),
+    )

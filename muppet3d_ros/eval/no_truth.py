@@ -18,7 +18,7 @@ import numpy as np
 
 from ..core.fusion import STATE_CONFIRMED, FusionOutput
 from ..core.keypoints import KEYPOINT_NAMES
-from ..pipeline import PipelineResult
+from .pipeline import PipelineResult
 
 LEFT_OUT = (
     "no ground truth in the input (/ground_truth/poses): PCK, RMSE, median error, "
@@ -205,8 +205,8 @@ def describe_bag(
     bag: Path, out: Path, source: str, config: Any = None, estimator: Any = None
 ) -> dict[str, Any]:
     """Run the pipeline over a bag without ground truth; write its outputs and what they tell."""
-    from ..pipeline import run_on_bag
     from .offline import progress_printer, write_outputs
+    from .pipeline import run_on_bag
     from .report import tracks3d_from_outputs
 
     result = run_on_bag(

@@ -11,7 +11,7 @@ process. Nothing is open yet, so there is nothing to close.
 
 Every node also prints the Python stack of all its threads on a fatal signal
 and on SIGUSR1, so a node that will not stop can be asked where it is stuck
-(:meth:`~muppet3d_ros.graph.LocalGraph.stop` does so before it kills one).
+(:meth:`~muppet3d_ros.live.graph.LocalGraph.stop` does so before it kills one).
 """
 
 from __future__ import annotations

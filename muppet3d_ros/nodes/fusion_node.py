@@ -59,8 +59,7 @@ from ..core.calibration import (
 from ..core.camera import Rig
 from ..core.detections import Detections
 from ..core.fusion import Fusion, FusionConfig
-from ..core.sync import FrameSet
-from ..pipeline import SYNC_DEFAULTS, synchronizer
+from ..core.sync import SYNC_DEFAULTS, FrameSet, synchronizer
 from .common import (
     Diagnostics,
     StartupError,

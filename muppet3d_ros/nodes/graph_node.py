@@ -32,8 +32,8 @@ from typing import Any
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from ..graph import NodeSpec, load_graph_config, node_specs
-from ..pipeline import CALIBRATION_TOPIC, image_topics
+from ..eval.pipeline import CALIBRATION_TOPIC, image_topics
+from ..live.graph import NodeSpec, load_graph_config, node_specs
 from .bag_player import BagPlayer
 from .bag_recorder import BagRecorder
 from .common import StartupError, run

@@ -124,7 +124,7 @@ def _score_csv(args: argparse.Namespace) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     from muppet3d_ros.eval.offline import evaluate_bag, evaluate_pop3d
-    from muppet3d_ros.pipeline import PipelineConfig
+    from muppet3d_ros.eval.pipeline import PipelineConfig
 
     mode = DEPRECATED_MODES.get(args.mode, args.mode or "")
     config = PipelineConfig(mode=mode, num_animals=args.animals)

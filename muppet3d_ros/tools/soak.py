@@ -19,9 +19,124 @@ import json
 import os
 import sys
 import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
-from muppet3d_ros.soak import soak
+import numpy as np
+
+from ..core.calibration import save_calibration
+from ..live.detection_graph import DetectionGraph, detections_topic, rss_mb
+
+
+@dataclass
+class SoakReport:
+    frames: int
+    seconds: float
+    rate_hz: float
+    rss_mb: dict[str, tuple[float, float, float]]  # node -> (start, end, slope MB / 10 min)
+    latency_ms: tuple[float, float]  # median of the first and of the last decile
+    poses_received: int
+    exit_codes: dict[str, int]
+
+
+def _slope_per_10min(samples: list[tuple[float, float]]) -> float:
+    t = np.array([s[0] for s in samples])
+    v = np.array([s[1] for s in samples])
+    ok = np.isfinite(v)
+    if ok.sum() < 2 or np.ptp(t[ok]) <= 0:
+        return float("nan")
+    return float(np.polyfit(t[ok], v[ok], 1)[0] * 600.0)
+
+
+def soak(
+    workdir: Path,
+    frames: int,
+    rate_hz: float = 30.0,
+    n_animals: int = 10,
+    clip_s: float = 60.0,
+    sample_period_s: float = 10.0,
+    progress: Callable[[str], None] | None = None,
+) -> SoakReport:
+    """Publish ``frames`` frame sets of a looped simulated clip at ``rate_hz`` into the graph.
+
+    Stamps are the wall clock at publication (so time never jumps back and
+    latency is receive time minus stamp); the clip's frames repeat, so the
+    birds jump at each wrap and identities are retired and founded afresh,
+    which exercises the growth of every table in the graph.
+    """
+    from muppet3d_msgs.msg import Detection2DArray
+    from std_msgs.msg import Header
+
+    from ..nodes.common import ns_to_stamp
+    from ..nodes.convert import detections_to_msg
+    from ..sim.noise import noisy_sequence
+    from ..sim.scenario import Scenario
+    from ..sim.sequence import generate
+
+    seq = generate(Scenario(n_animals=n_animals, duration_s=clip_s, seed=5))
+    clip = noisy_sequence(seq)
+    cameras = seq.rig.names
+    messages = [
+        [detections_to_msg(det, Header(frame_id=seq.rig[c].frame_id)) for c, det in enumerate(v)]
+        for v in clip
+    ]
+    workdir = Path(workdir)
+    workdir.mkdir(parents=True, exist_ok=True)
+    save_calibration(seq.rig, workdir / "calibration.yaml")
+    calibration = str(workdir / "calibration.yaml")
+    with DetectionGraph(workdir, cameras, record=False, calibration=calibration) as g:
+        pubs = {
+            c: g.node.create_publisher(Detection2DArray, detections_topic(c), 100) for c in cameras
+        }
+        g.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs.values()), 30)
+        g.spin(1.0)
+        pids = {s.fqn: g.pid(s.fqn) for s in g.specs}
+        rss: dict[str, list[tuple[float, float]]] = {k: [] for k in pids}
+        t0 = time.monotonic()
+        next_sample = t0
+        period = 1.0 / rate_hz
+        for k in range(frames):
+            due = t0 + k * period
+            while (now := time.monotonic()) < due:
+                g.executor.spin_once(timeout_sec=max(0.0, due - now))
+            if now >= next_sample:
+                for fqn, pid in pids.items():
+                    rss[fqn].append((now - t0, rss_mb(pid)))
+                next_sample += sample_period_s
+                if progress is not None:
+                    progress(
+                        f"{k}/{frames} frames, {len(g.poses)} poses, "
+                        + ", ".join(f"{f} {rss[f][-1][1]:.0f} MB" for f in pids)
+                    )
+            stamp = ns_to_stamp(time.time_ns())
+            for c, cam in enumerate(cameras):
+                msg = messages[k % len(messages)][c]
+                msg.header.stamp = stamp
+                pubs[cam].publish(msg)
+        seconds = time.monotonic() - t0
+        for fqn, pid in pids.items():
+            rss[fqn].append((seconds, rss_mb(pid)))
+        g.settle(quiet_s=1.0)
+        result = g.finish()
+    lat = np.array([(p.recv_ns - p.stamp_ns) * 1e-6 for p in result.poses])
+    tenth = max(1, len(lat) // 10)
+    return SoakReport(
+        frames=frames,
+        seconds=seconds,
+        rate_hz=frames / seconds,
+        rss_mb={
+            k: (v[0][1], v[-1][1], _slope_per_10min(v[len(v) // 10 :])) for k, v in rss.items()
+        },
+        latency_ms=(
+            (float(np.median(lat[:tenth])), float(np.median(lat[-tenth:])))
+            if len(lat)
+            else (float("nan"), float("nan"))
+        ),
+        poses_received=len(result.poses),
+        exit_codes=result.exit_codes,
+    )
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -24,7 +24,7 @@ STACK_DUMP_WAIT_S = 2.0
 
 def share_dir() -> Path:
     """The package's share directory: the source tree in a checkout, else the install."""
-    source = Path(__file__).resolve().parents[1]
+    source = Path(__file__).resolve().parents[2]
     if (source / "config" / "graph.yaml").exists():
         return source
     from ament_index_python.packages import get_package_share_directory

@@ -1,5 +1,7 @@
 """The detection-level graph as separate processes, driven and observed from one process.
 
+The harness of the fault scenarios (tests) and of ``muppet3d soak``.
+
 :class:`DetectionGraph` starts one ``tracker_node`` per camera, the
 ``fusion_node`` (calibration from the latched topic) and a ``bag_recorder``
 (``/muppet3d/poses``, ``/muppet3d/identities`` and every ``/<cam>/detections``),
@@ -8,11 +10,6 @@ reliable subscriber here keeps every pose and identity message with its
 receive time, and the latest ``/diagnostics`` of each node, so fault scenarios
 can count losses and measure recovery. :func:`rewrite_bag` copies a bag with
 chosen detection messages changed (skewed stamps, emptied frames).
-
-:func:`soak` replays a simulated detection stream for a long time at a fixed
-rate into the graph and reports each node's resident memory (start, end,
-slope in MB per 10 minutes) and the end-to-end latency of the first and last
-decile, to show that neither grows.
 """
 
 from __future__ import annotations
@@ -25,12 +22,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from .bag.qos import is_latched
-from .bag.reader import BagReader
-from .bag.writer import BagWriter
-from .core.calibration import save_calibration
+from ..bag.qos import is_latched
+from ..bag.reader import BagReader
+from ..bag.writer import BagWriter
 from .graph import LocalGraph, NodeSpec, node_specs
 
 POSES = "/muppet3d/poses"
@@ -135,7 +129,7 @@ class DetectionGraph:
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile
 
-        from .nodes.common import latched_qos
+        from ..nodes.common import latched_qos
 
         self.graph.start_all(self.specs)
         self.context = rclpy.Context()
@@ -187,7 +181,7 @@ class DetectionGraph:
     # ------------------------------------------------------------- driving
 
     def _on_poses(self, msg: Any) -> None:
-        from .nodes.common import stamp_to_ns
+        from ..nodes.common import stamp_to_ns
 
         self.poses.append(
             PoseRecord(
@@ -314,7 +308,7 @@ def rewrite_bag(src: Path, dst: Path, change: Callable[[str, Any], Any | None]) 
     (a rewritten header stamp is a skewed clock, not a delayed message). Every
     other message is copied raw. Returns the counts written.
     """
-    from .bag.typestore import make_typestore
+    from ..bag.typestore import make_typestore
 
     store = make_typestore()
     with BagReader(src, store) as reader, BagWriter(dst, store) as writer:
@@ -328,115 +322,3 @@ def rewrite_bag(src: Path, dst: Path, change: Callable[[str, Any], Any | None]) 
                     continue
             writer.write_raw(message.topic, message.stamp_ns, message.data)
         return dict(writer.counts)
-
-
-# ------------------------------------------------------------------ soak
-
-
-@dataclass
-class SoakReport:
-    frames: int
-    seconds: float
-    rate_hz: float
-    rss_mb: dict[str, tuple[float, float, float]]  # node -> (start, end, slope MB / 10 min)
-    latency_ms: tuple[float, float]  # median of the first and of the last decile
-    poses_received: int
-    exit_codes: dict[str, int]
-
-
-def _slope_per_10min(samples: list[tuple[float, float]]) -> float:
-    t = np.array([s[0] for s in samples])
-    v = np.array([s[1] for s in samples])
-    ok = np.isfinite(v)
-    if ok.sum() < 2 or np.ptp(t[ok]) <= 0:
-        return float("nan")
-    return float(np.polyfit(t[ok], v[ok], 1)[0] * 600.0)
-
-
-def soak(
-    workdir: Path,
-    frames: int,
-    rate_hz: float = 30.0,
-    n_animals: int = 10,
-    clip_s: float = 60.0,
-    sample_period_s: float = 10.0,
-    progress: Callable[[str], None] | None = None,
-) -> SoakReport:
-    """Publish ``frames`` frame sets of a looped simulated clip at ``rate_hz`` into the graph.
-
-    Stamps are the wall clock at publication (so time never jumps back and
-    latency is receive time minus stamp); the clip's frames repeat, so the
-    birds jump at each wrap and identities are retired and founded afresh,
-    which exercises the growth of every table in the graph.
-    """
-    from muppet3d_msgs.msg import Detection2DArray
-    from std_msgs.msg import Header
-
-    from .nodes.common import ns_to_stamp
-    from .nodes.convert import detections_to_msg
-    from .sim.noise import noisy_sequence
-    from .sim.scenario import Scenario
-    from .sim.sequence import generate
-
-    seq = generate(Scenario(n_animals=n_animals, duration_s=clip_s, seed=5))
-    clip = noisy_sequence(seq)
-    cameras = seq.rig.names
-    messages = [
-        [detections_to_msg(det, Header(frame_id=seq.rig[c].frame_id)) for c, det in enumerate(v)]
-        for v in clip
-    ]
-    workdir = Path(workdir)
-    workdir.mkdir(parents=True, exist_ok=True)
-    save_calibration(seq.rig, workdir / "calibration.yaml")
-    calibration = str(workdir / "calibration.yaml")
-    with DetectionGraph(workdir, cameras, record=False, calibration=calibration) as g:
-        pubs = {
-            c: g.node.create_publisher(Detection2DArray, detections_topic(c), 100) for c in cameras
-        }
-        g.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs.values()), 30)
-        g.spin(1.0)
-        pids = {s.fqn: g.pid(s.fqn) for s in g.specs}
-        rss: dict[str, list[tuple[float, float]]] = {k: [] for k in pids}
-        t0 = time.monotonic()
-        next_sample = t0
-        period = 1.0 / rate_hz
-        for k in range(frames):
-            due = t0 + k * period
-            while (now := time.monotonic()) < due:
-                g.executor.spin_once(timeout_sec=max(0.0, due - now))
-            if now >= next_sample:
-                for fqn, pid in pids.items():
-                    rss[fqn].append((now - t0, rss_mb(pid)))
-                next_sample += sample_period_s
-                if progress is not None:
-                    progress(
-                        f"{k}/{frames} frames, {len(g.poses)} poses, "
-                        + ", ".join(f"{f} {rss[f][-1][1]:.0f} MB" for f in pids)
-                    )
-            stamp = ns_to_stamp(time.time_ns())
-            for c, cam in enumerate(cameras):
-                msg = messages[k % len(messages)][c]
-                msg.header.stamp = stamp
-                pubs[cam].publish(msg)
-        seconds = time.monotonic() - t0
-        for fqn, pid in pids.items():
-            rss[fqn].append((seconds, rss_mb(pid)))
-        g.settle(quiet_s=1.0)
-        result = g.finish()
-    lat = np.array([(p.recv_ns - p.stamp_ns) * 1e-6 for p in result.poses])
-    tenth = max(1, len(lat) // 10)
-    return SoakReport(
-        frames=frames,
-        seconds=seconds,
-        rate_hz=frames / seconds,
-        rss_mb={
-            k: (v[0][1], v[-1][1], _slope_per_10min(v[len(v) // 10 :])) for k, v in rss.items()
-        },
-        latency_ms=(
-            (float(np.median(lat[:tenth])), float(np.median(lat[-tenth:])))
-            if len(lat)
-            else (float("nan"), float("nan"))
-        ),
-        poses_received=len(result.poses),
-        exit_codes=result.exit_codes,
-    )

@@ -21,27 +21,16 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .core.calibration import load_calibration, rig_from_camera_infos
-from .core.camera import Rig
-from .core.detections import Detections
-from .core.fusion import Fusion, FusionConfig, FusionOutput
-from .core.images import ImageError, compressed_to_bgr, image_to_bgr
-from .core.sort import CameraTracker, SortConfig
-from .core.sync import FrameSynchronizer
-from .graph import share_dir
+from ..core.calibration import load_calibration, rig_from_camera_infos
+from ..core.camera import Rig
+from ..core.detections import Detections
+from ..core.fusion import Fusion, FusionConfig, FusionOutput
+from ..core.images import ImageError, compressed_to_bgr, image_to_bgr
+from ..core.sort import CameraTracker, SortConfig
+from ..core.sync import synchronizer
+from ..live.graph import share_dir
 
 CALIBRATION_TOPIC = "/muppet3d/calibration"
-SYNC_DEFAULTS = {
-    "slop_s": 0.010,
-    "deadline_s": 0.100,
-    "stale_timeout_s": 1.0,
-    "min_views": 2,
-    "max_buffer": 60,
-    "reset_jump_s": 1.0,
-    "max_wait_s": 1.0,
-    "slop_period_fraction": 0.5,
-    "max_clock_offset_s": 0.2,
-}
 
 
 def _node_params(path: Path, node: str) -> dict[str, Any]:
@@ -52,23 +41,6 @@ def _node_params(path: Path, node: str) -> dict[str, Any]:
         if key in doc:
             return dict(doc[key].get("ros__parameters", {}))
     return {}
-
-
-def synchronizer(cameras: Sequence[str], params: dict[str, Any]) -> FrameSynchronizer:
-    """A synchroniser from the fusion node's ``sync`` parameters (seconds)."""
-    s = {**SYNC_DEFAULTS, **params}
-    return FrameSynchronizer(
-        list(cameras),
-        slop_ns=int(float(s["slop_s"]) * 1e9),
-        deadline_ns=int(float(s["deadline_s"]) * 1e9),
-        stale_timeout_ns=int(float(s["stale_timeout_s"]) * 1e9),
-        min_views=int(s["min_views"]),
-        max_buffer=int(s["max_buffer"]),
-        reset_jump_ns=int(float(s["reset_jump_s"]) * 1e9),
-        max_wait_ns=int(float(s["max_wait_s"]) * 1e9),
-        slop_period_fraction=float(s["slop_period_fraction"]),
-        max_clock_offset_ns=int(float(s["max_clock_offset_s"]) * 1e9),
-    )
 
 
 def as_transmitted(det: Detections) -> Detections:
@@ -185,7 +157,7 @@ def bag_rig(bag: Path, calibration: Path | None = None) -> Rig:
     """The rig from a calibration file, else from the bag's latched calibration topic."""
     if calibration:
         return load_calibration(calibration)
-    from .bag.reader import BagReader
+    from ..bag.reader import BagReader
 
     with BagReader(bag) as reader:
         for message in reader.messages(topics=[CALIBRATION_TOPIC]):
@@ -235,8 +207,8 @@ def run_on_bag(
     for images; the views of one instant go through it as one batch, as the
     batching pose node does. ``progress(done, total)`` is called per instant.
     """
-    from .bag.reader import BagReader
-    from .nodes.convert import detections_from_msg
+    from ..bag.reader import BagReader
+    from ..nodes.convert import detections_from_msg
 
     rig = bag_rig(bag, calibration)
     cameras = list(cameras or rig.names)
