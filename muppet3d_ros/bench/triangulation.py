@@ -17,10 +17,36 @@ the same input:
   (:func:`~muppet3d_ros.core.paper.triangulate_paper`: two-view linear start,
   least squares with distortion, mean + 2 SD rejection) on the same distorted
   pixels; ``x_robust`` = its median over ``robust``'s.
+
+Then the 4K outlier case (:func:`outlier_case_4k`): a simulated ten-bird loft
+at 3840 x 2160, every in-image keypoint with the paper's 5 px median error and
+5 % of the views 50 px off (inside a fixed 60 px gate), confidences that say
+nothing about the error; rows ``robust_4k`` and ``paper_4k`` give the median
+and p95 3D error of both methods on the same points.
+
+aniposelib (when installed) on the same points, in the same run: a
+``CameraGroup`` built from the rig (:func:`anipose_camera_group`: same K,
+distortion, rvec/t in metres), fed the distorted pixels (it undistorts them
+with ``cv2.undistortPoints`` itself, as it expects):
+
+- ``ours_dlt``: our plain DLT from the same distorted pixels (``rig.undistort``
+  then :func:`triangulate_dlt`), 2 px noise, no outliers; the reference for
+- ``anipose_dlt``: ``CameraGroup.triangulate`` (JAX DLT) on those pixels;
+  ``x_time`` = its median time over ``ours_dlt``'s, ``x_median_err`` and
+  ``x_p95_err`` = its median and p95 3D error over ``ours_dlt``'s;
+- ``anipose_ransac``: ``CameraGroup.triangulate_ransac`` (every camera subset
+  per point, the one with the lowest mean reprojection error) on the outlier
+  case of ``robust``, ratios over ``robust``'s; it is a per-point Python loop,
+  timed with few repeats (``repeats`` column);
+- ``anipose_ransac_4k``: the same on the 4K outlier case, error ratios over
+  ``robust_4k``'s.
+
+Errors are over the points a method solved (``solved``: their fraction).
 """
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -28,15 +54,20 @@ from pathlib import Path
 import numpy as np
 
 from ..core.calibration import load_calibration
+from ..core.camera import Rig
 from ..core.keypoints import NUM_KEYPOINTS
 from ..core.paper import triangulate_paper
 from ..core.triangulation import triangulate, triangulate_dlt, triangulate_pointwise_loop
+from ..sim.noise import DetectionNoise
+from ..sim.scenario import Scenario
+from ..sim.sequence import generate
 
 EXAMPLE_CALIBRATION = Path(__file__).resolve().parents[2] / "config" / "calibration_example.yaml"
 
 
-def _time_ms(fn: Callable[[], object], repeats: int) -> np.ndarray:
-    fn()  # warm-up: first-call allocations and imports
+def _time_ms(fn: Callable[[], object], repeats: int, warm_up: bool = True) -> np.ndarray:
+    if warm_up:
+        fn()  # warm-up: first-call allocations and imports
     times = np.empty(repeats)
     for i in range(repeats):
         t0 = time.perf_counter()
@@ -58,6 +89,136 @@ def _row(stage: str, animals: int, views: int, times: np.ndarray, **extra: objec
     }
 
 
+def anipose_camera_group(rig: Rig):
+    """aniposelib ``CameraGroup`` of the rig's cameras (same model, metres, rig order)."""
+    from aniposelib.cameras import Camera as AniposeCamera
+    from aniposelib.cameras import CameraGroup
+
+    return CameraGroup(
+        [
+            AniposeCamera(
+                matrix=cam.K,
+                dist=cam.dist,
+                size=(cam.width, cam.height),
+                rvec=cam.rvec,
+                tvec=cam.t,
+                name=cam.name,
+            )
+            for cam in rig.cameras
+        ]
+    )
+
+
+def _anipose_ransac(group, pixels: np.ndarray) -> np.ndarray:
+    """``triangulate_ransac`` of distorted pixels ``(C, ..., 2)`` to points ``(..., 3)``.
+
+    Only points seen by two cameras or more are handed over (aniposelib fails
+    on a point no camera sees); the others are NaN, as ours gives.
+    """
+    flat = pixels.reshape(len(pixels), -1, 2)
+    seen = np.isfinite(flat).all(-1).sum(0) >= 2
+    out = np.full((flat.shape[1], 3), np.nan)
+    if seen.any():
+        out[seen] = group.triangulate_ransac(np.ascontiguousarray(flat[:, seen]))[0]
+    return out.reshape(*pixels.shape[1:-1], 3)
+
+
+def _errors(points: np.ndarray, truth: np.ndarray) -> dict[str, float]:
+    """Median and p95 3D error (mm) over the solved points, and the fraction solved."""
+    err_mm = np.linalg.norm(points - truth, axis=-1).ravel() * 1e3
+    ok = np.isfinite(err_mm)
+    return {
+        "solved": float(ok.mean()),
+        "median_mm": float(np.median(err_mm[ok])),
+        "p95_mm": float(np.percentile(err_mm[ok], 95)),
+    }
+
+
+def _ratios(times: np.ndarray, errors: dict, ref_times: np.ndarray, ref: dict) -> dict:
+    """Time and error ratios of a method over the reference (``x_time`` > 1: slower)."""
+    return {
+        "x_time": float(np.median(times) / np.median(ref_times)),
+        "x_median_err": errors["median_mm"] / ref["median_mm"],
+        "x_p95_err": errors["p95_mm"] / ref["p95_mm"],
+    }
+
+
+def outlier_case_4k(
+    seed: int = 0,
+    frames: int = 30,
+    outlier_rate: float = 0.05,
+    offset_px: float = 50.0,
+    anipose: bool = False,
+) -> dict[str, np.ndarray]:
+    """3D errors (mm) of ``robust`` and ``paper`` on one 4K scene with offset views.
+
+    ``frames`` frame sets of a ten-bird simulated sequence (its 4K rig), each
+    triangulated alone as the fusion does; every in-image keypoint gets
+    Gaussian noise of the paper's 5 px median, ``outlier_rate`` of the views
+    move ``offset_px`` in a random direction. Confidences are uniform in
+    [0.3, 1], unrelated to the error. Returns ``{"robust": err, "paper": err}``,
+    each the finite errors over all frames and points; with ``anipose``, also
+    ``"anipose_ransac"``: aniposelib's ``triangulate_ransac`` on the same pixels.
+    """
+    seq = generate(
+        Scenario(n_animals=10, duration_s=frames / 30.0, width=3840, height=2160, seed=seed)
+    )
+    rng = np.random.default_rng(seed)
+    sigma = DetectionNoise().sigma_px(3840)
+    errors: dict[str, list[np.ndarray]] = {"robust": [], "paper": []}
+    group = None
+    if anipose:
+        group = anipose_camera_group(seq.rig)
+        errors["anipose_ransac"] = []
+    for t in range(seq.n_frames):
+        truth = seq.poses3d[t]
+        pixels = seq.keypoints2d[t].copy()  # (C, A, K, 2)
+        inside = (pixels >= 0).all(-1) & (pixels < [3840, 2160]).all(-1)
+        pixels = pixels + rng.normal(0.0, sigma, pixels.shape)
+        angle = rng.uniform(0, 2 * np.pi, pixels.shape[:3])
+        off = rng.random(pixels.shape[:3]) < outlier_rate
+        pixels += off[..., None] * offset_px * np.stack([np.cos(angle), np.sin(angle)], -1)
+        pixels[~inside] = np.nan
+        conf = np.where(inside, rng.uniform(0.3, 1.0, inside.shape), 0.0)
+        results = {"robust": triangulate(seq.rig, pixels, conf), "paper": None}
+        results["paper"] = triangulate_paper(seq.rig, pixels)
+        points = {name: res.points for name, res in results.items()}
+        if group is not None:
+            points["anipose_ransac"] = _anipose_ransac(group, pixels)
+        for name, pts in points.items():
+            err = np.linalg.norm(pts - truth, axis=-1) * 1e3
+            errors[name].append(err[np.isfinite(err)])
+    return {name: np.concatenate(e) for name, e in errors.items()}
+
+
+def _outlier_rows(quick: bool, anipose: bool = False) -> list[dict]:
+    errors = outlier_case_4k(frames=10 if quick else 60, anipose=anipose)
+    rows = [
+        {
+            "stage": f"{name}_4k",
+            "points": int(err.size),
+            "outlier_views": 0.05,
+            "median_mm": float(np.median(err)),
+            "p95_mm": float(np.percentile(err, 95)),
+        }
+        for name, err in errors.items()
+    ]
+    if anipose:
+        robust, ransac = rows[0], rows[-1]
+        ransac["x_median_err"] = ransac["median_mm"] / robust["median_mm"]
+        ransac["x_p95_err"] = ransac["p95_mm"] / robust["p95_mm"]
+    return rows
+
+
+def _have_aniposelib() -> bool:
+    try:
+        import aniposelib.cameras  # noqa: F401
+    except ImportError as exc:
+        print(f"aniposelib rows left out: cannot import aniposelib ({exc})", file=sys.stderr)
+        return False
+    return True
+
+
 def run_bench(quick: bool) -> list[dict]:
     """Rows: stage, animals, points, views, repeats, median and p99 ms, speedup, 3D error."""
     rig = load_calibration(EXAMPLE_CALIBRATION)
@@ -65,6 +226,8 @@ def run_bench(quick: bool) -> list[dict]:
     repeats = 20 if quick else 200
     rng = np.random.default_rng(0)
     rows: list[dict] = []
+    group = anipose_camera_group(rig) if _have_aniposelib() else None
+    ransac_repeats = 1 if quick else 3
     for animals in (10, 30, 50) if quick else (1, 2, 5, 10, 30, 50):
         X = rng.uniform([-0.6, -0.6, 0.0], [0.6, 0.6, 0.8], size=(animals, NUM_KEYPOINTS, 3))
         pixels = rig.project(X) + rng.normal(0.0, 2.0, (len(rig), animals, NUM_KEYPOINTS, 2))
@@ -82,12 +245,30 @@ def run_bench(quick: bool) -> list[dict]:
                 speedup=float(np.median(loop) / np.median(batched)),
             )
         )
+        truth = X.reshape(-1, 3)
+        if group is not None:
+            ours = _time_ms(lambda flat=flat: triangulate_dlt(P, rig.undistort(flat)), repeats)
+            ours_err = _errors(triangulate_dlt(P, rig.undistort(flat)), truth)
+            rows.append(_row("ours_dlt", animals, len(rig), ours, **ours_err))
+            theirs = _time_ms(lambda flat=flat: group.triangulate(flat), repeats)
+            their_err = _errors(group.triangulate(flat), truth)
+            rows.append(
+                _row(
+                    "anipose_dlt",
+                    animals,
+                    len(rig),
+                    theirs,
+                    **_ratios(theirs, their_err, ours, ours_err),
+                    **their_err,
+                )
+            )
         outliers = rng.random(pixels.shape[:3]) < 0.1
         noisy = pixels + outliers[..., None] * rng.uniform(50.0, 200.0, pixels.shape)
         conf = rng.uniform(0.5, 1.0, pixels.shape[:3])
         robust = _time_ms(lambda noisy=noisy, conf=conf: triangulate(rig, noisy, conf), repeats)
         points = triangulate(rig, noisy, conf).points
         err_mm = np.linalg.norm(points - X, axis=-1) * 1e3
+        robust_err = _errors(points, X)
         rows.append(
             _row(
                 "robust",
@@ -96,6 +277,7 @@ def run_bench(quick: bool) -> list[dict]:
                 robust,
                 rmse_mm=float(np.sqrt(np.nanmean(err_mm**2))),
                 median_mm=float(np.nanmedian(err_mm)),
+                p95_mm=robust_err["p95_mm"],
             )
         )
         paper = _time_ms(lambda noisy=noisy: triangulate_paper(rig, noisy), max(3, repeats // 10))
@@ -111,4 +293,24 @@ def run_bench(quick: bool) -> list[dict]:
                 median_mm=float(np.nanmedian(err_mm)),
             )
         )
-    return rows
+        if group is not None:
+            if animals == (10 if quick else 1):
+                _anipose_ransac(group, noisy[:, :1, :3])  # JIT of every camera-subset size
+            last: dict[str, np.ndarray] = {}
+
+            def ransac(noisy=noisy, last=last) -> None:
+                last["points"] = _anipose_ransac(group, noisy)
+
+            theirs = _time_ms(ransac, ransac_repeats, warm_up=False)
+            their_err = _errors(last["points"], X)
+            rows.append(
+                _row(
+                    "anipose_ransac",
+                    animals,
+                    len(rig),
+                    theirs,
+                    **_ratios(theirs, their_err, robust, robust_err),
+                    **their_err,
+                )
+            )
+    return rows + _outlier_rows(quick, anipose=group is not None)
