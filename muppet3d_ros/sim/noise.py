@@ -63,7 +63,7 @@ class DetectionNoise:
     box_noise: float = 0.03
     confidence_scale: float = 3.0
     confidence: str = "visibility"
-    error_mode_spread: float = 12.0
+    error_mode_spread: float = 6.0
 
     def __post_init__(self) -> None:
         if self.confidence not in CONFIDENCE_MODES:
