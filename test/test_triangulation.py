@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from muppet3d_ros.bench.triangulation import outlier_case_4k
 from muppet3d_ros.core.calibration import load_calibration
 from muppet3d_ros.core.triangulation import (
     triangulate,
@@ -112,19 +113,23 @@ def test_confidence_weights_and_threshold(rig) -> None:
 def test_weight_floor_keeps_hidden_views_in_play(rig) -> None:
     # A keypoint hidden in three views (confidence 0.01, still placed well) and
     # seen but 8 px off in one (0.3): raw weights (30:1) let that view decide it.
+    # The prior weights alone, without the frame's own bound and weights.
+    prior_only = {"learn_weights": False, "outlier_scale": 0.0}
     rng, X, px = _scene(rig, 1, 8)
     noisy = px + rng.normal(0, 0.5, px.shape)
     noisy[0] += 8.0
     conf = np.full(px.shape[:3], 0.01)
     conf[0] = 0.3
-    raw = triangulate(rig, noisy, conf, weight_floor=0.0).points
-    floored = triangulate(rig, noisy, conf).points
+    raw = triangulate(rig, noisy, conf, weight_floor=0.0, **prior_only).points
+    floored = triangulate(rig, noisy, conf, **prior_only).points
     e_raw = np.linalg.norm(raw - X, axis=-1)
     e_floored = np.linalg.norm(floored - X, axis=-1)
     assert np.median(e_floored) < 0.8 * np.median(e_raw)
     # The floor is a lower bound on the weights, nothing else.
     np.testing.assert_allclose(
-        floored, triangulate(rig, noisy, np.maximum(conf, 0.1), weight_floor=0.0).points, atol=1e-9
+        floored,
+        triangulate(rig, noisy, np.maximum(conf, 0.1), weight_floor=0.0, **prior_only).points,
+        atol=1e-9,
     )
     with pytest.raises(ValueError, match="weight_floor"):
         triangulate(rig, noisy, conf, weight_floor=1.5)
@@ -189,3 +194,41 @@ def test_batched_dlt_equals_per_point_svd_on_noisy_partial_views(rig) -> None:
     np.testing.assert_array_equal(np.isnan(loop), np.isnan(batched))
     assert np.isfinite(batched).all(axis=1).sum() > 400
     np.testing.assert_allclose(batched, loop, rtol=0, atol=1e-9)
+
+
+def test_the_frames_own_bound_drops_views_inside_the_fixed_gate() -> None:
+    # 4K, 5 % of the views 50 px off: inside the 60 px gate, far outside the noise.
+    errors = outlier_case_4k(seed=5, frames=6)
+    assert np.percentile(errors["robust"], 95) <= np.percentile(errors["paper"], 95)
+    assert np.percentile(errors["robust"], 95) < 10.0
+
+
+def _learned_weight_scene(rig, noisy_low: bool):
+    """Ten animals in four views; 30 % of the views at confidence 0.1, 4 px off
+    (``noisy_low``) or as well placed as the rest."""
+    rng, X, px = _scene(rig, 10, 11)
+    low = rng.random(px.shape[:3]) < 0.3
+    sigma = np.where(low & noisy_low, 4.0, 0.7)
+    noisy = px + rng.normal(size=px.shape) * sigma[..., None]
+    return X, noisy, np.where(low, 0.1, 0.9)
+
+
+def test_weights_follow_what_the_confidence_is_worth(rig) -> None:
+    # Low confidences that mark bad points: learned weights beat equal ones.
+    X, noisy, conf = _learned_weight_scene(rig, noisy_low=True)
+    learned = triangulate(rig, noisy, conf, weight_floor=0.01).points
+    equal = triangulate(rig, noisy, np.ones_like(conf)).points
+    e_learned = np.linalg.norm(learned - X, axis=-1)
+    e_equal = np.linalg.norm(equal - X, axis=-1)
+    assert np.median(e_learned) < 0.8 * np.median(e_equal)
+    # Low confidences that mean nothing: learned weights are as good as equal ones,
+    # where trusting the raw confidence loses accuracy.
+    X, noisy, conf = _learned_weight_scene(rig, noisy_low=False)
+    learned = triangulate(rig, noisy, conf, weight_floor=0.01).points
+    equal = triangulate(rig, noisy, np.ones_like(conf)).points
+    raw = triangulate(rig, noisy, conf, weight_floor=0.01, learn_weights=False).points
+    med = {
+        k: np.median(np.linalg.norm(v - X, axis=-1))
+        for k, v in {"learned": learned, "equal": equal, "raw": raw}.items()
+    }
+    assert med["learned"] < 1.05 * med["equal"] and med["learned"] < med["raw"]

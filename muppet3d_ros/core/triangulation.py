@@ -43,6 +43,25 @@ DEFAULT_MIN_CONFIDENCE = 0.0
 #: confidence lets a single visible view decide such a keypoint; with the floor,
 #: confidence still ranks the views without silencing the hidden ones.
 DEFAULT_WEIGHT_FLOOR = 0.1
+#: Default outlier bound relative to the frame's residual scale: after the fit, a
+#: view of a point with more than ``min_views`` views is dropped (worst first,
+#: the point refitted) while its reprojection error exceeds this many times the
+#: median error of all views of the frame's points seen three or more times
+#: (two-view residuals are equal in both views and say nothing of which is
+#: wrong). The geometry decides, not the confidence: a fixed gate wide enough
+#: for 4K noise lets a 50 px error through, and the paper's mean + 2 SD of the
+#: frame moves with the outliers it should find, where the median does not.
+DEFAULT_OUTLIER_SCALE = 5.0
+#: Default lowest outlier bound, in pixels of a ``gate_reference_width``-wide
+#: image, so that a frame of near-perfect views does not shed good ones for
+#: noise of a pixel.
+DEFAULT_MIN_GATE_PX = 1.5
+#: Fewest residuals of three-view points a frame needs for its own scale; with
+#: fewer only the fixed gate applies.
+MIN_SCALE_SAMPLES = 12
+#: Confidence bins (edges) over which a frame's residuals say how much each
+#: confidence is worth (see :func:`_confidence_weights`).
+CONFIDENCE_BIN_EDGES = np.array([0.25, 0.5, 0.75])
 #: Most Gauss-Newton iterations of the final refinement.
 REFINE_ITERATIONS = 3
 #: The refinement stops early once no point moved more than this (metres) in a step.
@@ -278,21 +297,74 @@ def _view_pairs(num_cameras: int) -> tuple[np.ndarray, np.ndarray]:
     return a, b
 
 
+@cache
+def _out_of_pair(num_cameras: int) -> np.ndarray:
+    """``(Pairs, C)`` read-only: whether a camera is outside each pair of :func:`_view_pairs`."""
+    a, b = _view_pairs(num_cameras)
+    mask = np.ones((len(a), num_cameras), bool)
+    mask[np.arange(len(a)), a] = False
+    mask[np.arange(len(a)), b] = False
+    mask.flags.writeable = False
+    return mask
+
+
+@dataclass
+class _Consensus:
+    """What :func:`_consensus_views` found (``C`` views, ``M`` points).
+
+    Attributes:
+        used: ``(C, M)`` the inlier views of settled points, all views of the others.
+        settled: ``(M,)`` a hypothesis gathered ``min_views`` inliers.
+        points: ``(M, 3)`` the winning pair's point.
+        bound: the inlier bound, in units of each view's gate (<= 1).
+        residuals: ``(C, M)`` errors of the inlier views outside the winning pair
+            against its point (out of sample, in gate units); NaN elsewhere.
+    """
+
+    used: np.ndarray
+    settled: np.ndarray
+    points: np.ndarray
+    bound: float
+    residuals: np.ndarray
+
+
+def _winner(err: np.ndarray, used: np.ndarray, bound: float) -> np.ndarray:
+    """Per point the pair whose point has the least truncated squared error over the
+    used views (MSAC: a view beyond ``bound`` costs ``bound^2`` whatever its error).
+
+    Counting inliers alone lets a pair with one wrong view win when its dragged
+    point still lands within a loose bound of the other views; the truncated
+    cost prefers the pair whose point the other views agree with closely.
+    """
+    clipped = np.minimum(err, bound)
+    return np.where(used[None], clipped * clipped, 0.0).sum(axis=1).argmin(axis=0)
+
+
 def _consensus_views(
-    rig: Rig, xy: np.ndarray, px: np.ndarray, used: np.ndarray, min_views: int, gate: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Views that agree with the best two-view hypothesis of each point, which
-    points that settled, and the hypotheses.
+    rig: Rig,
+    xy: np.ndarray,
+    px: np.ndarray,
+    used: np.ndarray,
+    min_views: int,
+    gate: np.ndarray,
+    outlier_scale: float,
+    min_bound: float,
+) -> _Consensus:
+    """Views that agree with the best two-view hypothesis of each point.
 
     Every pair of cameras proposes each point it sees (the midpoint of the two
     rays, closed form, all pairs and points at once); the pair whose point
-    reprojects within ``gate`` (``(C,)`` px per view) in the most views (ties:
-    smallest summed error relative to the gates) wins, and its inlier views are
-    kept. A single gross outlier can drag an all-view DLT far enough that an
-    inlier view looks worst; a pair of inliers cannot be dragged. Points where
-    no hypothesis gathers ``min_views`` inliers keep all their views and are not
-    settled: ``(C, M)`` views, ``(M,)`` settled,
-    ``(M, 3)`` the winning pair's point.
+    reprojects within the gate (``(C,)`` px per view) in the most views wins,
+    and its inlier views are kept. A single gross outlier can drag an all-view
+    DLT far enough that an inlier view looks worst; a pair of inliers cannot be
+    dragged. The fixed gate must pass every view a detector places within its
+    noise at any resolution; the frame itself then says what its noise is: the
+    winners' out-of-pair residuals (errors of views that took no part in the
+    hypothesis, so no fit has absorbed them) give a median, and the vote is
+    taken again with ``outlier_scale`` times it (at least ``min_bound``, at
+    most the gate; see :data:`DEFAULT_OUTLIER_SCALE`). Points where no
+    hypothesis gathers ``min_views`` inliers keep all their views and are not
+    settled.
     """
     C, M = used.shape
     a, b = _view_pairs(C)
@@ -302,17 +374,54 @@ def _consensus_views(
         rays = xy @ arrays.R[:, :2, :] + arrays.R[:, None, 2, :]
     X = _ray_midpoints(arrays.centers, rays, a, b)  # (Pairs, M, 3)
     X[~(used[a] & used[b])] = np.nan
-    # (Pairs, C, M) errors in units of each view's gate.
+    # (Pairs, C, M) errors in units of each view's gate (inf where not finite).
     err = _reprojection_errors(rig, X, px[:, None]).transpose(1, 0, 2) / gate[:, None]
-    inl = used[None] & np.isfinite(err) & (err <= 1.0)
-    count = inl.sum(axis=1)  # (Pairs, M)
-    cost = np.where(inl, err, 0.0).sum(axis=1)
-    # Most inliers first, then least summed error (cost < C, so it only breaks ties).
-    score = count - cost / (C + 1.0)
-    best, points = score.argmax(axis=0), np.arange(M)
-    chosen = inl[best, :, points].T  # (C, M)
-    settled = count[best, points] >= min_views
-    return np.where(settled, chosen, used), settled, X[best, points]
+    points = np.arange(M)
+    out_of_pair = _out_of_pair(C)
+    bound = 1.0
+    best = _winner(err, used, bound)
+    if outlier_scale > 0:
+        eb = err[best, :, points].T  # (C, M) errors against each point's winner
+        sample = eb[used & (eb <= bound) & out_of_pair[best].T]
+        if sample.size >= MIN_SCALE_SAMPLES:
+            median = np.partition(sample, sample.size // 2)[sample.size // 2]
+            bound = float(np.clip(outlier_scale * median, min_bound, 1.0))
+            best = _winner(err, used, bound)
+    eb = err[best, :, points].T
+    chosen = used & (eb <= bound)
+    settled = chosen.sum(axis=0) >= min_views
+    residuals = np.where(chosen & out_of_pair[best].T & settled, eb, np.nan)
+    return _Consensus(np.where(settled, chosen, used), settled, X[best, points], bound, residuals)
+
+
+def _confidence_weights(
+    conf: np.ndarray, residuals: np.ndarray, used: np.ndarray, prior: np.ndarray, floor: float
+) -> np.ndarray:
+    """View weights ``(C, M)`` from what the frame's residuals say each confidence is worth.
+
+    The out-of-sample ``residuals`` (NaN where none) are binned by the view's
+    confidence (:data:`CONFIDENCE_BIN_EDGES`); a bin's weight is the inverse
+    variance ratio ``(s_min / s_bin)^2`` of its median residual ``s_bin`` to
+    the best bin's, at least ``floor``. A detector whose low confidences mark
+    hidden but well placed keypoints gets near-equal weights, one whose low
+    confidences mark wrong points gets them down-weighted. A bin with too few
+    residuals keeps the ``prior`` weights of its views.
+    """
+    bins = np.digitize(conf, CONFIDENCE_BIN_EDGES)
+    known = np.isfinite(residuals)
+    r, rb = residuals[known], bins[known]
+    # One sort by bin, then residual, gives every bin's median at once.
+    ordered = r[np.lexsort((r, rb))]
+    counts = np.bincount(rb, minlength=len(CONFIDENCE_BIN_EDGES) + 1)
+    starts = np.cumsum(counts) - counts
+    enough = counts >= MIN_SCALE_SAMPLES
+    if not enough.any():
+        return prior
+    scale = np.full(counts.size, np.nan)
+    scale[enough] = ordered[starts[enough] + counts[enough] // 2]
+    ratio = np.maximum((np.nanmin(scale) / scale) ** 2, floor)
+    learned = ratio[bins]
+    return np.where(used, np.where(np.isfinite(learned), learned, prior), 0.0)
 
 
 def triangulate(
@@ -325,6 +434,9 @@ def triangulate(
     refine: bool = True,
     weight_floor: float = DEFAULT_WEIGHT_FLOOR,
     gate_reference_width: float = DEFAULT_GATE_REFERENCE_WIDTH,
+    outlier_scale: float = DEFAULT_OUTLIER_SCALE,
+    min_gate_px: float = DEFAULT_MIN_GATE_PX,
+    learn_weights: bool = True,
 ) -> TriangulationResult:
     """Robust confidence-weighted triangulation of keypoints from distorted pixels.
 
@@ -392,13 +504,19 @@ def triangulate(
         used &= conf >= min_confidence
         used &= conf > 0
     # Only relative confidences matter; scaling by the largest keeps the weights finite.
-    w = np.where(used, np.maximum(conf, weight_floor), 0.0)
-    wmax = w.max(axis=0, initial=0.0)
-    w = np.divide(w, wmax, out=np.zeros_like(w), where=wmax > 0)
+    prior = np.where(used, np.maximum(conf, weight_floor), 0.0)
+    wmax = prior.max(axis=0, initial=0.0)
+    prior = np.divide(prior, wmax, out=np.zeros_like(prior), where=wmax > 0)
+    w = prior
     P = rig.extrinsics
     enough = used.sum(axis=0) >= min_views
     used &= enough
-    used, settled, hypotheses = _consensus_views(rig, xy, px, used, min_views, gate)
+    cons = _consensus_views(
+        rig, xy, px, used, min_views, gate, outlier_scale, min_gate_px / reproj_gate_px
+    )
+    used, settled = cons.used, cons.settled
+    if learn_weights:
+        w = _confidence_weights(conf, cons.residuals, used, prior, weight_floor)
     points = np.full((M, 3), np.nan)
     w = np.where(used, w, 0.0)
     # The refinement takes a settled point from its two-view hypothesis to the same
@@ -406,10 +524,10 @@ def triangulate(
     # refinement only the unsettled points need the DLT.
     dlt = enough & ~settled if refine else enough
     if refine:
-        points[settled] = hypotheses[settled]
+        points[settled] = cons.points[settled]
     if dlt.any():
         points[dlt] = triangulate_dlt(P, xy[:, dlt], w[:, dlt])
-    # Every view the consensus kept reprojects within the gate of a two-view point;
+    # Every view the consensus kept reprojects within the bound of a two-view point;
     # only the points it could not settle need the worst-view rejection.
     idx = np.flatnonzero(enough & ~settled)
     err = np.full((C, M), np.inf)
@@ -421,7 +539,7 @@ def triangulate(
         masked = np.where(used[:, idx], err[:, idx] / gate[:, None], -np.inf)
         worst = masked.argmax(axis=0)
         worst_err = masked.max(axis=0, initial=-np.inf)
-        redo = (count > min_views) & (worst_err > 1.0)
+        redo = (count > min_views) & (worst_err > cons.bound)
         if not redo.any():
             break
         idx = idx[redo]
