@@ -95,10 +95,17 @@
         # Views of a keypoint below this confidence are not used (0: every view
         # with a positive confidence is).
         min_confidence: 0.0
-        # Lowest weight of a used view: confidence ranks views above it. Pose
-        # models give hidden keypoints low confidence but still place them well
-        # (core/triangulation.py DEFAULT_WEIGHT_FLOOR); 0 weighs by raw confidence.
+        # Lowest weight of a used view. With learn_weights it bounds the learned
+        # weights; without, confidence ranks views above it (prior weights).
         weight_floor: 0.1
+        # Each frame's own outlier bound: this many times the median error of views
+        # outside the winning two-view hypothesis (0: only the fixed gate).
+        outlier_scale: 5.0
+        # Lowest such bound (px, for images gate_reference_width wide).
+        min_gate_px: 1.5
+        # Weigh views by what the frame's residuals say each confidence is worth,
+        # not by the confidence itself (detectors differ in what it means).
+        learn_weights: true
         # Gauss-Newton refinement after the DLT.
         refine: true
       smoothing:
@@ -117,3 +124,23 @@
         gate_reset_after: 5
         # Longest prediction without a measurement before a keypoint is dropped (s).
         max_coast_s: 1.0
+      skeleton:
+        # Learned bone lengths (core/skeleton.py SkeletonConfig) check keypoints
+        # triangulated from few views and place those that disagree.
+        enabled: true
+        # Views both ends of a bone need in a frame to teach its length.
+        learn_min_views: 3
+        # Frames a bone needs before it is used.
+        min_samples: 15
+        # Largest change of a learned length per frame (m).
+        clip_m: 0.005
+        # Keypoints from at most this many views are checked.
+        few_views: 2
+        # RMS disagreement with the bones beyond which a keypoint is placed (m).
+        tolerance_m: 0.012
+        # Well-seen partners a keypoint needs to be placed.
+        min_anchors: 2
+        # Std of the Kalman prediction as the placement's prior (m).
+        prior_std_m: 0.02
+        # Factor on the confidence of a placed keypoint.
+        placed_confidence: 0.3

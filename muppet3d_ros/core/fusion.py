@@ -26,10 +26,13 @@ from .detections import Detections
 from .identity import Association, IdentityConfig, IdentityManager
 from .keypoints import NUM_KEYPOINTS
 from .paper import triangulate_paper
+from .skeleton import SkeletonBank, SkeletonConfig
 from .smoothing import PoseFilterBank, SmoothingConfig
 from .triangulation import (
     DEFAULT_GATE_REFERENCE_WIDTH,
     DEFAULT_MIN_CONFIDENCE,
+    DEFAULT_MIN_GATE_PX,
+    DEFAULT_OUTLIER_SCALE,
     DEFAULT_REPROJ_GATE_PX,
     DEFAULT_WEIGHT_FLOOR,
     triangulate,
@@ -50,6 +53,9 @@ class TriangulationConfig:
     refine: bool = True
     weight_floor: float = DEFAULT_WEIGHT_FLOOR
     gate_reference_width: float = DEFAULT_GATE_REFERENCE_WIDTH
+    outlier_scale: float = DEFAULT_OUTLIER_SCALE
+    min_gate_px: float = DEFAULT_MIN_GATE_PX
+    learn_weights: bool = True
 
 
 @dataclass
@@ -60,6 +66,8 @@ class FusionConfig:
         identity: cross-view identity matching (:class:`IdentityConfig`).
         triangulation: :class:`TriangulationConfig`.
         smoothing: the 3D Kalman filter (:class:`SmoothingConfig`).
+        skeleton: learned bone lengths that place few-view keypoints
+            (:class:`~muppet3d_ros.core.skeleton.SkeletonConfig`).
         confirm_frames: frame sets an identity must be triangulated in before it
             is reported confirmed rather than tentative.
         confidence_window: frame sets over which an identity's confidence (share
@@ -69,6 +77,7 @@ class FusionConfig:
     identity: IdentityConfig = field(default_factory=IdentityConfig)
     triangulation: TriangulationConfig = field(default_factory=TriangulationConfig)
     smoothing: SmoothingConfig = field(default_factory=SmoothingConfig)
+    skeleton: SkeletonConfig = field(default_factory=SkeletonConfig)
     confirm_frames: int = 3
     confidence_window: int = 30
 
@@ -76,6 +85,7 @@ class FusionConfig:
         "identity": IdentityConfig,
         "triangulation": TriangulationConfig,
         "smoothing": SmoothingConfig,
+        "skeleton": SkeletonConfig,
     }
 
     @classmethod
@@ -177,11 +187,13 @@ class Fusion:
         self.identity = IdentityManager(rig, self.config.identity, self.config.confidence_window)
         self.counters: dict[str, int] = {"frame_sets": 0, "unknown_camera": 0, "bad_keypoints": 0}
         self._filters = PoseFilterBank(self.config.smoothing, NUM_KEYPOINTS)
+        self._skeleton = SkeletonBank(self.config.skeleton)
 
     def reset(self) -> None:
         """Forget all identities and filters (a restarted source); IDs are not reused."""
         self.identity.reset()
         self._filters.remove(self._filters.ids)
+        self._skeleton.remove(self._skeleton.ids)
 
     def set_rig(self, rig: Rig) -> None:
         """Fuse with new cameras (a new calibration) from the next frame set on.
@@ -225,9 +237,12 @@ class Fusion:
 
         # The bank's rows are the identities, ascending, like IdentityManager.ids.
         predicted = self._filters.predict(t)
+        predicted_ids = self._filters.ids
         assoc = self.identity.associate(t, views, predicted)
         self._filters.remove(assoc.retired_ids)
         self._filters.add(assoc.new_ids)
+        self._skeleton.remove(assoc.retired_ids)
+        self._skeleton.add(assoc.new_ids)
         if not np.array_equal(self._filters.ids, assoc.ids):
             raise RuntimeError(
                 f"filters of identities {self._filters.ids.tolist()} do not match the "
@@ -246,9 +261,14 @@ class Fusion:
         used_conf = np.where(tri.used, conf, 0.0).sum(axis=0)
         nv = tri.num_views.astype(np.int64)
         kp_conf = np.where(triangulated, used_conf / np.maximum(nv, 1), 0.0)
-        smoothed = self._filters.step(t, tri.points, kp_conf)
+        points = tri.points
+        if cfg.identity.mode != "paper":
+            prior = _rows_of(assoc.ids, predicted_ids, predicted)
+            points, kp_conf, _ = self._skeleton.place(points, nv, kp_conf, prior)
+            self._skeleton.learn(tri.points, nv)
+        smoothed = self._filters.step(t, points, kp_conf)
         seen = triangulated.any(axis=1)
-        self.identity.observe(assoc.ids, seen, t, tri.points)
+        self.identity.observe(assoc.ids, seen, t, points)
 
         err = np.where(triangulated, tri.reproj_error, 0.0).sum(axis=1)
         n_tri = triangulated.sum(axis=1)
@@ -289,3 +309,13 @@ class Fusion:
         rows = np.where(assoc.det_index >= 0, assoc.det_index + offsets[:, None], missing)
         kp = stacked[rows]  # (C, M, K, 3)
         return kp[..., :2], np.nan_to_num(kp[..., 2])
+
+
+def _rows_of(ids: np.ndarray, source_ids: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """``values`` (rows of ascending ``source_ids``) in the rows of ``ids``; NaN for new ones."""
+    out = np.full((len(ids), *values.shape[1:]), np.nan)
+    if len(source_ids):
+        pos = np.minimum(np.searchsorted(source_ids, ids), len(source_ids) - 1)
+        hit = source_ids[pos] == ids
+        out[hit] = values[pos[hit]]
+    return out
