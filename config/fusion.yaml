@@ -83,6 +83,13 @@
         require_confirmed_tracks: true
         # Identities unseen this long are retired (IDs are never reused) (s).
         retire_after_s: 3.0
+        # A 3D candidate with a keypoint below/above these heights (world z, floor
+        # at 0) is no animal: a wrong cross-view pairing is off its true depth (m).
+        min_height_m: -0.03
+        max_height_m: 3.0
+        # A 3D candidate's largest keypoint distance must lie within these (m).
+        min_body_size_m: 0.08
+        max_body_size_m: 0.6
       triangulation:
         # Fewest views per keypoint.
         min_views: 2

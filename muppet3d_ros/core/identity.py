@@ -98,6 +98,13 @@ class IdentityConfig:
             Evaluation/Eval_KPRCNN.py (:data:`~muppet3d_ros.core.paper.MATCH_KEYPOINTS`).
         paper_reference_camera: rig index of the camera ``paper`` mode re-matches
             through: 0 as TrackingInference.py, 1 as Eval_KPRCNN.py.
+        min_height_m, max_height_m: a 3D candidate with a keypoint below or
+            above these heights (world z, floor at 0) is not an animal: pairing
+            two animals' detections across two views the wrong way round puts
+            the "animal" off its true depth, often under the floor.
+        min_body_size_m, max_body_size_m: the largest distance between a 3D
+            candidate's keypoints must lie within these (a pigeon is about 0.3 m
+            from beak to tail; a wrong pairing shrinks or stretches it).
     """
 
     mode: str = "reassociate"
@@ -115,6 +122,10 @@ class IdentityConfig:
     num_animals: int = 0
     paper_match_keypoint: str = MATCH_KEYPOINTS["TrackingInference"]
     paper_reference_camera: int = 0
+    min_height_m: float = -0.03
+    max_height_m: float = 3.0
+    min_body_size_m: float = 0.08
+    max_body_size_m: float = 0.6
 
     def __post_init__(self) -> None:
         if self.mode in DEPRECATED_MODES:
@@ -236,7 +247,31 @@ def _pair_candidates(ray_a, ray_b, cfg: IdentityConfig):
     count = ok.sum(axis=-1)
     mean_gap = np.where(ok, gap, 0.0).sum(axis=-1) / np.maximum(count, 1)
     feasible = (count >= cfg.min_shared_keypoints) & (mean_gap <= cfg.candidate_max_ray_gap_m)
-    return points, feasible
+    return points, feasible & _plausible(points, feasible, cfg)
+
+
+def _plausible(points: np.ndarray, feasible: np.ndarray, cfg: IdentityConfig) -> np.ndarray:
+    """Which candidates ``(..., K, 3)`` have an animal's height and size (:class:`IdentityConfig`).
+
+    Only the ``feasible`` ones are measured; the others come back False.
+    """
+    out = np.zeros(feasible.shape, bool)
+    if not feasible.any():
+        return out
+    pts = points[feasible]  # (F, K, 3)
+    z = pts[..., 2]
+    with np.errstate(invalid="ignore"):
+        low = np.nanmin(np.where(np.isfinite(z), z, np.inf), axis=-1)
+        high = np.nanmax(np.where(np.isfinite(z), z, -np.inf), axis=-1)
+        size = np.nan_to_num(np.linalg.norm(pts[:, :, None] - pts[:, None], axis=-1), nan=0.0)
+    size = size.max(axis=(1, 2))
+    out[feasible] = (
+        (low >= cfg.min_height_m)
+        & (high <= cfg.max_height_m)
+        & (size >= cfg.min_body_size_m)
+        & (size <= cfg.max_body_size_m)
+    )
+    return out
 
 
 def mean_pose_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
