@@ -301,6 +301,18 @@ def subscribe(
     return node.create_subscription(msg_type, topic, counted, qos, event_callbacks=events)
 
 
+def served_cameras(node: Node) -> list[str]:
+    """The read-only ``cameras`` parameter: camera namespaces a node serves.
+
+    ``['']`` (the default) is the node's own namespace.
+    """
+    descriptor = ParameterDescriptor(
+        read_only=True, description="camera namespaces to serve; [''] = this node's own"
+    )
+    cameras = node.declare_parameter("cameras", [""], descriptor).value
+    return [c.strip("/") for c in cameras if c.strip("/")] or [""]
+
+
 def latched_qos(depth: int = 1) -> QoSProfile:
     """Reliable, transient-local QoS: late subscribers get the last message (calibration)."""
     return QoSProfile(

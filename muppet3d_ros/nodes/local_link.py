@@ -16,6 +16,11 @@ from collections.abc import Callable
 from typing import Any
 
 from rclpy.node import Node
+from rclpy.publisher import Publisher
+from std_msgs.msg import Header
+
+from ..core.detections import Detections
+from .convert import detections_to_msg
 
 # Items waiting for the receiver; beyond this the oldest is dropped and counted.
 MAX_QUEUED = 64
@@ -49,3 +54,20 @@ class LocalLink:
                     return
                 item = self._queue.popleft()
             self._callback(item)
+
+
+def deliver(
+    pub: Publisher,
+    det: Detections,
+    header: Header,
+    sink: Callable[[Detections, Header], None] | None,
+) -> None:
+    """``det`` to a node of this process (``sink``), and on DDS while anything subscribes.
+
+    Converting to a message costs more than the model's share of a small
+    image, so it is skipped while nobody listens over DDS.
+    """
+    if pub.get_subscription_count():
+        pub.publish(detections_to_msg(det, header))
+    if sink is not None:
+        sink(det, header)

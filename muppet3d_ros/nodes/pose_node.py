@@ -40,8 +40,16 @@ from ..core.detections import Detections
 from ..core.frame_queue import CaptureSet, FrameSetQueue
 from ..core.images import ImageError, compressed_to_bgr, image_to_bgr
 from ..models.base import KINDS, WeightsError, load_estimator
-from .common import Diagnostics, StartupError, qos_from_params, run, stamp_to_ns, subscribe
-from .convert import detections_to_msg
+from .common import (
+    Diagnostics,
+    StartupError,
+    qos_from_params,
+    run,
+    served_cameras,
+    stamp_to_ns,
+    subscribe,
+)
+from .local_link import deliver
 
 LOG_THROTTLE_S = 5.0
 
@@ -68,13 +76,7 @@ class PoseNode(Node):
                 ("threads", 1),
             )
         }
-        cameras = self.declare_parameter(
-            "cameras",
-            [""],
-            ParameterDescriptor(
-                read_only=True, description="camera namespaces to serve; [''] = this node's own"
-            ),
-        ).value
+        own = served_cameras(self)
         if p["threads"] > 0:
             # Measured on a shared 2-core machine: 1 thread 85 images/s, 2 threads 27
             # (extra threads spin when the cores are busy); 0 keeps torch's default.
@@ -101,7 +103,6 @@ class PoseNode(Node):
         msg_type = CompressedImage if p["compressed"] else Image
         self._decode = compressed_to_bgr if p["compressed"] else image_to_bgr
         suffix = "image_raw/compressed" if p["compressed"] else "image_raw"
-        own = [c for c in cameras if c] or [""]
         self._lock = threading.Condition()
         self._outputs = {}
         self._inputs = []
@@ -231,14 +232,7 @@ class PoseNode(Node):
             det.camera = cam
             det.frame_id = header.frame_id
             det.stamp_ns = stamp_to_ns(header.stamp)
-            pub = self._outputs[cam]
-            # Converting to a message costs more than the model's share of a
-            # small image; skip it when nobody listens over DDS.
-            if pub.get_subscription_count():
-                pub.publish(detections_to_msg(det, header))
-            sink = self._sinks.get(cam)
-            if sink is not None:
-                sink(det, header)
+            deliver(self._outputs[cam], det, header, self._sinks.get(cam))
             diag.count("detections", len(det))
         diag.count("frames_published", len(results))
 

@@ -32,9 +32,9 @@ from std_msgs.msg import Header
 
 from ..core.detections import Detections
 from ..core.sort import CameraTracker, SortConfig
-from .common import Diagnostics, StartupError, qos_from_params, run, subscribe
-from .convert import detections_from_msg, detections_to_msg
-from .local_link import LocalLink
+from .common import Diagnostics, StartupError, qos_from_params, run, served_cameras, subscribe
+from .convert import detections_from_msg
+from .local_link import LocalLink, deliver
 
 LOG_THROTTLE_S = 5.0
 
@@ -65,14 +65,7 @@ class TrackerNode(Node):
             config = self._config_from(self._parameters_by_name(), defaults)
         except ValueError as exc:
             raise StartupError(f"tracker parameters: {exc}") from exc
-        cameras = self.declare_parameter(
-            "cameras",
-            [""],
-            ParameterDescriptor(
-                read_only=True, description="camera namespaces to serve; [''] = this node's own"
-            ),
-        ).value
-        own = [c.strip("/") for c in cameras if c.strip("/")] or [""]
+        own = served_cameras(self)
         self.trackers = {cam: CameraTracker(config) for cam in own}
         self.diagnostics = Diagnostics(self)
         in_qos = qos_from_params(self, "input", "reliable", depth)
@@ -204,12 +197,7 @@ class TrackerNode(Node):
         tracks = step.tracks
         if tracks is None:
             return
-        pub = self.publishers_by_camera[camera]
-        if pub.get_subscription_count():
-            pub.publish(detections_to_msg(tracks, header))
-        sink = self._sinks.get(camera)
-        if sink is not None:
-            sink(tracks, header)
+        deliver(self.publishers_by_camera[camera], tracks, header, self._sinks.get(camera))
         diag.count("tracks_published", len(tracks))
         diag.set("live_tracks", sum(t.sort.num_tracks for t in self.trackers.values()))
         diag.latency("update", time.perf_counter() - start)
