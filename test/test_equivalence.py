@@ -5,18 +5,19 @@ processes, and the offline pipeline runs over the same bag. The live
 synchroniser's deadline is wall-clock time and its queues keep the last N
 messages, so on a loaded machine a view arriving late or overwritten would make
 a partial frame set the offline run never makes; the test lengthens the
-deadline and deepens the queues to rule that out and then requires identical
-output.
+deadline, deepens the queues and paces the player on the fusion's output to
+rule that out, and then requires identical output.
 """
 
 from __future__ import annotations
 
 import os
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+import rclpy
+from ros_process import node_diagnostics, spin_until
 
 from muppet3d_ros.eval.pipeline import run_on_bag
 from muppet3d_ros.eval.recorded import read_recorded_poses
@@ -25,6 +26,29 @@ from muppet3d_ros.live.graph import LocalGraph, NodeSpec, node_specs
 ROOT = Path(__file__).resolve().parents[1]
 BAG = ROOT / "bags" / "sample" / "bag"
 CAMERAS = ["cam0", "cam1", "cam2", "cam3"]
+
+
+def wait_linked(timeout: float = 60.0) -> None:
+    """Until every tracker -> fusion link and the fusion -> recorder link have matched.
+
+    The fusion's diagnostics count the endpoints matched at its end; the player
+    waits for its own links (``wait_for_subscribers``).
+    """
+    rclpy.init()
+    probe = rclpy.create_node("equivalence_probe")
+    values = node_diagnostics(probe, "/fusion_node")
+    wanted = [f"publishers/{c}/tracks" for c in CAMERAS]
+
+    def linked() -> bool:
+        return all(values.get(k) == "1" for k in wanted) and (
+            int(values.get("subscribers/muppet3d/poses", "0")) >= 1
+        )
+
+    try:
+        assert spin_until(probe, linked, timeout=timeout), values
+    finally:
+        probe.destroy_node()
+        rclpy.try_shutdown()
 
 
 @pytest.fixture(scope="module")
@@ -54,17 +78,22 @@ def live(tmp_path_factory) -> Path:
     graph.start_all([*specs, recorder])
     try:
         assert not graph.wait_joined([s.fqn for s in [*specs, recorder]], timeout=60)
-        time.sleep(3.0)
+        wait_linked()
         topics = [f"/{c}/detections" for c in CAMERAS]
+        # Paced: the player's exit means the fusion has published the last frame set.
         player = graph.start(
             NodeSpec(
                 "bag_player",
                 "bag_player",
-                params={"bag": str(BAG), "rate": 0.5, "topics": topics, "wait_for_subscribers": 1},
+                params={
+                    "bag": str(BAG),
+                    "topics": topics,
+                    "wait_for_subscribers": 1,
+                    "paced": True,
+                },
             )
         )
-        assert player.wait(timeout=120) == 0, graph.log_text("/bag_player")[-2000:]
-        time.sleep(2.0)
+        assert player.wait(timeout=300) == 0, graph.log_text("/bag_player")[-2000:]
     finally:
         codes = graph.stop_all()
     assert all(c == 0 for c in codes.values()), graph.failure_report(codes)

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 import rclpy
-from ros_process import ROOT, start, stop
+from diagnostic_msgs.msg import DiagnosticArray
+from ros_process import ROOT, spin_until, start, stop
 
 from muppet3d_ros.nodes.common import TEARDOWN_TIMEOUT_S
 
@@ -97,12 +98,25 @@ def test_sigterm_while_still_importing_is_a_clean_stop(
 def test_sigusr1_prints_the_stacks_and_the_node_keeps_running(tmp_path: Path) -> None:
     name, args = node_cases(tmp_path)["tracker_node"]
     proc = start("tracker_node", ["--ros-args", *args])
+    rclpy.init()
+    probe = rclpy.create_node("stack_probe")
+    published: list[object] = []
+    probe.create_subscription(
+        DiagnosticArray,
+        "/diagnostics",
+        lambda m: published.extend(s for s in m.status if s.name.startswith(f"{name}:")),
+        10,
+    )
     try:
-        assert wait_for_node(name)
+        # Diagnostics come from a timer: the node is in its spin, not still starting.
+        assert spin_until(probe, lambda: published, timeout=60), "the node never spun"
         proc.send_signal(signal.SIGUSR1)
-        time.sleep(1.0)
-        alive = proc.poll() is None
+        published.clear()
+        # Still publishing after the dump: it kept running.
+        alive = spin_until(probe, lambda: published and proc.poll() is None, timeout=60)
     finally:
+        probe.destroy_node()
+        rclpy.try_shutdown()
         code, out = stop(proc)
     assert alive, out[-3000:]
     assert code == 0, out[-3000:]

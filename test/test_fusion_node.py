@@ -124,7 +124,7 @@ def test_fusion_node_fuses_four_cameras_latches_identities_and_exits_cleanly():
             lambda: any(
                 stamp_to_ns(p.header.stamp) >= T0_NS + (n_total - 1) * FRAME_NS for p in poses
             ),
-            timeout=5,
+            timeout=30,
         )
 
         # a subscriber that comes late still gets the identity table
@@ -132,14 +132,14 @@ def test_fusion_node_fuses_four_cameras_latches_identities_and_exits_cleanly():
         node.create_subscription(
             IdentityTable, "/muppet3d/identities", tables.append, latched_qos()
         )
-        assert spin_until(node, lambda: bool(tables), timeout=5), "identity table not latched"
+        assert spin_until(node, lambda: bool(tables), timeout=30), "identity table not latched"
         first_table = tables[-1]
         # cam3 has been silent past the stale timeout: diagnostics say so (the
         # newest report: before the first frame no camera is live either)
         assert spin_until(
             node,
             lambda: bool(diagnostics) and fusion_diag(diagnostics[-1]).get("live/cam3") == "False",
-            5,
+            30,
         )
         values = fusion_diag(diagnostics[-1])
 
@@ -149,7 +149,7 @@ def test_fusion_node_fuses_four_cameras_latches_identities_and_exits_cleanly():
             for cam in CAMS:
                 pubs[cam].publish(tracks_message(rig, cam, k, T0_NS + k * FRAME_NS))
             spin_until(node, lambda: False, timeout=0.03)
-        assert spin_until(node, lambda: any(p.animals for p in poses[before:]), timeout=5)
+        assert spin_until(node, lambda: any(p.animals for p in poses[before:]), timeout=30)
     finally:
         code, out = stop(proc)
         node.destroy_node()
