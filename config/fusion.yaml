@@ -13,7 +13,7 @@
     calibration_unit_scale: 0.0
     # Frame of the published poses and markers (REP-103, metres, z up).
     world_frame: world
-    # Identity mode: reassociate | first_frame (the paper's). Empty: algorithm.identity.mode.
+    # Identity mode: reassociate | cluster_once | paper. Empty: algorithm.identity.mode.
     mode: ""
     # QoS of the tracks subscriptions: reliable | best_effort | sensor_data.
     tracks_reliability: reliable
@@ -58,8 +58,9 @@
       # Frame sets over which an identity's confidence (share triangulated) is averaged.
       confidence_window: 30
       identity:
-        # reassociate (match every frame set, repair switches, late entries) or
-        # first_frame (3D-MuPPET: bind in the first frame, then follow track ids).
+        # reassociate (match every frame set, repair switches, late entries),
+        # cluster_once (bind once with our clustering, then follow track ids) or
+        # paper (3D-MuPPET's public code step by step; needs num_animals).
         mode: reassociate
         # Candidates join a cluster below this mean keypoint distance (paper: 200 mm).
         cluster_max_distance_m: 0.2

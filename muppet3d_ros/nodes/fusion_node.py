@@ -150,7 +150,7 @@ class FusionNode(Node):
         )
         self._unit_scale = unit_scale if unit_scale > 0 else None
         self.world_frame = p("world_frame", "world", "frame of the published poses")
-        mode = p("mode", "", "identity mode (reassociate | first_frame); empty: algorithm's")
+        mode = p("mode", "", "identity mode: reassociate, cluster_once, paper; empty: algorithm's")
         sync = {k: p(f"sync.{k}", v, "frame synchroniser") for k, v in SYNC_DEFAULTS.items()}
         poll_period_s = float(p("sync.poll_period_s", 0.010, "deadline check period (s)"))
         self.marker_lifetime_s = float(
