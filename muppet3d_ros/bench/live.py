@@ -38,13 +38,27 @@ FUSED_TARGET = 0.98
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 
-def _cpu_s(pid: int) -> float:
-    """User + system CPU seconds of a process (0 when it has gone)."""
+def _cpu_s(pid: int, thread: int | None = None) -> float:
+    """User + system CPU seconds of a process, or of one of its threads (0 once gone)."""
+    path = f"/proc/{pid}/task/{thread}/stat" if thread else f"/proc/{pid}/stat"
     try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        fields = Path(path).read_text().rsplit(")", 1)[1].split()
     except OSError:
         return 0.0
     return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+
+def _cpu_counters(graph: LocalGraph) -> dict[str, tuple[int, int | None]]:
+    """What to sample: each process, and graph_node's executor (main) thread on its own.
+
+    That thread runs the trackers, the fusion and every message callback; the
+    pose model infers on a thread of its own.
+    """
+    counters = {k.strip("/"): (p.pid, None) for k, p in graph.procs.items()}
+    if "graph_node" in counters:
+        pid = counters["graph_node"][0]
+        counters["graph_node executor thread"] = (pid, pid)
+    return counters
 
 
 def _specs(cameras: list[str], calibration: Path, one_process: bool) -> list[NodeSpec]:
@@ -107,11 +121,11 @@ def live_run(seq, jpegs, rate_hz: float, one_process: bool, workdir: Path) -> di
         sent = _publish(executor, pubs, jpegs[:10], 5.0, seq, Header, CompressedImage, ns_to_stamp)
         _spin_for(executor, 2.0)
         received.clear()
-        pids = {k: p.pid for k, p in graph.procs.items()}
-        cpu0, t0 = {k: _cpu_s(pid) for k, pid in pids.items()}, time.monotonic()
+        sampled = _cpu_counters(graph)
+        cpu0, t0 = {k: _cpu_s(*ids) for k, ids in sampled.items()}, time.monotonic()
         sent = _publish(executor, pubs, jpegs, rate_hz, seq, Header, CompressedImage, ns_to_stamp)
         span = time.monotonic() - t0
-        cpu = {k: 100.0 * (_cpu_s(pid) - cpu0[k]) / span for k, pid in pids.items()}
+        cpu = {k: 100.0 * (_cpu_s(*ids) - cpu0[k]) / span for k, ids in sampled.items()}
         _spin_for(executor, 2.0)
     finally:
         node.destroy_node()
@@ -125,8 +139,8 @@ def live_run(seq, jpegs, rate_hz: float, one_process: bool, workdir: Path) -> di
         "frame_sets": len(sent),
         "fused_pct": 100.0 * len(fused) / len(sent),
         **_percentiles(latencies),
-        "cpu_pct": ", ".join(f"{k.strip('/')} {v:.0f}" for k, v in sorted(cpu.items())),
-        "cpu_pct_total": sum(cpu.values()),
+        "cpu_pct": ", ".join(f"{k} {v:.0f}" for k, v in sorted(cpu.items())),
+        "cpu_pct_total": sum(v for k, v in cpu.items() if not k.endswith("thread")),
     }
 
 
