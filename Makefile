@@ -27,7 +27,7 @@ lint: setup
 # The ROS-lab build, into build/colcon and install/ (see README).
 colcon: setup
 	. .venv/bin/activate && CMAKE_PREFIX_PATH=$$VIRTUAL_ENV AMENT_PREFIX_PATH=$$VIRTUAL_ENV colcon build \
-	  --base-paths . msg --build-base build/colcon --install-base install \
+	  --build-base build/colcon --install-base install \
 	  --cmake-args -DPython3_EXECUTABLE=$$VIRTUAL_ENV/bin/python -DBUILD_TESTING=OFF
 
 clean:

@@ -1,4 +1,7 @@
-"""ament_python package muppet3d_ros (colcon and pip both build it from here)."""
+"""The pip/venv route of muppet3d_ros (colcon builds the package with CMakeLists.txt).
+
+The console scripts are defined in setup.cfg, which CMakeLists.txt reads too.
+"""
 
 import os
 from glob import glob
@@ -36,16 +39,4 @@ setup(
     description="Online multi-camera 3D pose and identity tracking of animal groups for ROS 2.",
     license="MIT",
     python_requires=">=3.11",
-    entry_points={
-        "console_scripts": [
-            f"pose_node = {PACKAGE}.nodes.entry:pose_node",
-            f"tracker_node = {PACKAGE}.nodes.entry:tracker_node",
-            f"fusion_node = {PACKAGE}.nodes.entry:fusion_node",
-            f"bag_player = {PACKAGE}.nodes.entry:bag_player",
-            f"bag_recorder = {PACKAGE}.nodes.entry:bag_recorder",
-            f"pose_follower = {PACKAGE}.nodes.entry:pose_follower",
-            f"graph_node = {PACKAGE}.nodes.entry:graph_node",
-            f"muppet3d = {PACKAGE}.cli:main",
-        ],
-    },
 )

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Create or update .venv: pinned dependencies, the muppet3d_msgs interface
-# package built into the venv prefix, and muppet3d_ros installed editable.
+# Create or update .venv: pinned dependencies, the interfaces of muppet3d_ros
+# (msg/) built into the venv prefix, and muppet3d_ros installed editable.
 # Each step is skipped when its inputs have not changed since it last ran.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -50,8 +50,8 @@ if step_needed deps requirements.txt requirements-nodeps.txt constraints.txt; th
   rm -f "$STAMPS/msgs" "$STAMPS/tf2_msgs"
 fi
 
-build_interfaces() {  # build_interfaces NAME SOURCE_DIR : CMake-build and install into the venv
-  local name=$1 src=$2
+build_interfaces() {  # build_interfaces NAME SOURCE_DIR [CMAKE_ARGS...] : CMake-build and install into the venv
+  local name=$1 src=$2; shift 2
   echo "[setup] building $name into .venv"
   PYINC=$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')
   NPINC=$("$VENV/bin/python" -c 'import numpy; print(numpy.get_include())')
@@ -66,15 +66,24 @@ build_interfaces() {  # build_interfaces NAME SOURCE_DIR : CMake-build and insta
   rm -rf "build/$name"
   cmake -S "$src" -B "build/$name" -DCMAKE_BUILD_TYPE=Release -DBUILD_TESTING=OFF \
     -DCMAKE_INSTALL_PREFIX="$VENV" -DCMAKE_PREFIX_PATH="$VENV" \
-    -DPython3_EXECUTABLE="$VENV/bin/python" >"build/$name.log" 2>&1 ||
+    -DPython3_EXECUTABLE="$VENV/bin/python" "$@" >"build/$name.log" 2>&1 ||
     { tail -40 "build/$name.log"; exit 1; }
   cmake --build "build/$name" --target install -j "$(nproc)" >>"build/$name.log" 2>&1 ||
     { tail -40 "build/$name.log"; exit 1; }
 }
 
-MSG_FILES=(msg/CMakeLists.txt msg/package.xml msg/msg/*.msg)
+# The root package's interfaces only (muppet3d_ros/msg/... in site-packages,
+# typesupport libraries in lib/, .msg files in share/muppet3d_ros/msg); the
+# Python code is the editable install below. CMakeLists.txt explains the
+# site-packages/muppet3d_ros/__init__.py it writes for that.
+MSG_FILES=(CMakeLists.txt package.xml msg/*.msg)
 if step_needed msgs "${MSG_FILES[@]}"; then
-  build_interfaces muppet3d_msgs msg
+  # A venv may hold an earlier, separate muppet3d_msgs interface package:
+  # remove it, so only one package provides these messages.
+  rm -rf "$VENV"/share/muppet3d_msgs "$VENV"/include/muppet3d_msgs "$VENV"/lib/libmuppet3d_msgs__* \
+    "$VENV"/lib/python3*/site-packages/muppet3d_msgs "$VENV"/lib/python3*/site-packages/muppet3d_msgs-*.egg-info
+  find "$VENV/share/ament_index/resource_index" -name muppet3d_msgs -delete 2>/dev/null || true
+  build_interfaces muppet3d_ros . -DMUPPET3D_INTERFACES_ONLY=ON
   step_done msgs "${MSG_FILES[@]}"
 fi
 

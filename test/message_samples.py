@@ -1,4 +1,4 @@
-"""One filled-in sample of every muppet3d_msgs type, shared by a test and its publisher process.
+"""One filled-in sample of every muppet3d_ros type, shared by a test and its publisher process.
 
 Run as a script it publishes every sample on ``/samples/<Type>`` until SIGINT.
 """
@@ -9,9 +9,9 @@ import math
 import sys
 
 from geometry_msgs.msg import Point
-from muppet3d_msgs import msg as m
 from std_msgs.msg import Header
 
+from muppet3d_ros import msg as m
 from muppet3d_ros.core.keypoints import KEYPOINT_NAMES
 
 

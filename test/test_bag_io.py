@@ -20,11 +20,11 @@ TS = make_typestore()
 String = TS.types["std_msgs/msg/String"]
 Header = TS.types["std_msgs/msg/Header"]
 Time = TS.types["builtin_interfaces/msg/Time"]
-RIG = "muppet3d_msgs/msg/RigCalibration"
+RIG = "muppet3d_ros/msg/RigCalibration"
 
 
 def _rig():
-    cam = TS.types["muppet3d_msgs/msg/CameraCalibration"](
+    cam = TS.types["muppet3d_ros/msg/CameraCalibration"](
         name="cam0",
         frame_id="cam0_optical",
         width=640,
@@ -169,3 +169,33 @@ def test_timeline_and_remaps(bag: Path) -> None:
             Timeline.for_bag(r, 1.0, 1.0)
         restored = list(latched_before(r, ["/calib"], 2000))
         assert [m.topic for m in restored] == ["/calib"]
+
+
+def test_bags_of_the_earlier_package_name_and_field_set_still_decode(tmp_path: Path) -> None:
+    # Recorded when the messages were muppet3d_msgs/msg/... and AnimalPose3DArray
+    # had no frame_sets_shed: the bag's own definitions decode them.
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from muppet3d_ros.bag.typestore import find_msg_dir
+
+    old = get_typestore(Stores.ROS2_JAZZY)
+    for path in sorted(find_msg_dir().glob("*.msg")):
+        text = path.read_text().replace("muppet3d_ros/", "muppet3d_msgs/")
+        if path.stem == "AnimalPose3DArray":
+            text = text[: text.index("uint32 frame_sets_shed")]
+        old.register(get_types_from_msg(text, f"muppet3d_msgs/msg/{path.stem}"))
+    T = old.types
+    msg = T["muppet3d_msgs/msg/AnimalPose3DArray"](
+        header=T["std_msgs/msg/Header"](
+            stamp=T["builtin_interfaces/msg/Time"](sec=7, nanosec=5), frame_id="world"
+        ),
+        keypoint_names=["a"],
+        cameras=["cam0"],
+        animals=[],
+    )
+    with BagWriter(tmp_path / "old", old) as writer:
+        writer.add_topic("/muppet3d/poses", "muppet3d_msgs/msg/AnimalPose3DArray")
+        writer.write("/muppet3d/poses", 1, msg)
+    with BagReader(tmp_path / "old") as reader:
+        decoded = reader.decode(next(reader.messages()))
+    assert decoded.header.stamp.sec == 7 and list(decoded.cameras) == ["cam0"]

@@ -1,4 +1,4 @@
-"""Every muppet3d_msgs type crosses a process boundary over DDS unchanged."""
+"""Every muppet3d_ros type crosses a process boundary over DDS unchanged."""
 
 from __future__ import annotations
 

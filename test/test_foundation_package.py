@@ -26,11 +26,11 @@ def console_scripts() -> dict[str, str]:
 def test_layout_and_manifests() -> None:
     for path in [
         "package.xml",
+        "CMakeLists.txt",
         "setup.py",
         "setup.cfg",
         "resource/muppet3d_ros",
-        "msg/package.xml",
-        "msg/CMakeLists.txt",
+        "msg",
         "README.md",
         "Makefile",
         ".ci/run",
@@ -39,22 +39,22 @@ def test_layout_and_manifests() -> None:
         "bags",
     ]:
         assert (ROOT / path).exists(), path
+    # One package, so that colcon's and rosdep's crawls (which stop at the
+    # first package.xml) find everything: it generates its own interfaces.
+    assert not list(ROOT.glob("*/package.xml"))
     pkg = ET.parse(ROOT / "package.xml").getroot()
     assert pkg.get("format") == "3"
     assert pkg.findtext("name") == "muppet3d_ros"
+    assert pkg.findtext("export/build_type") == "ament_cmake"
+    assert pkg.findtext("member_of_group") == "rosidl_interface_packages"
     deps = {e.text for e in pkg.iter("exec_depend")}
-    assert {
-        "rclpy",
-        "muppet3d_msgs",
-        "sensor_msgs",
-        "visualization_msgs",
-        "diagnostic_msgs",
-    } <= deps
+    assert {"rclpy", "sensor_msgs", "visualization_msgs", "diagnostic_msgs"} <= deps
+    assert "rosidl_default_generators" in {e.text for e in pkg.iter("buildtool_depend")}
     assert "install_scripts=$base/lib/muppet3d_ros" in (ROOT / "setup.cfg").read_text()
-    msgs = ET.parse(ROOT / "msg" / "package.xml").getroot()
-    assert msgs.findtext("name") == "muppet3d_msgs"
-    cmake = (ROOT / "msg" / "CMakeLists.txt").read_text()
-    for msg in (ROOT / "msg" / "msg").glob("*.msg"):
+    cmake = (ROOT / "CMakeLists.txt").read_text()
+    msgs = sorted((ROOT / "msg").glob("*.msg"))
+    assert msgs
+    for msg in msgs:
         assert f'"msg/{msg.name}"' in cmake, f"{msg.name} is not generated"
 
 
@@ -97,7 +97,10 @@ def test_launch_file_compiles_and_names_existing_executables() -> None:
     shutil.which("colcon", path=str(Path(sys.executable).parent)) is None,
     reason="colcon is installed by make setup",
 )
-def test_colcon_builds_both_packages_and_installs_every_node(tmp_path: Path) -> None:
+def test_plain_colcon_build_of_a_workspace_builds_messages_and_nodes(tmp_path: Path) -> None:
+    # A lab's workspace: the repository in src/, colcon with no paths named.
+    (tmp_path / "src").mkdir()
+    (tmp_path / "src" / "muppet3d_ros").symlink_to(ROOT, target_is_directory=True)
     venv = Path(sys.executable).parent.parent
     env = {
         **os.environ,
@@ -105,28 +108,34 @@ def test_colcon_builds_both_packages_and_installs_every_node(tmp_path: Path) -> 
         "AMENT_PREFIX_PATH": str(venv),
         "PATH": f"{venv / 'bin'}:{os.environ['PATH']}",
     }
+    colcon = str(venv / "bin" / "colcon")
+    listed = subprocess.run(
+        [colcon, "--log-base", str(tmp_path / "log"), "list", "--names-only"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert listed.stdout.split() == ["muppet3d_ros"], listed.stdout + listed.stderr
     cmd = [
-        str(venv / "bin" / "colcon"),
+        colcon,
         "--log-base",
         str(tmp_path / "log"),
         "build",
-        "--base-paths",
-        str(ROOT),
-        str(ROOT / "msg"),
-        "--build-base",
-        str(tmp_path / "build"),
-        "--install-base",
-        str(tmp_path / "install"),
         "--cmake-args",
         f"-DPython3_EXECUTABLE={sys.executable}",
         "-DBUILD_TESTING=OFF",
     ]
-    run = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    run = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    site = next((tmp_path / "install" / "muppet3d_ros" / "lib").glob("python3*/site-packages"))
+    generated = site / "muppet3d_ros" / "msg" / "_detection2_d_array.py"
+    assert generated.exists() and (site / "muppet3d_ros" / "nodes" / "graph_node.py").exists()
     lib = tmp_path / "install" / "muppet3d_ros" / "lib" / "muppet3d_ros"
     for exe in [*NODES, "muppet3d"]:
         assert (lib / exe).is_file() and os.access(lib / exe, os.X_OK), exe
-    share = tmp_path / "install" / "muppet3d_msgs" / "share" / "muppet3d_msgs" / "msg"
+    share = tmp_path / "install" / "muppet3d_ros" / "share" / "muppet3d_ros" / "msg"
     assert (share / "AnimalPose3DArray.msg").exists()
     assert (
         tmp_path

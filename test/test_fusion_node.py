@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from muppet3d_msgs.msg import (
+from ros_process import ROOT, matched_both_ways, node_diagnostics, spin_until, start, stop
+from std_msgs.msg import Header
+from visualization_msgs.msg import MarkerArray
+
+from muppet3d_ros.core.calibration import load_calibration
+from muppet3d_ros.core.keypoints import KEYPOINT_NAMES
+from muppet3d_ros.msg import (
     AnimalPose3D,
     AnimalPose3DArray,
     CameraCalibration,
@@ -16,12 +22,6 @@ from muppet3d_msgs.msg import (
     Keypoint2D,
     RigCalibration,
 )
-from ros_process import ROOT, matched_both_ways, node_diagnostics, spin_until, start, stop
-from std_msgs.msg import Header
-from visualization_msgs.msg import MarkerArray
-
-from muppet3d_ros.core.calibration import load_calibration
-from muppet3d_ros.core.keypoints import KEYPOINT_NAMES
 from muppet3d_ros.nodes.common import latched_qos, ns_to_stamp, stamp_to_ns
 
 CALIBRATION = ROOT / "config" / "calibration_example.yaml"

@@ -5,11 +5,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from muppet3d_msgs.msg import AnimalPose3D
 from visualization_msgs.msg import Marker
 
 from muppet3d_ros.core.fusion import FusionOutput
 from muppet3d_ros.core.keypoints import KEYPOINT_NAMES, SKELETON, TAIL
+from muppet3d_ros.msg import AnimalPose3D
 from muppet3d_ros.nodes.fusion_msgs import (
     identity_color,
     identity_table_to_msg,

@@ -10,7 +10,6 @@ import pytest
 import rclpy
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from muppet3d_msgs.msg import Detection2DArray
 from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -19,6 +18,7 @@ from sensor_msgs.msg import CameraInfo
 from tf2_msgs.msg import TFMessage
 
 from muppet3d_ros.core.calibration import load_calibration, save_calibration
+from muppet3d_ros.msg import Detection2DArray
 from muppet3d_ros.nodes import fusion_node
 from muppet3d_ros.nodes.common import latched_qos
 from muppet3d_ros.nodes.fusion_node import FusionNode

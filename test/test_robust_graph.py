@@ -19,7 +19,6 @@ from collections import Counter
 
 import numpy as np
 import pytest
-from muppet3d_msgs.msg import Detection2DArray, RigCalibration
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from muppet3d_ros.bag.reader import BagReader
@@ -30,6 +29,7 @@ from muppet3d_ros.live.detection_graph import (
     detections_topic,
     rewrite_bag,
 )
+from muppet3d_ros.msg import Detection2DArray, RigCalibration
 from muppet3d_ros.nodes.common import stamp_to_ns
 from muppet3d_ros.sim.export import export
 from muppet3d_ros.sim.scenario import Scenario
@@ -342,7 +342,7 @@ def bad_detection(kind: str, good):
         d.x1 = math.nan
     elif kind == "inf":
         d.score = math.inf
-        d.keypoints[0] = T["muppet3d_msgs/msg/Keypoint2D"](x=math.inf, y=1.0, confidence=1.0)
+        d.keypoints[0] = T["muppet3d_ros/msg/Keypoint2D"](x=math.inf, y=1.0, confidence=1.0)
     elif kind == "negative":
         d.x1, d.y1, d.x2, d.y2 = -50.0, -50.0, -80.0, -90.0
     elif kind == "keypoints":

@@ -10,13 +10,13 @@ import pytest
 import rclpy
 import torch
 from diagnostic_msgs.msg import DiagnosticArray
-from muppet3d_msgs.msg import Detection2DArray
 from pose_fixtures import synthetic_image
 from ros_process import spin_until, start, stop
 from sensor_msgs.msg import CompressedImage
 
 from muppet3d_ros.models.fast_pose import save_fast_pose
 from muppet3d_ros.models.fast_pose_net import FastPoseNet
+from muppet3d_ros.msg import Detection2DArray
 
 BASE_NS = 1_700_000_000_000_000_000
 FUSION = ["--params-file", "config/fusion.yaml"]

@@ -7,13 +7,13 @@ import signal
 
 import pytest
 import rclpy
-from muppet3d_msgs.msg import Detection2D, Detection2DArray, Keypoint2D
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import qos_profile_sensor_data
 from ros_process import matched_both_ways, node_diagnostics, spin_until, start, stop
 
 from muppet3d_ros.core.keypoints import KEYPOINT_NAMES
+from muppet3d_ros.msg import Detection2D, Detection2DArray, Keypoint2D
 
 NS = "/cam0"
 FRAME_NS = 33_333_333

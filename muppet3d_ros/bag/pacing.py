@@ -16,7 +16,7 @@ STAMPED_FRAME_TYPES = frozenset(
     {
         "sensor_msgs/msg/Image",
         "sensor_msgs/msg/CompressedImage",
-        "muppet3d_msgs/msg/Detection2DArray",
+        "muppet3d_ros/msg/Detection2DArray",
     }
 )
 # Messages of one capture carry stamps at most this far apart (free-running shutters).

@@ -162,16 +162,20 @@ class BagReader:
     def decode(self, message: BagMessage) -> Any:
         """Deserialise one message with the project typestore."""
         store = self._typestore if self._typestore is not None else make_typestore()
-        if message.msgtype not in store.fielddefs:
-            raise BagError(
-                f"type {message.msgtype} of {message.topic} unknown to the typestore; "
-                "register it before decoding"
-            )
+        if message.msgtype in store.fielddefs:
+            try:
+                return store.deserialize_cdr(message.data, message.msgtype)
+            except SerdeError:
+                pass  # recorded with an older definition of the type
+        # A type this version does not define (the messages' earlier package
+        # muppet3d_msgs) or defines differently: the bag carries its definition.
         try:
-            return store.deserialize_cdr(message.data, message.msgtype)
-        except SerdeError:
-            # Recorded with an older definition of the type: the bag carries it.
             return self._recorded_store(message).deserialize_cdr(message.data, message.msgtype)
+        except Exception as exc:
+            raise BagError(
+                f"type {message.msgtype} of {message.topic} cannot be decoded with the "
+                f"project's types nor with the bag's own definition: {exc}"
+            ) from exc
 
     def _recorded_store(self, message: BagMessage) -> Typestore:
         """A typestore with ``message``'s type as the bag recorded it (cached per topic)."""

@@ -10,7 +10,7 @@ IMAGE_TYPES = frozenset({"sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedIma
 SOURCE_TYPES = IMAGE_TYPES | frozenset(
     {
         "sensor_msgs/msg/CameraInfo",
-        "muppet3d_msgs/msg/RigCalibration",
+        "muppet3d_ros/msg/RigCalibration",
         "tf2_msgs/msg/TFMessage",
     }
 )

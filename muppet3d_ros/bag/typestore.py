@@ -1,4 +1,4 @@
-"""rosbags typestore with the ROS 2 Jazzy types plus every ``muppet3d_msgs`` message.
+"""rosbags typestore with the ROS 2 Jazzy types plus every ``muppet3d_ros`` message.
 
 The project's own messages are registered from their ``.msg`` files, so bags
 carry the exact definitions a ROS lab's ``ros2 bag play`` and Foxglove expect.
@@ -14,8 +14,8 @@ from pathlib import Path
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-MSG_PACKAGE = "muppet3d_msgs"
-_SOURCE_MSG_DIR = Path(__file__).resolve().parents[2] / "msg" / "msg"
+MSG_PACKAGE = "muppet3d_ros"
+_SOURCE_MSG_DIR = Path(__file__).resolve().parents[2] / "msg"
 
 
 def _ament_msg_dir() -> Path | None:
@@ -36,11 +36,11 @@ def _ament_msg_dir() -> Path | None:
 
 
 def find_msg_dir() -> Path:
-    """Directory holding the ``muppet3d_msgs`` ``.msg`` files.
+    """Directory holding the ``muppet3d_ros`` ``.msg`` files.
 
     Looked up in this order: the ament index (a sourced ROS workspace), the
-    interpreter prefix the build installs into (``<prefix>/share/muppet3d_msgs/msg``),
-    then the source tree (``msg/msg``).
+    interpreter prefix the build installs into (``<prefix>/share/muppet3d_ros/msg``),
+    then the source tree (``msg``).
     """
     candidates = [_ament_msg_dir(), Path(sys.prefix) / "share" / MSG_PACKAGE / "msg"]
     candidates.append(_SOURCE_MSG_DIR)
@@ -65,7 +65,7 @@ def msg_types(msg_dir: Path) -> dict:
 
 @functools.cache
 def make_typestore() -> Typestore:
-    """Jazzy typestore with ``muppet3d_msgs`` registered (built once per process)."""
+    """Jazzy typestore with ``muppet3d_ros`` registered (built once per process)."""
     store = get_typestore(Stores.ROS2_JAZZY)
     store.register(msg_types(find_msg_dir()))
     return store

@@ -52,10 +52,11 @@ def _latency_run(
 ) -> dict[str, float]:
     """Publish ``frames`` at ``rate_hz`` into a fresh graph; latency of what comes out."""
     import rclpy
-    from muppet3d_msgs.msg import AnimalPose3DArray, Detection2DArray
     from rclpy.qos import QoSProfile, qos_profile_sensor_data
     from sensor_msgs.msg import CompressedImage
     from std_msgs.msg import Header
+
+    from muppet3d_ros.msg import AnimalPose3DArray, Detection2DArray
 
     from ..nodes.common import ns_to_stamp, stamp_to_ns
     from ..nodes.convert import detections_to_msg

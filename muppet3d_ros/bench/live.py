@@ -76,10 +76,11 @@ def _joined_names(cameras: list[str], one_process: bool) -> list[str]:
 def live_run(seq, jpegs, rate_hz: float, one_process: bool, workdir: Path) -> dict:
     """Publish ``jpegs`` (frame sets of 4 images) at ``rate_hz`` into a fresh graph."""
     import rclpy
-    from muppet3d_msgs.msg import AnimalPose3DArray
     from rclpy.qos import QoSProfile, qos_profile_sensor_data
     from sensor_msgs.msg import CompressedImage
     from std_msgs.msg import Header
+
+    from muppet3d_ros.msg import AnimalPose3DArray
 
     from ..nodes.common import ns_to_stamp, stamp_to_ns
 
@@ -168,9 +169,10 @@ def _spin_for(executor, seconds: float) -> None:
 
 def handover_rows(seq, frames, repeats: int) -> list[dict]:
     """One camera's 10-bird detections between two nodes: serialised against in memory."""
-    from muppet3d_msgs.msg import Detection2DArray
     from rclpy.serialization import deserialize_message, serialize_message
     from std_msgs.msg import Header
+
+    from muppet3d_ros.msg import Detection2DArray
 
     from ..eval.pipeline import as_transmitted
     from ..nodes.convert import detections_from_msg, detections_to_msg

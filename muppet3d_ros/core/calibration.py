@@ -561,7 +561,7 @@ def rig_from_camera_infos(
     Args:
         infos: per camera, an object or mapping with ``k`` (9, row-major), ``d``,
             ``width`` and ``height`` (``sensor_msgs/CameraInfo`` or
-            ``muppet3d_msgs/CameraCalibration``). A mapping is keyed by camera name;
+            ``muppet3d_ros/CameraCalibration``). A mapping is keyed by camera name;
             a sequence takes names from each item's ``name``. ``header.frame_id`` or
             ``frame_id`` gives the optical frame when present.
         extrinsics: a :class:`Rig` (its cameras' ``R``, ``t`` by name) or a mapping

@@ -125,9 +125,10 @@ class DetectionGraph:
     def __enter__(self) -> DetectionGraph:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
-        from muppet3d_msgs.msg import AnimalPose3DArray, IdentityTable
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile
+
+        from muppet3d_ros.msg import AnimalPose3DArray, IdentityTable
 
         from ..nodes.common import latched_qos
 

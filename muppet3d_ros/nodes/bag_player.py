@@ -26,7 +26,6 @@ import sys
 import time
 from typing import Any
 
-from muppet3d_msgs.msg import AnimalPose3DArray
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -39,6 +38,7 @@ from muppet3d_ros.bag.playback import Timeline, latched_before, parse_remaps
 from muppet3d_ros.bag.qos import is_latched
 from muppet3d_ros.bag.rclpy_interop import message_class, playback_profile, string_list
 from muppet3d_ros.bag.reader import BagError, BagMessage, BagReader
+from muppet3d_ros.msg import AnimalPose3DArray
 from muppet3d_ros.nodes.common import Diagnostics, StartupError, ns_to_stamp, run
 
 # Each timer callback publishes what falls due within this window, sleeping

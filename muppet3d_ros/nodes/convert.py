@@ -1,4 +1,4 @@
-"""Conversion between ``muppet3d_msgs/Detection2DArray`` and :class:`Detections`.
+"""Conversion between ``muppet3d_ros/Detection2DArray`` and :class:`Detections`.
 
 Structural problems of a message (a keypoint count that disagrees with the
 declared order, an undeclared or unknown order) are reported per detection as
@@ -8,8 +8,9 @@ strings naming the field; the detections that are fine are kept.
 from __future__ import annotations
 
 import numpy as np
-from muppet3d_msgs.msg import Detection2D, Detection2DArray, Keypoint2D
 from std_msgs.msg import Header
+
+from muppet3d_ros.msg import Detection2D, Detection2DArray, Keypoint2D
 
 from ..core.detections import Detections
 from ..core.keypoints import KEYPOINT_NAMES, NUM_KEYPOINTS, reorder_index

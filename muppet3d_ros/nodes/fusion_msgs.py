@@ -16,9 +16,10 @@ from typing import Any
 import numpy as np
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Point
-from muppet3d_msgs.msg import AnimalPose3D, AnimalPose3DArray, IdentityBinding, IdentityTable
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
+
+from muppet3d_ros.msg import AnimalPose3D, AnimalPose3DArray, IdentityBinding, IdentityTable
 
 from ..core.keypoints import KEYPOINT_NAMES, SKELETON
 from .common import ns_to_stamp

@@ -5,7 +5,7 @@ Run once for the rig::
     fusion_node --ros-args --params-file config/fusion.yaml -p calibration:=rig.yaml
 
 Topics (relative, so the node can live in a namespace):
-    ``<cam>/tracks`` (sub, ``muppet3d_msgs/Detection2DArray``), one per camera.
+    ``<cam>/tracks`` (sub, ``muppet3d_ros/Detection2DArray``), one per camera.
     ``muppet3d/calibration`` (sub, latched ``RigCalibration``): used only when the
     ``calibration`` parameter is empty; nothing is fused before it arrives. A
     different calibration later (a bag of another recording) replaces it, and the
@@ -34,12 +34,6 @@ from collections.abc import Callable
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from muppet3d_msgs.msg import (
-    AnimalPose3DArray,
-    Detection2DArray,
-    IdentityTable,
-    RigCalibration,
-)
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -48,6 +42,13 @@ from sensor_msgs.msg import CameraInfo
 from std_msgs.msg import Header
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
+
+from muppet3d_ros.msg import (
+    AnimalPose3DArray,
+    Detection2DArray,
+    IdentityTable,
+    RigCalibration,
+)
 
 from ..core.calibration import (
     CalibrationError,
@@ -356,7 +357,7 @@ class FusionNode(Node):
         self.get_logger().warning(
             f"no rig calibration after {waited:.0f} s, nothing is fused: pass -p "
             "calibration:=<rig.yaml | Anipose calibration.toml | 3D-POP sequence directory>, "
-            f"or publish a latched muppet3d_msgs/RigCalibration on {topic} (our bags carry "
+            f"or publish a latched muppet3d_ros/RigCalibration on {topic} (our bags carry "
             f"it; {self.count_publishers(topic)} publishers now)"
         )
 
@@ -564,7 +565,7 @@ class FusionNode(Node):
                 name in known
                 or name in self._unknown_topics
                 or not name.endswith("/tracks")
-                or "muppet3d_msgs/msg/Detection2DArray" not in types
+                or "muppet3d_ros/msg/Detection2DArray" not in types
                 or not self.get_publishers_info_by_topic(name)
             ):
                 continue

@@ -15,10 +15,11 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
-from muppet3d_msgs.msg import AnimalPose3D, AnimalPose3DArray, IdentityTable
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+
+from muppet3d_ros.msg import AnimalPose3D, AnimalPose3DArray, IdentityTable
 
 from ..core.head import head_pose
 from ..core.keypoints import reorder_index

@@ -10,7 +10,7 @@ or one node serving several cameras, batching them through one forward pass::
 
 Topics: ``image_raw/compressed`` (``sensor_msgs/CompressedImage``, when
 ``compressed``) or ``image_raw`` (``sensor_msgs/Image``) in; ``detections``
-(``muppet3d_msgs/Detection2DArray``) out, relative to the namespace, or
+(``muppet3d_ros/Detection2DArray``) out, relative to the namespace, or
 ``/<cam>/...`` for each entry of ``cameras``.
 
 Frames are grouped by capture (:class:`~muppet3d_ros.core.frame_queue.FrameSetQueue`):
@@ -30,11 +30,12 @@ from collections.abc import Callable
 from typing import Any
 
 import torch
-from muppet3d_msgs.msg import Detection2DArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Header
+
+from muppet3d_ros.msg import Detection2DArray
 
 from ..core.detections import Detections
 from ..core.frame_queue import CaptureSet, FrameSetQueue

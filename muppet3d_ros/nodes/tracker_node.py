@@ -5,8 +5,8 @@ Run one per camera namespace::
     tracker_node --ros-args -r __ns:=/cam0 --params-file config/tracker.yaml
 
 Topics (relative, so they live under the namespace):
-    ``detections`` (sub, ``muppet3d_msgs/Detection2DArray``): the pose node's output.
-    ``tracks`` (pub, ``muppet3d_msgs/Detection2DArray``): the same detections,
+    ``detections`` (sub, ``muppet3d_ros/Detection2DArray``): the pose node's output.
+    ``tracks`` (pub, ``muppet3d_ros/Detection2DArray``): the same detections,
     ``track_id``/``track_confirmed`` filled, header copied from the input.
 
 or one node for several cameras (``-p "cameras:=[cam0, cam1]"``: topics
@@ -24,11 +24,12 @@ from collections.abc import Callable
 from dataclasses import asdict, replace
 from typing import Any
 
-from muppet3d_msgs.msg import Detection2DArray
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Header
+
+from muppet3d_ros.msg import Detection2DArray
 
 from ..core.detections import Detections
 from ..core.sort import CameraTracker, SortConfig

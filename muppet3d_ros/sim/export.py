@@ -21,12 +21,12 @@ stamp):
   ``/<cam>/image_raw`` sensor_msgs/Image bgr8 with ``raw_images=True``;
   no image topics with ``images=False``;
 - ``/<cam>/camera_info`` sensor_msgs/CameraInfo (latched, once);
-- ``/muppet3d/calibration`` muppet3d_msgs/RigCalibration (latched, once);
+- ``/muppet3d/calibration`` muppet3d_ros/RigCalibration (latched, once);
 - ``/tf_static`` tf2_msgs/TFMessage (latched): world -> every optical frame;
-- ``/<cam>/ground_truth/detections`` muppet3d_msgs/Detection2DArray: track_id
+- ``/<cam>/ground_truth/detections`` muppet3d_ros/Detection2DArray: track_id
   = animal id, keypoint confidence 1 visible / 0 occluded, NaN x, y outside
   the image, score 1;
-- ``/ground_truth/poses`` muppet3d_msgs/AnimalPose3DArray at the nominal frame
+- ``/ground_truth/poses`` muppet3d_ros/AnimalPose3DArray at the nominal frame
   stamp, frame_id world: one entry per present animal, id = animal id,
   confidence 1, num_views = cameras where the keypoint is visible;
 - with ``detections=True`` also ``/<cam>/detections`` Detection2DArray from
@@ -127,7 +127,7 @@ class _Messages:
 
     def rig_calibration(self, stamp_ns: int, seq: SimSequence) -> Any:
         cams = [
-            self.T["muppet3d_msgs/msg/CameraCalibration"](
+            self.T["muppet3d_ros/msg/CameraCalibration"](
                 name=c.name,
                 frame_id=c.frame_id,
                 width=c.width,
@@ -139,7 +139,7 @@ class _Messages:
             )
             for c in seq.rig
         ]
-        return self.T["muppet3d_msgs/msg/RigCalibration"](
+        return self.T["muppet3d_ros/msg/RigCalibration"](
             header=self.header(stamp_ns, seq.rig.world_frame), cameras=cams
         )
 
@@ -162,7 +162,7 @@ class _Messages:
         return self.T["tf2_msgs/msg/TFMessage"](transforms=transforms)
 
     def detections(self, det: Detections) -> Any:
-        kp_t, d_t = self.T["muppet3d_msgs/msg/Keypoint2D"], self.T["muppet3d_msgs/msg/Detection2D"]
+        kp_t, d_t = self.T["muppet3d_ros/msg/Keypoint2D"], self.T["muppet3d_ros/msg/Detection2D"]
         items = [
             d_t(
                 x1=float(b[0]),
@@ -178,7 +178,7 @@ class _Messages:
                 det.boxes, det.scores, det.keypoints, det.track_ids, det.confirmed, strict=True
             )
         ]
-        return self.T["muppet3d_msgs/msg/Detection2DArray"](
+        return self.T["muppet3d_ros/msg/Detection2DArray"](
             header=self.header(det.stamp_ns, det.frame_id),
             camera_name=det.camera,
             image_width=det.image_size[0],
@@ -188,7 +188,7 @@ class _Messages:
         )
 
     def poses(self, seq: SimSequence, t: int) -> Any:
-        pt, ap = self.T["geometry_msgs/msg/Point"], self.T["muppet3d_msgs/msg/AnimalPose3D"]
+        pt, ap = self.T["geometry_msgs/msg/Point"], self.T["muppet3d_ros/msg/AnimalPose3D"]
         views = (seq.visibility[t] == VISIBLE) & seq.camera_active[t][:, None, None]
         n_views = views.sum(axis=0).astype(np.uint8)  # (A, 9)
         animals = [
@@ -202,7 +202,7 @@ class _Messages:
             )
             for a in np.flatnonzero(seq.present[t])
         ]
-        return self.T["muppet3d_msgs/msg/AnimalPose3DArray"](
+        return self.T["muppet3d_ros/msg/AnimalPose3DArray"](
             header=self.header(seq.stamps_ns[t], seq.rig.world_frame),
             keypoint_names=list(KEYPOINT_NAMES),
             cameras=[c for c, on in zip(seq.rig.names, seq.camera_active[t], strict=True) if on],
@@ -228,10 +228,10 @@ def write_bag(
     noise_seed = seq.scenario.seed if noise_seed is None else noise_seed
     t0 = int(seq.stamps_ns[0])
     img_type = "sensor_msgs/msg/Image" if raw_images else "sensor_msgs/msg/CompressedImage"
-    det_type = "muppet3d_msgs/msg/Detection2DArray"
+    det_type = "muppet3d_ros/msg/Detection2DArray"
     with BagWriter(path, msgs.ts) as bag:
         bag.add_topic("/tf_static", "tf2_msgs/msg/TFMessage", latched=True)
-        bag.add_topic(CALIBRATION_TOPIC, "muppet3d_msgs/msg/RigCalibration", latched=True)
+        bag.add_topic(CALIBRATION_TOPIC, "muppet3d_ros/msg/RigCalibration", latched=True)
         for cam in seq.rig:
             bag.add_topic(f"/{cam.name}/camera_info", "sensor_msgs/msg/CameraInfo", latched=True)
             if images:
@@ -239,7 +239,7 @@ def write_bag(
             bag.add_topic(f"/{cam.name}/ground_truth/detections", det_type)
             if detections:
                 bag.add_topic(f"/{cam.name}/detections", det_type)
-        bag.add_topic(GT_POSES_TOPIC, "muppet3d_msgs/msg/AnimalPose3DArray")
+        bag.add_topic(GT_POSES_TOPIC, "muppet3d_ros/msg/AnimalPose3DArray")
 
         bag.write("/tf_static", t0, msgs.tf_static(t0, seq))
         bag.write(CALIBRATION_TOPIC, t0, msgs.rig_calibration(t0, seq))

@@ -66,8 +66,9 @@ def soak(
     birds jump at each wrap and identities are retired and founded afresh,
     which exercises the growth of every table in the graph.
     """
-    from muppet3d_msgs.msg import Detection2DArray
     from std_msgs.msg import Header
+
+    from muppet3d_ros.msg import Detection2DArray
 
     from ..nodes.common import ns_to_stamp
     from ..nodes.convert import detections_to_msg

@@ -62,9 +62,9 @@ rosbag2_bagfile_information:
           sec: 0
         reliability: reliable
       serialization_format: cdr
-      type: muppet3d_msgs/msg/RigCalibration
+      type: muppet3d_ros/msg/RigCalibration
       type_description_hash: 
-        RIHS01_b05c8556912aad9d04f5d7782e2eb9b45ae44427796d209870bdabbb3daf6c9b
+        RIHS01_a88e7acf6e6b0b42065ed06bf1363b47374d88abf27622f659cc47ee40ad5e49
   - message_count: 1
     topic_metadata:
       name: /cam0/camera_info
@@ -131,9 +131,9 @@ rosbag2_bagfile_information:
           sec: 0
         reliability: reliable
       serialization_format: cdr
-      type: muppet3d_msgs/msg/Detection2DArray
+      type: muppet3d_ros/msg/Detection2DArray
       type_description_hash: 
-        RIHS01_c4df4c0f5e515e7cf1b2d22dab5249f47ba5c8b224a54ae2c4906b98df9d619d
+        RIHS01_f6c0ca22f26855103a2589c88d2b068e8064cd559ce3267b49c8c805981c87d2
   - message_count: 120
     topic_metadata:
       name: /cam0/detections
@@ -154,9 +154,9 @@ rosbag2_bagfile_information:
           sec: 0
         reliability: reliable
       serialization_format: cdr
-      type: muppet3d_msgs/msg/Detection2DArray
+      type: muppet3d_ros/msg/Detection2DArray
       type_description_hash: 
-        RIHS01_c4df4c0f5e515e7cf1b2d22dab5249f47ba5c8b224a54ae2c4906b98df9d619d
+        RIHS01_f6c0ca22f26855103a2589c88d2b068e8064cd559ce3267b49c8c805981c87d2
   - message_count: 1
     topic_metadata:
       name: /cam1/camera_info
@@ -223,9 +223,9 @@ rosbag2_bagfile_information:
           sec: 0
         reliability: reliable
       serialization_format: cdr
-      type: muppet3d_msgs/msg/Detection2DArray
+      type: muppet3d_ros/msg/Detection2DArray
       type_description_hash: 
-        RIHS01_c4df4c0f5e515e7cf1b2d22dab5249f47ba5c8b224a54ae2c4906b98df9d619d
+        RIHS01_f6c0ca22f26855103a2589c88d2b068e8064cd559ce3267b49c8c805981c87d2
   - message_count: 120
     topic_metadata:
       name: /cam1/detections
@@ -246,9 +246,9 @@ rosbag2_bagfile_information:
           sec: 0
         reliability: reliable
       serialization_format: cdr
-      type: muppet3d_msgs/msg/Detection2DArray
+      type: muppet3d_ros/msg/Detection2DArray
       type_description_hash: 
-        RIHS01_c4df4c0f5e515e7cf1b2d22dab5249f47ba5c8b224a54ae2c4906b98df9d619d
+        RIHS01_f6c0ca22f26855103a2589c88d2b068e8064cd559ce3267b49c8c805981c87d2
   - message_count: 1
     topic_metadata:
       name: /cam2/camera_info
@@ -315,9 +315,9 @@ rosbag2_bagfile_information:
           sec: 0
         reliability: reliable
       serialization_format: cdr
-      type: muppet3d_msgs/msg/Detection2DArray
+      type: muppet3d_ros/msg/Detection2DArray
       type_description_hash: 
-        RIHS01_c4df4c0f5e515e7cf1b2d22dab5249f47ba5c8b224a54ae2c4906b98df9d619d
+        RIHS01_f6c0ca22f26855103a2589c88d2b068e8064cd559ce3267b49c8c805981c87d2
   - message_count: 120
     topic_metadata:
       name: /cam2/detections
@@ -338,9 +338,9 @@ rosbag2_bagfile_information:
           sec: 0
         reliability: reliable
       serialization_format: cdr
-      type: muppet3d_msgs/msg/Detection2DArray
+      type: muppet3d_ros/msg/Detection2DArray
       type_description_hash: 
-        RIHS01_c4df4c0f5e515e7cf1b2d22dab5249f47ba5c8b224a54ae2c4906b98df9d619d
+        RIHS01_f6c0ca22f26855103a2589c88d2b068e8064cd559ce3267b49c8c805981c87d2
   - message_count: 1
     topic_metadata:
       name: /cam3/camera_info
@@ -407,9 +407,9 @@ rosbag2_bagfile_information:
           sec: 0
         reliability: reliable
       serialization_format: cdr
-      type: muppet3d_msgs/msg/Detection2DArray
+      type: muppet3d_ros/msg/Detection2DArray
       type_description_hash: 
-        RIHS01_c4df4c0f5e515e7cf1b2d22dab5249f47ba5c8b224a54ae2c4906b98df9d619d
+        RIHS01_f6c0ca22f26855103a2589c88d2b068e8064cd559ce3267b49c8c805981c87d2
   - message_count: 120
     topic_metadata:
       name: /cam3/detections
@@ -430,9 +430,9 @@ rosbag2_bagfile_information:
           sec: 0
         reliability: reliable
       serialization_format: cdr
-      type: muppet3d_msgs/msg/Detection2DArray
+      type: muppet3d_ros/msg/Detection2DArray
       type_description_hash: 
-        RIHS01_c4df4c0f5e515e7cf1b2d22dab5249f47ba5c8b224a54ae2c4906b98df9d619d
+        RIHS01_f6c0ca22f26855103a2589c88d2b068e8064cd559ce3267b49c8c805981c87d2
   - message_count: 120
     topic_metadata:
       name: /ground_truth/poses
@@ -453,7 +453,7 @@ rosbag2_bagfile_information:
           sec: 0
         reliability: reliable
       serialization_format: cdr
-      type: muppet3d_msgs/msg/AnimalPose3DArray
+      type: muppet3d_ros/msg/AnimalPose3DArray
       type_description_hash: 
-        RIHS01_9bb7fb5750900521441dd6834d9380b6a3477359c5998d0b0ec825674c738978
+        RIHS01_a550cf505ac211afc37b1eec03dc6cb3f2a07f7cb2bea2b337bfd1fc1d257a43
   version: 9
