@@ -43,6 +43,10 @@ STATE_CONFIRMED = 1
 STATE_COASTING = 2
 
 
+# Views closer than this to the frame set's stamp are taken as simultaneous.
+MIN_SHUTTER_OFFSET_S = 0.0005
+
+
 @dataclass
 class TriangulationConfig:
     """The keyword arguments of :func:`~muppet3d_ros.core.triangulation.triangulate`."""
@@ -72,6 +76,9 @@ class FusionConfig:
             is reported confirmed rather than tentative.
         confidence_window: frame sets over which an identity's confidence (share
             of frame sets triangulated, exponentially weighted) is averaged.
+        motion_compensation: move each view taken away from the frame set's
+            stamp (free-running shutters) to that stamp with the identity's
+            filtered velocity before triangulating (see :meth:`Fusion.step`).
     """
 
     identity: IdentityConfig = field(default_factory=IdentityConfig)
@@ -80,6 +87,7 @@ class FusionConfig:
     skeleton: SkeletonConfig = field(default_factory=SkeletonConfig)
     confirm_frames: int = 3
     confidence_window: int = 30
+    motion_compensation: bool = True
 
     _SECTIONS: ClassVar[dict[str, type]] = {
         "identity": IdentityConfig,
@@ -250,6 +258,9 @@ class Fusion:
             )
 
         pixels, conf = self._gather(assoc, views)
+        if cfg.motion_compensation and cfg.identity.mode != "paper":
+            prior = _rows_of(assoc.ids, predicted_ids, predicted)
+            pixels = self._to_set_instant(pixels, views, t, prior)
         if cfg.identity.mode == "paper":
             # The paper's code triangulates every keypoint with pixels, whatever its
             # confidence, and ignores the triangulation section.
@@ -293,6 +304,35 @@ class Fusion:
             events=assoc.events,
             problems=problems,
         )
+
+    def _to_set_instant(
+        self, pixels: np.ndarray, views: Mapping[str, Detections], t: int, x: np.ndarray
+    ) -> np.ndarray:
+        """Pixels ``(C, M, K, 2)`` of views taken ``dt`` off the set's stamp, moved to it.
+
+        A view at ``t + dt`` saw a keypoint at ``X + v dt`` (``X`` predicted at
+        ``t``, ``v`` its filtered velocity), so its pixel is moved by
+        ``P(X) - P(X + v dt)``: triangulated together, views of a free-running
+        rig then agree on one instant. Keypoints without a prediction stay as
+        they are; a synchronised rig (every ``dt`` below 0.5 ms) costs nothing.
+        """
+        dts = [
+            (c, (views[name].stamp_ns - t) * 1e-9)
+            for c, name in enumerate(self.rig.names)
+            if name in views
+        ]
+        dts = [(c, dt) for c, dt in dts if abs(dt) >= MIN_SHUTTER_OFFSET_S]
+        if not dts or not len(x):
+            return pixels
+        v = self._filters.v
+        known = np.isfinite(x).all(axis=-1) & np.isfinite(v).all(axis=-1)
+        out = pixels.copy()
+        for c, dt in dts:
+            cam = self.rig[c]
+            shift = cam.project(x + v * dt) - cam.project(x)  # (M, K, 2)
+            move = known[..., None] & np.isfinite(shift)
+            out[c] = np.where(move, pixels[c] - shift, pixels[c])
+        return out
 
     def _gather(self, assoc: Association, views: Mapping[str, Detections]):
         """Pixels ``(C, M, K, 2)`` and confidences ``(C, M, K)`` of the assigned detections.
