@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from bird_shapes import CENTRES, RIG, SHAPE
 
 from muppet3d_ros.core.detections import Detections
 from muppet3d_ros.core.identity import (
@@ -12,24 +13,6 @@ from muppet3d_ros.core.identity import (
     cluster_detections,
     reprojection_costs,
 )
-from muppet3d_ros.sim.rig import make_rig
-
-RIG = make_rig(4, 640, 360, seed=3)
-# A rigid 9-keypoint "bird" about 0.25 m long, offsets from its centre (m).
-SHAPE = np.array(
-    [
-        [0.14, 0.0, 0.16],
-        [0.11, 0.0, 0.17],
-        [0.10, 0.02, 0.18],
-        [0.10, -0.02, 0.18],
-        [0.00, 0.05, 0.10],
-        [0.00, -0.05, 0.10],
-        [0.03, 0.0, 0.13],
-        [-0.01, 0.0, 0.04],
-        [-0.12, 0.0, 0.07],
-    ]
-)
-CENTRES = np.array([[-0.5, -0.3, 0.0], [0.4, 0.2, 0.0], [0.0, 0.45, 0.0]])
 
 
 def poses(centres: np.ndarray) -> np.ndarray:

@@ -205,17 +205,10 @@ def describe_bag(
     bag: Path, out: Path, source: str, config: Any = None, estimator: Any = None
 ) -> dict[str, Any]:
     """Run the pipeline over a bag without ground truth; write its outputs and what they tell."""
-    from .offline import progress_printer, write_outputs
-    from .pipeline import run_on_bag
+    from .offline import run_bag_printing_progress, write_outputs
     from .report import tracks3d_from_outputs
 
-    result = run_on_bag(
-        bag,
-        source=source,
-        config=config,
-        estimator=estimator,
-        progress=progress_printer(f"eval {source}"),
-    )
+    result = run_bag_printing_progress(bag, source, config, estimator)
     summary = summarize(result)
     tracks = tracks3d_from_outputs(result.outputs)
     write_outputs(out, result, tracks, frame_numbers(tracks.stamps_ns))

@@ -46,6 +46,19 @@ def progress_printer(label: str, every_s: float = 2.0) -> Callable[[int, int], N
     return report
 
 
+def run_bag_printing_progress(
+    bag: Path, source: str, config: Any = None, estimator: Any = None
+) -> PipelineResult:
+    """:func:`run_on_bag` with a progress line on stderr, as every eval command shows it."""
+    return run_on_bag(
+        bag,
+        source=source,
+        config=config,
+        estimator=estimator,
+        progress=progress_printer(f"eval {source}"),
+    )
+
+
 def with_num_animals(config: PipelineConfig, count: Callable[[], int]) -> PipelineConfig:
     """``config`` with ``num_animals`` from ``count()`` where the paper mode needs it unset."""
     if config.num_animals or config.mode != "paper":
@@ -108,13 +121,7 @@ def evaluate_bag(
     gives it, it is the number of animals in the bag's ground truth.
     """
     config = with_num_animals(config or PipelineConfig(), lambda: len(read_bag_truth(bag).ids))
-    result = run_on_bag(
-        bag,
-        source=source,
-        config=config,
-        estimator=estimator,
-        progress=progress_printer(f"eval {source}"),
-    )
+    result = run_bag_printing_progress(bag, source, config, estimator)
     cameras = list(result.tracks)
     truth = read_bag_truth(bag, cameras)
     tracks = tracks3d_from_outputs(result.outputs)
