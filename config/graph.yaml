@@ -9,6 +9,9 @@ batch_pose: true
 calibration: ""
 # Run the pose, tracker and fusion nodes in one graph_node process (true) or
 # one process per node (false). One process hands detections and tracks over
-# in memory and saves an interpreter per node; on the 2-core machine measured
-# in the README it fuses more frame sets per second (`muppet3d bench live`).
-one_process: true
+# in memory; separate processes run the model and the trackers and fusion in
+# parallel, with no interpreter lock between them. On the 2-core machine of the
+# README, separate processes sustain 15 frame sets/s from images (>= 98 %
+# fused) against 10 for graph_node (`muppet3d bench live`), so they are the
+# default here; measure on your machine before choosing.
+one_process: false

@@ -14,8 +14,9 @@ player publish /clock from the recording and every node follow it.
 Camera drivers publish /<cam>/image_raw/compressed (or image_raw with
 compressed:=false); the outputs are /muppet3d/poses, /muppet3d/identities and
 /muppet3d/markers. The node list comes from muppet3d_ros.live.graph.node_specs, the
-same list `muppet3d demo` starts without a launch system; with one_process
-(config/graph.yaml's default) those nodes run inside one graph_node.
+same list `muppet3d demo` starts without a launch system; with
+one_process:=true (or config/graph.yaml's one_process) those nodes run inside
+one graph_node.
 """
 
 from launch import LaunchDescription
@@ -64,7 +65,7 @@ def _graph(context):
     detections = arg("play_detections").lower() == "true"
     if detections:
         specs = [s for s in specs if s.executable != "pose_node"]
-    one = arg("one_process").lower() or str(load_graph_config().get("one_process", True))
+    one = arg("one_process").lower() or str(load_graph_config().get("one_process", False))
     if one.lower() == "true":
         fusion = next(s for s in specs if s.executable == "fusion_node")
         params = {

@@ -97,10 +97,12 @@ def test_recorded_detections_only_when_asked(launch_file):
     assert "pose_node" not in nodes
 
 
-def test_one_process_by_default_runs_the_graph_in_graph_node(launch_file):
-    nodes = _by_executable(launch_file(bag=SAMPLE, one_process=""))
+def test_one_process_runs_the_graph_in_graph_node(launch_file):
+    nodes = _by_executable(launch_file(bag=SAMPLE, one_process="true"))
     assert {"graph_node", "bag_player"} == set(nodes)
     params = nodes["graph_node"].kwargs["parameters"][-2]
     assert params["cameras"] == ["cam0", "cam1", "cam2", "cam3"] and params["pose"] is True
-    detections = _by_executable(launch_file(bag=SAMPLE, one_process="", play_detections="true"))
+    detections = _by_executable(launch_file(bag=SAMPLE, one_process="true", play_detections="true"))
     assert detections["graph_node"].kwargs["parameters"][-2]["pose"] is False
+    # config/graph.yaml's default: a process per node.
+    assert "graph_node" not in _by_executable(launch_file(bag=SAMPLE, one_process=""))

@@ -202,6 +202,49 @@ class LocalGraph:
             probe.destroy_node()
             rclpy.shutdown(context=context)
 
+    def wait_matched(self, wanted: dict[str, list[str]], timeout: float = 60.0) -> list[str]:
+        """Wait until each node reports a matched endpoint for each of its keys.
+
+        ``wanted`` maps a node's name to diagnostics keys such as
+        ``publishers/cam0/tracks``: DDS discovery finishes at the two ends of a
+        link at different times, and what a node publishes before its reader
+        has matched is lost. Returns the ``node: key`` pairs still unmatched.
+        """
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        values: dict[str, dict[str, str]] = {fqn: {} for fqn in wanted}
+
+        def on_diagnostics(msg: DiagnosticArray) -> None:
+            for status in msg.status:
+                fqn = status.name.partition(": ")[0]
+                if fqn in values:
+                    values[fqn].update({kv.key: kv.value for kv in status.values})
+
+        def missing() -> list[str]:
+            return [
+                f"{fqn}: {key}"
+                for fqn, keys in wanted.items()
+                for key in keys
+                if int(values[fqn].get(key, "0") or 0) < 1
+            ]
+
+        context = rclpy.Context()
+        domain = self.env.get("ROS_DOMAIN_ID")
+        rclpy.init(context=context, domain_id=int(domain) if domain else None)
+        probe = rclpy.create_node("graph_link_probe", context=context)
+        probe.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 50)
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(probe)
+        try:
+            deadline = time.monotonic() + timeout
+            while missing() and time.monotonic() < deadline and not self.dead():
+                executor.spin_once(timeout_sec=0.2)
+            return missing()
+        finally:
+            probe.destroy_node()
+            rclpy.shutdown(context=context)
+
     def stop(self, fqn: str, timeout: float = 40.0, signal_it: bool = True) -> int:
         """SIGINT one node and wait for it; returns its exit code (-9 if it had to be killed).
 

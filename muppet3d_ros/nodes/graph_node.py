@@ -26,6 +26,7 @@ on, as a ``-p cameras:=...`` meant for this node would reach every tracker):
 
 from __future__ import annotations
 
+import sys
 import time
 from typing import Any
 
@@ -41,6 +42,8 @@ from .fusion_node import FusionNode
 from .pose_follower import PoseFollower
 from .pose_node import PoseNode
 from .tracker_node import TrackerNode
+
+GIL_SWITCH_INTERVAL_S = 0.0005
 
 NODE_CLASSES: dict[str, type[Node]] = {
     "pose_node": PoseNode,
@@ -161,4 +164,8 @@ def _build() -> list[Node]:
 
 def main(args: list[str] | None = None) -> int:
     """Console-script entry point."""
+    # The model's thread hands the GIL back and forth between torch operators
+    # while the executor thread runs trackers and fusion; at Python's default
+    # 5 ms switch interval it waits up to that long at every hand-back.
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     return run(_build, args)

@@ -1,8 +1,9 @@
 """``muppet3d demo``: the real node graph replays a bag, then a report with pictures.
 
 Steps: start the pose node (batching all cameras), a tracker node per camera,
-the fusion node, the example pose follower and a recorder, by default inside
-one ``graph_node`` process (``--processes many``: a process each); play the
+the fusion node, the example pose follower and a recorder, each in its
+process or all inside one ``graph_node`` (``--processes``, default from
+``config/graph.yaml``); play the
 bag's images and calibration, paced so that every frame set is fused however
 fast the machine is (``--realtime``: at the recorded rate, the pose node
 shedding whole frame sets when it cannot keep up); read the recorded 3D poses
@@ -42,7 +43,7 @@ from ..eval.offline import write_outputs
 from ..eval.pipeline import CALIBRATION_TOPIC, PipelineResult, bag_rig, image_topics
 from ..eval.recorded import POSES_TOPIC, RecordedPoses, read_recorded_poses
 from ..eval.report import evaluate, tracks3d_from_outputs
-from ..live.graph import LocalGraph, NodeSpec, node_specs, share_dir
+from ..live.graph import LocalGraph, NodeSpec, load_graph_config, node_specs, share_dir
 
 RECORDED = [POSES_TOPIC, "/muppet3d/identities", "/muppet3d/markers", "/pose_follower/head_pose"]
 
@@ -69,7 +70,7 @@ class DemoOptions:
     compressed: bool = True
     weights: str = ""
     # One process (graph_node) or one process per node.
-    one_process: bool = True
+    one_process: bool = False
     # Paced replay (every frame set fused, whatever the machine's speed) or real
     # time (the pose node sheds whole frame sets when it cannot keep up).
     paced: bool = True
@@ -161,6 +162,13 @@ def run_graph(bag: Path, out: Path, opts: DemoOptions) -> Path:
             raise RuntimeError(
                 f"nodes did not start: {missing or graph.dead()}; see {graph.log_dir}"
             )
+        # Every link between the nodes matched, so that the first frame sets are not lost.
+        links = {f"/{c}/tracker_node": [f"publishers/{c}/detections"] for c in cameras}
+        links["/fusion_node"] = [f"publishers/{c}/tracks" for c in cameras]
+        links["/fusion_node"].append("subscribers/muppet3d/poses")
+        unmatched = graph.wait_matched(links, timeout=120)
+        if unmatched:
+            raise RuntimeError(f"links never matched: {unmatched}; see {graph.log_dir}")
         played = [*image_topics(cameras, opts.compressed), CALIBRATION_TOPIC, "/tf_static"]
         played += [f"/{c}/camera_info" for c in cameras]
         player = NodeSpec(
@@ -404,9 +412,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--processes",
         choices=("one", "many"),
-        default="one",
-        help="one: every node in one graph_node process (default, faster here); many: one "
-        "process per node",
+        default="one" if load_graph_config().get("one_process", False) else "many",
+        help="one: every node in one graph_node process; many: one process per node "
+        "(default: config/graph.yaml's one_process)",
     )
     parser.add_argument(
         "--mode",
