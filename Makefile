@@ -6,13 +6,17 @@
 PY := .venv/bin/python
 OUT ?= out/demo
 
-.PHONY: setup test demo lint bench colcon clean
+.PHONY: setup test test-numpy1 demo lint bench colcon clean
 
 setup:
 	@bash scripts/setup_venv.sh
 
 test: setup
 	$(PY) -m pytest $(PYTEST_ARGS)
+
+# The ROS-free core against numpy 1.26 (apt Jazzy's), in .venv-numpy1.
+test-numpy1:
+	@bash scripts/test_numpy1.sh
 
 demo: setup
 	.venv/bin/muppet3d demo --out $(OUT)
