@@ -455,13 +455,33 @@ def test_unknown_namespace_and_qos_mismatch_are_reported(graph):
     }
 
 
+def loop_recoveries(graph: DetectionGraph, seq) -> list[float]:
+    """Per pass after a jump back with 1.5 s of birds after the lead-in: seconds to 4 ids.
+
+    A jump back is where a stamp is lower than the one received before it; the
+    pass still playing when the player is stopped may be cut short, and is
+    judged only once it is that long.
+    """
+    recs = [p for p in graph.poses if at(seq, 0) <= p.stamp_ns < at(seq, 3.0)]
+    jumps = [i for i in range(1, len(recs)) if recs[i].stamp_ns < recs[i - 1].stamp_ns]
+    if not jumps:
+        return []
+    ends = [*jumps[1:], len(recs)]
+    return [
+        first_recovered(recs[j:e], t0, lambda p: len(p.confirmed()) == 4)
+        for j, e in zip(jumps, ends, strict=True)
+        if recs[e - 1].stamp_ns - (t0 := max(recs[j].stamp_ns, at(seq, LEAD_IN_S))) >= 1.5e9
+    ]
+
+
 def test_bag_loop_resets_and_identities_return(graph, tmp_path):
     seq, bag = scenario_bag(tmp_path, duration_s=3.0, seed=9)
     graph.settle(quiet_s=1.2)
     before = counters(graph)
     graph.play(bag, loop=True, name=f"bag_player_{_next[0]}")
-    start = time.monotonic()
-    graph.spin_until(lambda: time.monotonic() - start > 8.5, timeout=20)
+    # Until a pass after a loop has played long enough to be judged: the player's
+    # start (discovery) takes longer on a loaded machine.
+    assert graph.spin_until(lambda: loop_recoveries(graph, seq), timeout=90)
     assert graph.graph.stop(graph.player.fqn) == 0
     graph.settle(quiet_s=1.5)
     after = counters(graph)
@@ -474,19 +494,8 @@ def test_bag_loop_resets_and_identities_return(graph, tmp_path):
     for c in CAMS:
         assert delta(before, after, TRACKER.format(c), "resets/stamp_backwards") >= 1
     assert "synchroniser and fusion reset" in graph.graph.log_text(FUSION)
-    recs = [p for p in graph.poses if at(seq, 0) <= p.stamp_ns < at(seq, 3.0)]
-    # A jump back is where a stamp is lower than the one received before it.
-    jumps = [i for i in range(1, len(recs)) if recs[i].stamp_ns < recs[i - 1].stamp_ns]
-    assert jumps
-    # The player is stopped at a wall-clock time, so the last pass may be cut short:
-    # only passes with at least 1.5 s of birds after the lead-in are judged.
-    ends = [*jumps[1:], len(recs)]
-    rec = [
-        first_recovered(recs[j:e], t0, lambda p: len(p.confirmed()) == 4)
-        for j, e in zip(jumps, ends, strict=True)
-        if recs[e - 1].stamp_ns - (t0 := max(recs[j].stamp_ns, at(seq, LEAD_IN_S))) >= 1.5e9
-    ]
-    assert rec and max(rec) <= 1.0
+    rec = loop_recoveries(graph, seq)
+    assert rec and max(rec) <= 1.0, rec
     MATRIX["bag loops (time jumps back)"] = {
         "recovery_s": f"{max(rec):.2f} (worst of {len(rec)} loops)",
         "lost": 0,
