@@ -446,13 +446,4 @@ def triangulate_paper(rig: Rig, pixels: np.ndarray) -> TriangulationResult:
             with np.errstate(invalid="ignore", over="ignore"):
                 err = _pixel_errors(rig, points, px)
     points[~enough] = np.nan
-    num_views = obs.sum(axis=0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean_err = np.where(obs, err, 0.0).sum(axis=0) / num_views
-    mean_err[num_views == 0] = np.nan
-    return TriangulationResult(
-        points=points.reshape(N, K, 3),
-        num_views=num_views.astype(np.uint8).reshape(N, K),
-        reproj_error=mean_err.reshape(N, K),
-        used=obs.reshape(C, N, K),
-    )
+    return TriangulationResult.from_views(points, obs, err, (N, K))

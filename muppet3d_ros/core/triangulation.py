@@ -87,6 +87,25 @@ class TriangulationResult:
     reproj_error: np.ndarray
     used: np.ndarray
 
+    @classmethod
+    def from_views(
+        cls, points: np.ndarray, used: np.ndarray, err: np.ndarray, shape: tuple[int, int]
+    ) -> TriangulationResult:
+        """From flat points ``(P, 3)``, view use and pixel errors ``(C, P)``: ``(N, K)`` results.
+
+        The reprojection error is the mean over the views used (NaN with none).
+        """
+        num_views = used.sum(axis=0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean_err = np.where(used, err, 0.0).sum(axis=0) / num_views
+        mean_err[num_views == 0] = np.nan
+        return cls(
+            points=points.reshape(*shape, 3),
+            num_views=num_views.astype(np.uint8).reshape(shape),
+            reproj_error=mean_err.reshape(shape),
+            used=used.reshape(len(used), *shape),
+        )
+
 
 def _check_dlt_inputs(
     P: np.ndarray, xy: np.ndarray, weights: np.ndarray | None
@@ -556,13 +575,4 @@ def triangulate(
     solved = np.isfinite(points).all(axis=1)
     points[~solved] = np.nan
     used &= solved
-    num_views = used.sum(axis=0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean_err = np.where(used, err, 0.0).sum(axis=0) / num_views
-    mean_err[num_views == 0] = np.nan
-    return TriangulationResult(
-        points=points.reshape(N, K, 3),
-        num_views=num_views.astype(np.uint8).reshape(N, K),
-        reproj_error=mean_err.reshape(N, K),
-        used=used.reshape(C, N, K),
-    )
+    return TriangulationResult.from_views(points, used, err, (N, K))
