@@ -24,9 +24,13 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from muppet3d_ros.bag.reader import BagReader
-from muppet3d_ros.bag.replay import replay_topics
-from muppet3d_ros.live.graph import NodeSpec, load_graph_config, node_specs, share_dir
+from muppet3d_ros.live.graph import (
+    NodeSpec,
+    load_graph_config,
+    node_specs,
+    player_spec,
+    share_dir,
+)
 
 PACKAGE = "muppet3d_ros"
 
@@ -40,15 +44,6 @@ def _node(spec: NodeSpec, sim_time: bool) -> Node:
         parameters=[*spec.params_files, spec.params, {"use_sim_time": sim_time}],
         output="screen",
     )
-
-
-def _player(bag: str, detections: bool, sim_time: bool) -> NodeSpec:
-    with BagReader(bag) as reader:
-        played, _ = replay_topics(
-            {t: info.msgtype for t, info in reader.topics.items()}, detections
-        )
-    params = {"bag": bag, "topics": played, "wait_for_subscribers": 1, "publish_clock": sim_time}
-    return NodeSpec("bag_player", "bag_player", params=params)
 
 
 def _graph(context):
@@ -65,6 +60,12 @@ def _graph(context):
     detections = arg("play_detections").lower() == "true"
     if detections:
         specs = [s for s in specs if s.executable != "pose_node"]
+    # Made from the separate nodes' specs: graph_node runs them under the same names.
+    player = (
+        player_spec(arg("bag"), specs, detections=detections, publish_clock=sim_time)
+        if arg("bag")
+        else None
+    )
     one = arg("one_process").lower() or str(load_graph_config().get("one_process", False))
     if one.lower() == "true":
         fusion = next(s for s in specs if s.executable == "fusion_node")
@@ -76,9 +77,9 @@ def _graph(context):
         }
         specs = [NodeSpec("graph_node", "graph_node", params=params)]
     nodes = [_node(spec, sim_time) for spec in specs]
-    if arg("bag"):
+    if player is not None:
         # The player keeps wall time: it is the clock's source.
-        nodes.insert(0, _node(_player(arg("bag"), detections, sim_time), False))
+        nodes.insert(0, _node(player, False))
     if arg("record"):
         recorder = NodeSpec("bag_recorder", "bag_recorder", params={"output": arg("record")})
         nodes.append(_node(recorder, sim_time))

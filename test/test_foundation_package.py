@@ -86,8 +86,8 @@ def test_launch_file_compiles_and_names_existing_executables() -> None:
     graph = {s.executable for s in specs}
     assert graph == {"pose_node", "tracker_node", "fusion_node"}
     assert {s.fqn for s in specs} >= {"/cam0/pose_node", "/cam1/tracker_node", "/fusion_node"}
-    assert in_launch == {"bag_player", "bag_recorder", "graph_node"}
-    assert in_launch | graph <= set(console_scripts())
+    assert in_launch == {"bag_recorder", "graph_node"}
+    assert in_launch | graph | {"bag_player"} <= set(console_scripts())
     for spec in specs:
         for path in spec.params_files:
             assert Path(path).exists(), path

@@ -28,3 +28,20 @@ def test_recorded_detections_replace_the_images_when_asked():
     assert "/cam0/detections" in played and "/cam0/image_raw/compressed" in left_out
     assert "/cam0/ground_truth/detections" in left_out
     assert {"/cam0/camera_info", "/muppet3d/calibration", "/tf_static"} <= set(played)
+
+
+def test_a_replay_for_some_cameras_plays_their_topics_in_one_image_transport():
+    topics = {**_sample_topics(), "/cam0/image_raw": "sensor_msgs/msg/Image"}
+    played, _ = replay_topics(topics, cameras=["cam0", "cam2"], compressed=True)
+    assert played == sorted(
+        [
+            "/cam0/image_raw/compressed",
+            "/cam2/image_raw/compressed",
+            "/cam0/camera_info",
+            "/cam2/camera_info",
+            "/muppet3d/calibration",
+            "/tf_static",
+        ]
+    )
+    raw, _ = replay_topics(topics, cameras=["cam0"], compressed=False)
+    assert "/cam0/image_raw" in raw and "/cam0/image_raw/compressed" not in raw

@@ -97,6 +97,11 @@ class Pacer:
         self._give_up(1, now_ns)
         return False
 
+    def resumed(self, waited_s: float) -> float:
+        """The player sends again after waiting ``waited_s`` for the graph; returns it."""
+        self.waited_s += waited_s
+        return waited_s
+
     def draining(self, now_ns: int) -> bool:
         """At the end of the bag: whether sets are still in flight (and not timed out)."""
         if not self.in_flight:

@@ -20,6 +20,8 @@ import yaml
 
 PACKAGE = "muppet3d_ros"
 STACK_DUMP_WAIT_S = 2.0
+# How long a replay waits for the graph's first nodes (a pose node loading its model).
+PLAYER_WAIT_S = 60.0
 
 
 def share_dir() -> Path:
@@ -129,6 +131,38 @@ def node_specs(
         )
     )
     return specs
+
+
+def player_spec(
+    bag: str | Path,
+    graph: Sequence[NodeSpec],
+    cameras: Sequence[str] | None = None,
+    compressed: bool | None = None,
+    detections: bool = False,
+    **params: object,
+) -> NodeSpec:
+    """The bag player of a replay into ``graph``: what the cameras gave, once its readers listen.
+
+    It plays images (or, with ``detections``, the recorded detections), camera_info,
+    calibration and tf (:func:`~muppet3d_ros.bag.replay.replay_topics`), and starts
+    when the graph's pose nodes (trackers) report every played topic matched at
+    their end; ``params`` adds player parameters (``rate``, ``paced``, ...).
+    """
+    from ..bag.replay import bag_replay_topics
+
+    reader = "tracker_node" if detections else "pose_node"
+    return NodeSpec(
+        "bag_player",
+        "bag_player",
+        params={
+            "bag": str(bag),
+            "topics": bag_replay_topics(bag, detections, cameras, compressed),
+            "wait_for_subscribers": 1,
+            "wait_for_nodes": [s.fqn for s in graph if s.executable == reader],
+            "wait_timeout": PLAYER_WAIT_S,
+            **params,
+        },
+    )
 
 
 class LocalGraph:

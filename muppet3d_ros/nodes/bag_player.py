@@ -5,7 +5,11 @@ Parameters: ``bag`` (path), ``rate`` (speed factor), ``loop``, ``start_offset``
 each entry on the command line: ``-p "remap:=['/a:=/b']"``),
 ``publish_clock`` (``/clock`` for ``use_sim_time`` nodes), ``wait_for_subscribers``
 (matched subscriptions each non-latched topic waits for, at most
-``wait_timeout`` s, so discovery does not eat the first messages).
+``wait_timeout`` s, so discovery does not eat the first messages),
+``wait_for_nodes`` (names of our nodes, such as ``/pose_node``: the player also
+waits until each reports on ``/diagnostics`` a matched publisher for every
+played topic it reads; a link matches at its two ends at different times, and
+a best-effort image sent before the reader's end has matched is lost).
 Payloads are published as recorded, never deserialised. Exits 0 at the end
 of the bag (unless looping), 2 on a bad bag or parameter.
 
@@ -26,6 +30,7 @@ import sys
 import time
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -68,6 +73,8 @@ class BagPlayer(Node):
         self._publish_clock = bool(self.declare_parameter("publish_clock", False).value)
         self._wait_n = int(self.declare_parameter("wait_for_subscribers", 0).value)
         self._wait_timeout = float(self.declare_parameter("wait_timeout", 10.0).value)
+        wait_nodes = self.declare_parameter("wait_for_nodes", Parameter.Type.STRING_ARRAY).value
+        self._reports: dict[str, dict[str, str] | None] = dict.fromkeys(string_list(wait_nodes))
         paced = bool(self.declare_parameter("paced", False).value)
         max_in_flight = int(self.declare_parameter("max_in_flight", 2).value)
         pace_topic = self.declare_parameter("pace_topic", "/muppet3d/poses").value
@@ -116,6 +123,9 @@ class BagPlayer(Node):
         self._clock_pub = (
             self.create_publisher(Clock, "/clock", 10) if self._publish_clock else None
         )
+        self._played_as = {remaps.get(t, t) for t in self._topics if t not in self._latched}
+        if self._reports:
+            self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
         self._diag = Diagnostics(self)
         self._pacer: Pacer | None = None
         if paced:
@@ -145,22 +155,44 @@ class BagPlayer(Node):
         self._last_progress = 0.0
         self._timer = self.create_timer(_HORIZON_S / 2, self._tick)
 
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            node = status.name.partition(": ")[0]
+            if node in self._reports:
+                # Only the status carrying the counters has the publishers/<topic> keys.
+                reported = {kv.key: kv.value for kv in status.values}
+                if any(k.startswith("publishers/") for k in reported):
+                    self._reports[node] = reported
+
+    def _unmatched_readers(self) -> list[str]:
+        """``node: topic`` for each wanted node not yet matched with a played topic it reads."""
+        short = []
+        for node, reported in self._reports.items():
+            if reported is None:
+                short.append(f"{node}: no diagnostics yet")
+                continue
+            short += [
+                f"{node}: {key.removeprefix('publishers')}"
+                for key, value in reported.items()
+                if key.removeprefix("publishers") in self._played_as and int(value or 0) < 1
+            ]
+        return short
+
     def _ready(self) -> bool:
         """True once every non-latched topic has its wanted subscriptions, or on timeout."""
-        if self._wait_n <= 0:
-            return True
         short = [
             topic
             for topic, pub in self._pubs.items()
             if pub.qos_profile.durability != DurabilityPolicy.TRANSIENT_LOCAL
             and pub.get_subscription_count() < self._wait_n
         ]
+        short += self._unmatched_readers()
         if not short:
             return True
         if time.monotonic() >= self._wait_until:
             self.get_logger().warn(
-                f"wait_for_subscribers={self._wait_n}: timed out after {self._wait_timeout} s "
-                f"waiting on {short}; playing anyway"
+                f"wait_for_subscribers={self._wait_n}, wait_for_nodes={list(self._reports)}: "
+                f"timed out after {self._wait_timeout} s waiting on {short}; playing anyway"
             )
             self._diag.count("wait/timed_out")
             return True
@@ -192,9 +224,7 @@ class BagPlayer(Node):
             if self._pacer.blocked(time.monotonic_ns()):
                 return
             # Recorded timing resumes from here: the wait is not made up for.
-            waited = time.monotonic() - self._blocked_since
-            self._t0 += waited
-            self._pacer.waited_s += waited
+            self._t0 += self._pacer.resumed(time.monotonic() - self._blocked_since)
             self._blocked_since = None
         horizon = time.monotonic() + _HORIZON_S
         while self._pending is not None:

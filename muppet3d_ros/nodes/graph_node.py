@@ -18,7 +18,8 @@ Parameters (its own; the nodes inside read theirs from their files, and from
 ``/cam0/tracker_node``, ...: the process's own ``--ros-args`` are not passed
 on, as a ``-p cameras:=...`` meant for this node would reach every tracker):
 ``cameras``, ``calibration``, ``compressed``, ``params_file``, ``pose``
-(false: no pose node, the trackers take ``/<cam>/detections`` from DDS); replay
+(false: no pose node, the trackers take ``/<cam>/detections`` from DDS, and a
+replayed bag plays its recorded detections); replay
 ``bag``, ``rate``, ``paced``, ``max_in_flight``, ``exit_after_bag``,
 ``drain_s``; ``record`` (output bag) with ``record_topics``; ``follower``
 (start the example ``pose_follower``).
@@ -33,8 +34,7 @@ from typing import Any
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from ..eval.pipeline import CALIBRATION_TOPIC, image_topics
-from ..live.graph import NodeSpec, load_graph_config, node_specs
+from ..live.graph import NodeSpec, load_graph_config, node_specs, player_spec
 from .bag_player import BagPlayer
 from .bag_recorder import BagRecorder
 from .common import StartupError, run
@@ -101,19 +101,16 @@ class GraphNode(Node):
                 params["topics"] = list(self.record_topics)
             specs.append(NodeSpec("bag_recorder", "bag_recorder", params=params))
         if self.bag:
-            played = [*image_topics(self.cameras, self.compressed), CALIBRATION_TOPIC]
-            played += ["/tf_static", *[f"/{c}/camera_info" for c in self.cameras]]
             specs.append(
-                NodeSpec(
-                    "bag_player",
-                    "bag_player",
-                    params={
-                        "bag": self.bag,
-                        "rate": self.rate,
-                        "topics": played,
-                        "paced": self.paced,
-                        "max_in_flight": self.max_in_flight,
-                    },
+                player_spec(
+                    self.bag,
+                    specs,
+                    self.cameras,
+                    self.compressed,
+                    detections=not self.pose,
+                    rate=self.rate,
+                    paced=self.paced,
+                    max_in_flight=self.max_in_flight,
                 )
             )
         extra = ["--params-file", self.params_file] if self.params_file else []

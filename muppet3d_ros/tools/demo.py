@@ -40,10 +40,17 @@ from ..core.keypoints import BOTTOM_KEEL, KEYPOINT_NAMES, NUM_KEYPOINTS
 from ..draw import draw_detections
 from ..eval.bag_truth import GT_POSES_TOPIC, place_tracks3d, read_bag_truth
 from ..eval.offline import write_outputs
-from ..eval.pipeline import CALIBRATION_TOPIC, PipelineResult, bag_rig, image_topics
+from ..eval.pipeline import PipelineResult, bag_rig
 from ..eval.recorded import POSES_TOPIC, RecordedPoses, read_recorded_poses
 from ..eval.report import evaluate, tracks3d_from_outputs
-from ..live.graph import LocalGraph, NodeSpec, load_graph_config, node_specs, share_dir
+from ..live.graph import (
+    LocalGraph,
+    NodeSpec,
+    load_graph_config,
+    node_specs,
+    player_spec,
+    share_dir,
+)
 
 RECORDED = [POSES_TOPIC, "/muppet3d/identities", "/muppet3d/markers", "/pose_follower/head_pose"]
 
@@ -169,19 +176,7 @@ def run_graph(bag: Path, out: Path, opts: DemoOptions) -> Path:
         unmatched = graph.wait_matched(links, timeout=120)
         if unmatched:
             raise RuntimeError(f"links never matched: {unmatched}; see {graph.log_dir}")
-        played = [*image_topics(cameras, opts.compressed), CALIBRATION_TOPIC, "/tf_static"]
-        played += [f"/{c}/camera_info" for c in cameras]
-        player = NodeSpec(
-            "bag_player",
-            "bag_player",
-            params={
-                "bag": str(bag),
-                "rate": opts.rate,
-                "topics": played,
-                "wait_for_subscribers": 1,
-                "paced": opts.paced,
-            },
-        )
+        player = player_spec(bag, specs, cameras, opts.compressed, rate=opts.rate, paced=opts.paced)
         say(f"playing {bag} at rate {opts.rate:g}, {pacing} (images -> pose -> SORT -> fusion)")
         _wait_for_player(graph, graph.start(player), "/bag_player")
         if not opts.paced:
