@@ -53,7 +53,9 @@
     # Fusion algorithm (core/fusion.py FusionConfig); every key is a parameter
     # algorithm.<section>.<name>. Units SI; identity costs in box sizes sqrt(w h).
     algorithm:
-      # Frame sets an identity must be triangulated in before it is confirmed.
+      # Consecutive frame sets of agreeing views that confirm a new identity (a
+      # frame set with three agreeing views confirms it at once, on a rig of three
+      # or more cameras).
       confirm_frames: 3
       # Frame sets over which an identity's confidence (share triangulated) is averaged.
       confidence_window: 30
@@ -91,6 +93,12 @@
         # A 3D candidate's largest keypoint distance must lie within these (m).
         min_body_size_m: 0.08
         max_body_size_m: 0.6
+        # An identity's views agree when its keypoints reproject within this many
+        # box sizes of its detections (mean); right pairings stay near the noise.
+        max_view_disagreement: 0.2
+        # Frame sets in a row of disagreeing views that dissolve an identity (its
+        # detections are clustered again); above switch_frames.
+        dissolve_frames: 10
       triangulation:
         # Fewest views per keypoint.
         min_views: 2

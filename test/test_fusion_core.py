@@ -33,9 +33,8 @@ def test_exact_views_give_exact_poses_and_state_progression():
     outs = [fusion.step(frame(f, p)) for f in range(4)]
     assert list(outs[0].ids) == [1, 2, 3]
     assert outs[0].table_changed and not outs[1].table_changed
-    assert [list(o.state) for o in outs] == [[STATE_TENTATIVE] * 3] * 2 + [
-        [STATE_CONFIRMED] * 3
-    ] * 2
+    # Three or more agreeing views confirm an identity at once.
+    assert [list(o.state) for o in outs] == [[STATE_CONFIRMED] * 3] * 4
     last = outs[-1]
     order = np.argsort(
         [np.linalg.norm(last.keypoints[m, 0] - p[:, 0], axis=1).argmin() for m in range(3)]
@@ -47,6 +46,15 @@ def test_exact_views_give_exact_poses_and_state_progression():
     for row in last.table.values():
         assert len(row["tracks"]) == 4
         assert all(c < 1e-3 for c in row["costs"].values())
+
+
+def test_two_views_confirm_an_identity_after_confirm_frames_agreeing_frame_sets():
+    p = poses(CENTRES)
+    fusion = Fusion(RIG, FusionConfig())
+    outs = [fusion.step(frame(f, p, ["cam0", "cam1"])) for f in range(4)]
+    assert [list(o.state) for o in outs] == [[STATE_TENTATIVE] * 3] * 2 + [
+        [STATE_CONFIRMED] * 3
+    ] * 2
 
 
 def test_missing_and_unknown_views_and_coasting():

@@ -72,8 +72,9 @@ class FusionConfig:
         smoothing: the 3D Kalman filter (:class:`SmoothingConfig`).
         skeleton: learned bone lengths that place few-view keypoints
             (:class:`~muppet3d_ros.core.skeleton.SkeletonConfig`).
-        confirm_frames: frame sets an identity must be triangulated in before it
-            is reported confirmed rather than tentative.
+        confirm_frames: consecutive frame sets of agreeing views that confirm a
+            new identity (one frame set with three agreeing views does, on a rig
+            of three or more cameras); until then it is reported tentative.
         confidence_window: frame sets over which an identity's confidence (share
             of frame sets triangulated, exponentially weighted) is averaged.
         motion_compensation: move each view taken away from the frame set's
@@ -192,7 +193,9 @@ class Fusion:
     def __init__(self, rig: Rig, config: FusionConfig | None = None):
         self.rig = rig
         self.config = config or FusionConfig()
-        self.identity = IdentityManager(rig, self.config.identity, self.config.confidence_window)
+        self.identity = IdentityManager(
+            rig, self.config.identity, self.config.confidence_window, self.config.confirm_frames
+        )
         self.counters: dict[str, int] = {"frame_sets": 0, "unknown_camera": 0, "bad_keypoints": 0}
         self._filters = PoseFilterBank(self.config.smoothing, NUM_KEYPOINTS)
         self._skeleton = SkeletonBank(self.config.skeleton)
@@ -257,7 +260,7 @@ class Fusion:
                 f"identity table {assoc.ids.tolist()}; reset the fusion through Fusion.reset"
             )
 
-        pixels, conf = self._gather(assoc, views)
+        pixels, conf, box_size = self._gather(assoc, views)
         if cfg.motion_compensation and cfg.identity.mode != "paper":
             prior = _rows_of(assoc.ids, predicted_ids, predicted)
             pixels = self._to_set_instant(pixels, views, t, prior)
@@ -279,16 +282,18 @@ class Fusion:
             self._skeleton.learn(tri.points, nv)
         smoothed = self._filters.step(t, points, kp_conf)
         seen = triangulated.any(axis=1)
-        self.identity.observe(assoc.ids, seen, t, points)
-
         err = np.where(triangulated, tri.reproj_error, 0.0).sum(axis=1)
         n_tri = triangulated.sum(axis=1)
+        assigned = assoc.det_index >= 0
         with np.errstate(invalid="ignore", divide="ignore"):
             reproj = np.where(n_tri > 0, err / n_tri, np.nan)
-        frames = self.identity.frames_seen(assoc.ids)
+            # In box sizes, as the matching gate: the same on any camera and at any distance.
+            size = np.where(assigned, box_size, 0.0).sum(0) / assigned.sum(0)
+            disagreement = reproj / size
+        self.identity.observe(assoc.ids, seen, t, points, disagreement, nv.max(axis=1, initial=0))
         state = np.where(
             seen,
-            np.where(frames >= cfg.confirm_frames, STATE_CONFIRMED, STATE_TENTATIVE),
+            np.where(self.identity.confirmed(assoc.ids), STATE_CONFIRMED, STATE_TENTATIVE),
             STATE_COASTING,
         ).astype(np.uint8)
         return FusionOutput(
@@ -335,20 +340,26 @@ class Fusion:
         return out
 
     def _gather(self, assoc: Association, views: Mapping[str, Detections]):
-        """Pixels ``(C, M, K, 2)`` and confidences ``(C, M, K)`` of the assigned detections.
+        """Pixels ``(C, M, K, 2)``, confidences ``(C, M, K)`` and box sizes ``sqrt(w h)``
+        ``(C, M)`` of the assigned detections.
 
-        All views' keypoints are taken in one indexing of their concatenation
+        All views' detections are taken in one indexing of their concatenation
         (a row of NaN at the end stands for "no detection").
         """
         names = self.rig.names
-        blocks = [views[n].keypoints for n in names if n in views]
+        present = [n for n in names if n in views]
         sizes = [len(views[n]) if n in views else 0 for n in names]
         offsets = np.cumsum([0, *sizes[:-1]])
         missing = sum(sizes)
-        stacked = np.concatenate([*blocks, np.full((1, NUM_KEYPOINTS, 3), np.nan)])
+        stacked = np.concatenate(
+            [*(views[n].keypoints for n in present), np.full((1, NUM_KEYPOINTS, 3), np.nan)]
+        )
+        boxes = np.concatenate([*(views[n].boxes for n in present), np.full((1, 4), np.nan)])
         rows = np.where(assoc.det_index >= 0, assoc.det_index + offsets[:, None], missing)
         kp = stacked[rows]  # (C, M, K, 3)
-        return kp[..., :2], np.nan_to_num(kp[..., 2])
+        wh = np.clip(boxes[:, 2:] - boxes[:, :2], 1.0, None)
+        box_size = np.sqrt(wh[:, 0] * wh[:, 1])[rows]
+        return kp[..., :2], np.nan_to_num(kp[..., 2]), box_size
 
 
 def _rows_of(ids: np.ndarray, source_ids: np.ndarray, values: np.ndarray) -> np.ndarray:

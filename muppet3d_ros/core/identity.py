@@ -32,6 +32,14 @@ Three modes (:attr:`IdentityConfig.mode`):
     least ``min_views_new`` cameras becomes a new identity (late entry), or is
     handed back to a nearby identity that lost its views (re-acquisition).
     Identities unseen for ``retire_after_s`` are retired; IDs are never reused.
+    An identity whose triangulated views keep disagreeing (reprojection error
+    above ``max_view_disagreement`` box sizes for ``dissolve_frames`` frame sets
+    in a row: two animals' detections paired the wrong way round) is dissolved
+    and its detections are clustered again.
+
+In every mode an identity starts tentative and is confirmed by a frame set in
+which three or more views agree on it (where the rig has three cameras), or by
+``confirm_frames`` consecutive frame sets of agreeing views.
 
 The reprojection cost of a detection against an identity is the mean pixel
 distance over keypoints with confidence at least ``min_keypoint_confidence``,
@@ -126,6 +134,8 @@ class IdentityConfig:
     max_height_m: float = 3.0
     min_body_size_m: float = 0.08
     max_body_size_m: float = 0.6
+    max_view_disagreement: float = 0.2
+    dissolve_frames: int = 10
 
     def __post_init__(self) -> None:
         if self.mode in DEPRECATED_MODES:
@@ -141,10 +151,11 @@ class IdentityConfig:
             "candidate_max_ray_gap_m",
             "match_gate",
             "retire_after_s",
+            "max_view_disagreement",
         ):
             if not getattr(self, name) > 0:
                 raise ValueError(f"IdentityConfig.{name} must be > 0, got {getattr(self, name)}")
-        for name in ("min_shared_keypoints", "switch_frames", "min_views_new"):
+        for name in ("min_shared_keypoints", "switch_frames", "min_views_new", "dissolve_frames"):
             if getattr(self, name) < 1:
                 raise ValueError(f"IdentityConfig.{name} must be >= 1, got {getattr(self, name)}")
         if self.min_views_new < 2:
@@ -434,6 +445,10 @@ class _Identity:
     confidence: float = 0.0
     costs: dict[str, float] = field(default_factory=dict)
     last_pose: np.ndarray | None = None
+    confirmed: bool = False
+    # Consecutive triangulated frame sets whose views agreed / disagreed.
+    agreeing: int = 0
+    disagreeing: int = 0
 
 
 class IdentityManager:
@@ -444,10 +459,17 @@ class IdentityManager:
     bounded by the active identities and the cameras.
     """
 
-    def __init__(self, rig: Rig, config: IdentityConfig | None = None, confidence_window: int = 30):
+    def __init__(
+        self,
+        rig: Rig,
+        config: IdentityConfig | None = None,
+        confidence_window: int = 30,
+        confirm_frames: int = 3,
+    ):
         self.rig = rig
         self.config = config or IdentityConfig()
         self._alpha = 1.0 / max(1, confidence_window)
+        self.confirm_frames = confirm_frames
         self.reset()
 
     def reset(self) -> None:
@@ -545,7 +567,7 @@ class IdentityManager:
                 f"{len(predicted)} predicted poses for {len(ids_before)} identities; "
                 "pass one per identity of .ids, in that order"
             )
-        retired = self._retire_stale(stamp_ns, events)
+        retired = self._retire_stale(stamp_ns, events) + self._dissolve_disagreeing(events)
         if retired:
             predicted = predicted[np.isin(ids_before, self.ids)]
         if self.config.mode == "cluster_once":
@@ -564,23 +586,56 @@ class IdentityManager:
                 costs[c, col[ident]] = px
         return Association(ids, det_index, costs, new_ids, retired, events)
 
-    def observe(self, ids: np.ndarray, seen: np.ndarray, stamp_ns: int, poses: np.ndarray) -> None:
-        """Record which identities were triangulated at ``stamp_ns``, and where (``(M, K, 3)``)."""
-        for m, (ident, s) in enumerate(
-            zip(np.asarray(ids).tolist(), np.asarray(seen, bool).tolist(), strict=True)
-        ):
+    def observe(
+        self,
+        ids: np.ndarray,
+        seen: np.ndarray,
+        stamp_ns: int,
+        poses: np.ndarray,
+        disagreement: np.ndarray | None = None,
+        views: np.ndarray | None = None,
+    ) -> None:
+        """Record which identities were triangulated at ``stamp_ns``, and where (``(M, K, 3)``).
+
+        ``disagreement`` ``(M,)``: mean reprojection error of each identity's
+        triangulated keypoints in box sizes (NaN: not triangulated; default:
+        agreeing); ``views`` ``(M,)``: the most views any of its keypoints was
+        triangulated from (default 2). Together they confirm identities and
+        mark those to dissolve.
+        """
+        cfg = self.config
+        ids = np.asarray(ids).tolist()
+        seen = np.asarray(seen, bool).tolist()
+        if disagreement is None:
+            disagreement = np.zeros(len(ids))
+        if views is None:
+            views = np.full(len(ids), 2)
+        # A third view is an independent check of a two-view pairing; a smaller rig has none.
+        by_views = len(self.rig) >= 3
+        for m, (ident, s) in enumerate(zip(ids, seen, strict=True)):
             st = self._identities.get(ident)
             if st is None:
                 continue
             st.confidence += self._alpha * (float(s) - st.confidence)
-            if s:
-                st.last_seen_ns = stamp_ns
-                st.frames_seen += 1
-                st.last_pose = poses[m]
+            if not s:
+                continue
+            st.last_seen_ns = stamp_ns
+            st.frames_seen += 1
+            st.last_pose = poses[m]
+            if disagreement[m] > cfg.max_view_disagreement:
+                st.agreeing, st.disagreeing = 0, st.disagreeing + 1
+                continue
+            st.agreeing, st.disagreeing = st.agreeing + 1, 0
+            if st.agreeing >= self.confirm_frames or (by_views and views[m] >= 3):
+                st.confirmed = True
 
     def frames_seen(self, ids: np.ndarray) -> np.ndarray:
         """Frame sets in which each identity was triangulated."""
         return np.array([self._identities[int(i)].frames_seen for i in ids], dtype=np.int64)
+
+    def confirmed(self, ids: np.ndarray) -> np.ndarray:
+        """Whether each identity has been confirmed (by a third view or consistent frames)."""
+        return np.array([self._identities[int(i)].confirmed for i in ids], dtype=bool)
 
     def _retire_stale(self, stamp_ns: int, events: list[str]) -> list[int]:
         if self.config.mode != "reassociate":  # neither the paper nor cluster_once retires
@@ -594,6 +649,16 @@ class IdentityManager:
                 events,
             )
         return stale
+
+    def _dissolve_disagreeing(self, events: list[str]) -> list[int]:
+        """Retire identities whose views disagreed too long; their tracks become free."""
+        if self.config.mode != "reassociate":
+            return []
+        limit = self.config.dissolve_frames
+        bad = [i for i, s in self._identities.items() if s.disagreeing >= limit]
+        for i in bad:
+            self._retire(i, f"dissolved: its views disagreed for {limit} frame sets", events)
+        return bad
 
     def _tracked(self, views: Mapping[str, Detections]) -> dict[str, Detections]:
         return {n: views[n] for n in self.rig.names if n in views}

@@ -284,6 +284,7 @@ class FusionNode(Node):
             # Fusion and its identity manager read these sections at every frame set.
             self.fusion.config = config
             self.fusion.identity.config = config.identity
+            self.fusion.identity.confirm_frames = config.confirm_frames
         self.get_logger().info(f"parameters set: {[(p.name, p.value) for p in params]}")
         return SetParametersResult(successful=True)
 
