@@ -78,8 +78,9 @@ def test_bag_replay_plays_sources_not_recorded_detections(launch_file):
     assert not any(t.endswith("/detections") for t in topics)
     assert params[-2]["publish_clock"] is False
     assert {"pose_node", "tracker_node", "fusion_node"} <= set(nodes)
-    # It plays once the pose node's end of each image link has matched too.
-    assert params[-2]["wait_for_nodes"] == ["/pose_node"]
+    # It plays once each node's end of every link it reads has matched too.
+    graph = [f"/cam{k}/tracker_node" for k in range(4)]
+    assert params[-2]["wait_for_nodes"] == ["/pose_node", *graph, "/fusion_node"]
 
 
 def test_sim_time_has_the_player_publish_clock_and_the_nodes_follow_it(launch_file):
@@ -98,14 +99,14 @@ def test_recorded_detections_only_when_asked(launch_file):
     assert "/cam0/detections" in topics and "/cam0/image_raw/compressed" not in topics
     assert "pose_node" not in nodes
     waits = nodes["bag_player"].kwargs["parameters"][-2]["wait_for_nodes"]
-    assert waits == [f"/cam{k}/tracker_node" for k in range(4)]
+    assert waits == [*(f"/cam{k}/tracker_node" for k in range(4)), "/fusion_node"]
 
 
 def test_one_process_runs_the_graph_in_graph_node(launch_file):
     nodes = _by_executable(launch_file(bag=SAMPLE, one_process="true"))
     assert {"graph_node", "bag_player"} == set(nodes)
-    # The nodes inside graph_node keep their names, so the player waits on the same one.
-    assert nodes["bag_player"].kwargs["parameters"][-2]["wait_for_nodes"] == ["/pose_node"]
+    # The nodes inside graph_node keep their names, so the player waits on the same ones.
+    assert "/fusion_node" in nodes["bag_player"].kwargs["parameters"][-2]["wait_for_nodes"]
     params = nodes["graph_node"].kwargs["parameters"][-2]
     assert params["cameras"] == ["cam0", "cam1", "cam2", "cam3"] and params["pose"] is True
     detections = _by_executable(launch_file(bag=SAMPLE, one_process="true", play_detections="true"))

@@ -61,6 +61,9 @@ class SkeletonConfig:
         tolerance_m: RMS disagreement with the learned lengths beyond which a
             checked keypoint is placed by the skeleton.
         min_anchors: well-seen partners a keypoint needs to be placed.
+        peer_tolerance_m: where a keypoint has fewer than ``min_anchors``
+            well-seen partners, the median disagreement with all its partners
+            beyond which it is placed (by the partners that agree).
         prior_std_m: how far from the Kalman prediction the placement may go
             (std of that prior, against 5 mm for a bone).
         placed_confidence: factor on the confidence of a placed keypoint.
@@ -73,6 +76,7 @@ class SkeletonConfig:
     few_views: int = 2
     tolerance_m: float = 0.012
     min_anchors: int = 2
+    peer_tolerance_m: float = 0.03
     prior_std_m: float = 0.02
     placed_confidence: float = 0.3
 
@@ -158,29 +162,53 @@ class SkeletonBank:
         finite = np.isfinite(points).all(axis=-1)
         anchor = finite & (num_views > cfg.few_views)
         check = finite & ~anchor & np.isfinite(predicted).all(axis=-1)
-        n, k = np.nonzero(check)
-        if not n.size:
+        if not check.any():
             return points, confidence, placed
-        other, bone = _OTHER[k], _BONE[k]  # (Q, P)
-        valid = (other >= 0) & anchor[n[:, None], other]
-        valid &= self.samples[n[:, None], bone] >= cfg.min_samples
-        A = points[n[:, None], other]  # (Q, P, 3)
-        L = self.length[n[:, None], bone]
-        d = np.linalg.norm(points[n, k][:, None] - A, axis=-1)
-        resid = np.where(valid, d - L, 0.0)
-        n_valid = valid.sum(axis=1)
-        rms = np.sqrt((resid * resid).sum(axis=1) / np.maximum(n_valid, 1))
-        bad = (n_valid >= cfg.min_anchors) & (rms > cfg.tolerance_m)
+        # Every keypoint's distances to its partners against the learned lengths.
+        learned = self.samples[:, _BONE] >= cfg.min_samples  # (N, K, P)
+        partner = points[:, _OTHER]  # (N, K, P, 3)
+        resid = np.linalg.norm(points[:, :, None] - partner, axis=-1) - self.length[:, _BONE]
+        known = learned & (_OTHER >= 0)[None] & finite[:, _OTHER] & finite[..., None]
+        # Against well-seen partners, the RMS disagreement decides.
+        by_anchor = known & anchor[:, _OTHER]
+        n_anchor = by_anchor.sum(axis=-1)
+        rms = np.sqrt(np.where(by_anchor, resid**2, 0.0).sum(-1) / np.maximum(n_anchor, 1))
+        # Where few partners are well seen (the whole animal seen by two views), the
+        # partners vouch for each other: a keypoint far off disagrees with most of
+        # them, a good one only with that one, so the median residual tells them apart.
+        n_known = known.sum(axis=-1)
+        med = _masked_median(np.abs(resid), known)
+        consistent = finite & (n_known >= cfg.min_anchors + 1) & (med <= cfg.peer_tolerance_m)
+        by_anchors = n_anchor >= cfg.min_anchors
+        bad = check & np.where(
+            by_anchors,
+            rms > cfg.tolerance_m,
+            (n_known >= cfg.min_anchors + 1) & (med > cfg.peer_tolerance_m),
+        )
+        use = np.where(by_anchors[..., None], by_anchor, known & consistent[:, _OTHER])
+        bad &= use.sum(axis=-1) >= cfg.min_anchors
         if not bad.any():
             return points, confidence, placed
-        n, k, A, L, valid = n[bad], k[bad], A[bad], L[bad], valid[bad]
-        X = _fit_bones(predicted[n, k], A, L, valid, cfg.prior_std_m)
+        n, k = np.nonzero(bad)
+        A = partner[n, k]
+        L = self.length[n[:, None], _BONE[k]]
+        X = _fit_bones(predicted[n, k], A, L, use[n, k], cfg.prior_std_m)
         points = points.copy()
         confidence = confidence.copy()
         points[n, k] = X
         confidence[n, k] *= cfg.placed_confidence
         placed[n, k] = True
         return points, confidence, placed
+
+
+def _masked_median(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Median over the last axis of the entries where ``mask``; inf where none."""
+    with np.errstate(invalid="ignore"):
+        filled = np.where(mask, values, np.nan)
+        out = np.full(values.shape[:-1], np.inf)
+        some = mask.any(axis=-1)
+        out[some] = np.nanmedian(filled[some], axis=-1)
+    return out
 
 
 def _fit_bones(

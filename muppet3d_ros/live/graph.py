@@ -145,12 +145,11 @@ def player_spec(
 
     It plays images (or, with ``detections``, the recorded detections), camera_info,
     calibration and tf (:func:`~muppet3d_ros.bag.replay.replay_topics`), and starts
-    when the graph's pose nodes (trackers) report every played topic matched at
-    their end; ``params`` adds player parameters (``rate``, ``paced``, ...).
+    when every node of ``graph`` reports each played topic it reads matched at its
+    end; ``params`` adds player parameters (``rate``, ``paced``, ...).
     """
     from ..bag.replay import bag_replay_topics
 
-    reader = "tracker_node" if detections else "pose_node"
     return NodeSpec(
         "bag_player",
         "bag_player",
@@ -158,7 +157,7 @@ def player_spec(
             "bag": str(bag),
             "topics": bag_replay_topics(bag, detections, cameras, compressed),
             "wait_for_subscribers": 1,
-            "wait_for_nodes": [s.fqn for s in graph if s.executable == reader],
+            "wait_for_nodes": [s.fqn for s in graph],
             "wait_timeout": PLAYER_WAIT_S,
             **params,
         },

@@ -8,8 +8,10 @@ each entry on the command line: ``-p "remap:=['/a:=/b']"``),
 ``wait_timeout`` s, so discovery does not eat the first messages),
 ``wait_for_nodes`` (names of our nodes, such as ``/pose_node``: the player also
 waits until each reports on ``/diagnostics`` a matched publisher for every
-played topic it reads; a link matches at its two ends at different times, and
-a best-effort image sent before the reader's end has matched is lost).
+played topic it reads, latched ones included; a link matches at its two ends
+at different times, a best-effort image sent before the reader's end has
+matched is lost, and a fusion node without the calibration drops the tracks
+that reach it).
 Payloads are published as recorded, never deserialised. Exits 0 at the end
 of the bag (unless looping), 2 on a bad bag or parameter.
 
@@ -123,7 +125,8 @@ class BagPlayer(Node):
         self._clock_pub = (
             self.create_publisher(Clock, "/clock", 10) if self._publish_clock else None
         )
-        self._played_as = {remaps.get(t, t) for t in self._topics if t not in self._latched}
+        # Latched ones too: a node that has not matched the calibration yet drops what it fuses.
+        self._played_as = {remaps.get(t, t) for t in self._topics}
         if self._reports:
             self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
         self._diag = Diagnostics(self)
