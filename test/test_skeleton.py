@@ -50,6 +50,30 @@ def test_lengths_are_learned_robustly_and_place_a_wrong_keel() -> None:
     assert not placed.any() and np.array_equal(points, truth)
 
 
+def test_an_animal_seen_by_two_views_has_its_one_wrong_keypoint_placed_by_the_others() -> None:
+    """No keypoint is well seen; the partners that agree with each other vouch for the pose."""
+    rng = np.random.default_rng(2)
+    bank = SkeletonBank(SkeletonConfig())
+    bank.add(np.array([1]))
+    for _ in range(30):
+        bank.learn(_pose(rng) + rng.normal(0, 0.002, (1, NUM_KEYPOINTS, 3)), np.full((1, 9), 4))
+    truth = _pose(rng)
+    two = np.full((1, NUM_KEYPOINTS), 2)
+    conf = np.full((1, NUM_KEYPOINTS), 0.5)
+    noisy = truth + rng.normal(0, 0.004, truth.shape)
+    # Each keypoint a few mm off, as two views place them: nothing to place.
+    points, _, placed = bank.place(noisy, two, conf, truth)
+    assert not placed.any() and np.array_equal(points, noisy)
+    # One of them 15 cm off (a wrong view), the prediction 1 cm from the truth.
+    wrong = noisy.copy()
+    wrong[0, BOTTOM_KEEL] += [0.0, 0.15, -0.05]
+    predicted = truth + np.array([0.01, 0.0, 0.0])
+    points, new_conf, placed = bank.place(wrong, two, conf, predicted)
+    assert placed[0, BOTTOM_KEEL] and placed.sum() == 1
+    assert np.linalg.norm(points[0, BOTTOM_KEEL] - truth[0, BOTTOM_KEEL]) < 0.015
+    assert new_conf[0, BOTTOM_KEEL] < conf[0, BOTTOM_KEEL]
+
+
 def test_rows_follow_the_identities() -> None:
     bank = SkeletonBank()
     bank.add(np.array([5, 2]))

@@ -46,6 +46,10 @@ def _partners() -> tuple[np.ndarray, np.ndarray]:
 
 
 _OTHER, _BONE = _partners()
+#: ``[k, p, q]``: partner ``p`` of keypoint ``k`` has a bone ``q`` to another keypoint than ``k``.
+_BACK_ELSEWHERE = (_OTHER[_OTHER] != np.arange(NUM_KEYPOINTS)[:, None, None]) & (
+    _OTHER[_OTHER] >= 0
+)
 
 
 @dataclass
@@ -64,6 +68,9 @@ class SkeletonConfig:
         peer_tolerance_m: where a keypoint has fewer than ``min_anchors``
             well-seen partners, the median disagreement with all its partners
             beyond which it is placed (by the partners that agree).
+        max_jump_m: a checked keypoint that moved from its Kalman prediction
+            this much farther than its partners (median) moved from theirs is
+            placed too.
         prior_std_m: how far from the Kalman prediction the placement may go
             (std of that prior, against 5 mm for a bone).
         placed_confidence: factor on the confidence of a placed keypoint.
@@ -77,6 +84,7 @@ class SkeletonConfig:
     tolerance_m: float = 0.012
     min_anchors: int = 2
     peer_tolerance_m: float = 0.03
+    max_jump_m: float = 0.05
     prior_std_m: float = 0.02
     placed_confidence: float = 0.3
 
@@ -176,16 +184,32 @@ class SkeletonBank:
         # Where few partners are well seen (the whole animal seen by two views), the
         # partners vouch for each other: a keypoint far off disagrees with most of
         # them, a good one only with that one, so the median residual tells them apart.
+        absres = np.abs(resid)
         n_known = known.sum(axis=-1)
-        med = _masked_median(np.abs(resid), known)
-        consistent = finite & (n_known >= cfg.min_anchors + 1) & (med <= cfg.peer_tolerance_m)
+        med = _masked_median(absres, known)
         by_anchors = n_anchor >= cfg.min_anchors
         bad = check & np.where(
             by_anchors,
             rms > cfg.tolerance_m,
             (n_known >= cfg.min_anchors + 1) & (med > cfg.peer_tolerance_m),
         )
-        use = np.where(by_anchors[..., None], by_anchor, known & consistent[:, _OTHER])
+        # A rigid part moves as a whole: a keypoint that jumped from its prediction
+        # much farther than its partners did is wrong, even at the right distances
+        # from them (a two-view point mirrored across the body keeps its bones).
+        with np.errstate(invalid="ignore"):
+            moved = np.linalg.norm(points - predicted, axis=-1)
+            partners_moved = _masked_median(moved[:, _OTHER], known & np.isfinite(moved)[:, _OTHER])
+        bad |= check & (moved - partners_moved > cfg.max_jump_m)
+        use = by_anchor.copy()
+        n, k = np.nonzero(bad & ~by_anchors)
+        if n.size:
+            # A partner vouches when its other bones (not the one to the keypoint
+            # judged) agree with the learned lengths.
+            others = _OTHER[k]  # (Q, P)
+            rows = absres[n[:, None], others]  # (Q, P, P)
+            mask = known[n[:, None], others] & _BACK_ELSEWHERE[k]
+            vouch = known[n, k] & (mask.sum(-1) >= 1)
+            use[n, k] = vouch & (_masked_median(rows, mask) <= cfg.peer_tolerance_m)
         bad &= use.sum(axis=-1) >= cfg.min_anchors
         if not bad.any():
             return points, confidence, placed
