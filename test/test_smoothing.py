@@ -7,7 +7,7 @@ import pytest
 from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 
-from muppet3d_ros.core.smoothing import FilterState, PoseFilter, SmoothingConfig
+from muppet3d_ros.core.smoothing import FilterState, PoseFilter, PoseFilterBank, SmoothingConfig
 
 K = 9
 FPS_NS = 33_333_333
@@ -198,3 +198,26 @@ def test_bank_rows_equal_independent_filters():
     assert {FilterState(s) for s in bank.state} >= {FilterState.TRACKING, FilterState.LOST}
     with pytest.raises(ValueError, match="overlap"):
         bank.add([bank.ids[0]])
+
+
+def test_a_trusted_measurement_the_gate_rejects_restarts_the_keypoint_there():
+    """A keypoint started at a wrong point learns a wild velocity from the next, right
+    one and then gates the right ones; three agreeing views end that at once."""
+    gt = truth(np.arange(12) * FPS_NS * 1e-9)
+    conf = np.full((1, K), 0.9)
+    errors = {}
+    for trusted in (False, True):
+        bank = PoseFilterBank(SmoothingConfig())
+        bank.add([1])
+        wrong = gt[0].copy()
+        wrong[4] += [0.0, 0.3, 0.0]
+        bank.step(0, wrong[None], conf)
+        errors[trusted] = [
+            np.linalg.norm(
+                bank.step(i * FPS_NS, gt[i][None], conf, np.full((1, K), trusted))[0, 4] - gt[i, 4]
+            )
+            for i in range(1, 10)
+        ]
+    # Untrusted, the keypoint runs off for gate_reset_after frames (0.3 m and more).
+    assert max(errors[False]) > 0.25, errors
+    assert max(errors[True][1:]) < 0.005, errors

@@ -278,9 +278,12 @@ class Fusion:
         points = tri.points
         if cfg.identity.mode != "paper":
             prior = _rows_of(assoc.ids, predicted_ids, predicted)
-            points, kp_conf, _ = self._skeleton.place(points, nv, kp_conf, prior)
+            points, kp_conf, placed = self._skeleton.place(points, nv, kp_conf, prior)
             self._skeleton.learn(tri.points, nv)
-        smoothed = self._filters.step(t, points, kp_conf)
+        else:
+            placed = np.zeros(nv.shape, bool)
+        # Three views that agree outweigh the motion model (two can share one wrong point).
+        smoothed = self._filters.step(t, points, kp_conf, trusted=(nv >= 3) & ~placed)
         seen = triangulated.any(axis=1)
         err = np.where(triangulated, tri.reproj_error, 0.0).sum(axis=1)
         n_tri = triangulated.sum(axis=1)

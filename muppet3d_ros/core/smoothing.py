@@ -19,8 +19,9 @@ with its own clock; :class:`PoseFilter` is a bank of one.
 Each keypoint is gated on the Mahalanobis distance of its 3D innovation
 (chi-square, 3 degrees of freedom): a jump no plausible motion explains is
 rejected and the keypoint is predicted instead. A keypoint gated
-``gate_reset_after`` times in a row is re-initialised at the measurement, so the
-filter cannot lock onto a stale position. Keypoints without a measurement coast
+``gate_reset_after`` times in a row, or once with a measurement the caller
+trusts more than the motion model, is re-initialised at the measurement, so
+the filter cannot lock onto a stale position. Keypoints without a measurement coast
 on the prediction for up to ``max_coast_s``; after that they are NaN.
 """
 
@@ -237,6 +238,7 @@ class PoseFilterBank:
         stamp_ns: int,
         measurement: np.ndarray | None = None,
         confidence: np.ndarray | None = None,
+        trusted: np.ndarray | None = None,
     ) -> np.ndarray:
         """Advance every filter to ``stamp_ns`` and fuse its measurement (:meth:`PoseFilter.step`).
 
@@ -245,6 +247,10 @@ class PoseFilterBank:
             measurement: ``(B, K, 3)`` triangulated keypoints (m), NaN rows where
                 missing, in the order of :attr:`ids`; ``None`` to predict only.
             confidence: ``(B, K)`` triangulation confidences; ``None`` for 1.
+            trusted: ``(B, K)`` measurements more certain than the motion model
+                (three views agreeing): where the gate rejects one, the filter,
+                not the measurement, has gone wrong (a wrong point taught it a
+                velocity), so the keypoint restarts there at once.
 
         Returns:
             ``(B, K, 3)`` filtered keypoints; per-keypoint flags are in
@@ -273,6 +279,8 @@ class PoseFilterBank:
         gated = fuse & ~(d2 <= self._gate_d2)
         self.gated_run = np.where(gated, self.gated_run + 1, 0)
         restart = gated & (self.gated_run >= cfg.gate_reset_after)
+        if trusted is not None:
+            restart |= gated & np.asarray(trusted, bool).reshape(b, k)
         gated &= ~restart
         fuse &= ~gated & ~restart
         start = (has_z & ~self.known) | restart
