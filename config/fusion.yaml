@@ -156,6 +156,13 @@
         tolerance_m: 0.012
         # Well-seen partners a keypoint needs to be placed.
         min_anchors: 2
+        # Where fewer partners are well seen (an animal only two views see): median
+        # disagreement with all partners beyond which a keypoint is placed by those
+        # partners that agree with the others (m).
+        peer_tolerance_m: 0.03
+        # A checked keypoint that moved from its prediction this much farther than
+        # its partners moved from theirs is placed too: a rigid part moves as a whole (m).
+        max_jump_m: 0.05
         # Std of the Kalman prediction as the placement's prior (m).
         prior_std_m: 0.02
         # Factor on the confidence of a placed keypoint.

@@ -370,8 +370,13 @@ class Diagnostics:
         self._level = DiagnosticStatus.OK
         self._message = "ok"
         self._last = time.monotonic()
+        self._refreshers: list[Callable[[], None]] = []
         self._pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._timer = node.create_timer(period_s, self.publish)
+
+    def refresh_with(self, update: Callable[[], None]) -> None:
+        """Call ``update`` before each publication: figures that are costly to keep current."""
+        self._refreshers.append(update)
 
     def count(self, key: str, n: int = 1) -> None:
         self.counters[key] += n
@@ -453,6 +458,8 @@ class Diagnostics:
         return out
 
     def publish(self) -> None:
+        for update in self._refreshers:
+            update()
         values = self.snapshot()
         self._events.clear()
         self._last = time.monotonic()

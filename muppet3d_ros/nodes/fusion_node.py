@@ -179,6 +179,7 @@ class FusionNode(Node):
 
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.diagnostics = Diagnostics(self, task="fusion")
+        self.diagnostics.refresh_with(self._report_sync_figures)
         self.diagnostics.task("calibration", DiagnosticStatus.ERROR, "no rig calibration yet")
         self.fusion: Fusion | None = None
         self._calibration_msg: RigCalibration | None = None
@@ -586,7 +587,8 @@ class FusionNode(Node):
             self.diagnostics.set(f"identity/{ident}", STATE_NAMES.get(state, str(state)))
         self._identity_keys = keys
 
-    def _report_sync(self) -> None:
+    def _report_sync_figures(self) -> None:
+        """The synchroniser's counters, staleness, lag and phase, once per diagnostics period."""
         now = self._now_ns()
         for name, value in self.sync.counters.items():
             self.diagnostics.set(f"sync/{name}", value)
@@ -599,6 +601,10 @@ class FusionNode(Node):
             self.diagnostics.set(f"arrival_lag_ms/{cam}", f"{lag * 1e3:.1f}")
         for cam, phase in self.sync.capture_phases_s().items():
             self.diagnostics.set(f"capture_phase_ms/{cam}", f"{phase * 1e3:.2f}")
+
+    def _report_sync(self) -> None:
+        """Events as they happen, and the health of the camera set, on every poll."""
+        live = set(self.sync.live_cameras(self._now_ns()))
         for kind, event in self.sync.pop_events():
             if kind in ("went_stale", "rejoined", "resets"):
                 self.get_logger().info(f"sync: {event}")
