@@ -46,6 +46,7 @@ def _partners() -> tuple[np.ndarray, np.ndarray]:
 
 
 _OTHER, _BONE = _partners()
+_REAL_PARTNER = _OTHER >= 0  # (K, P): the padding is no partner
 #: ``[k, p, q]``: partner ``p`` of keypoint ``k`` has a bone ``q`` to another keypoint than ``k``.
 _BACK_ELSEWHERE = (_OTHER[_OTHER] != np.arange(NUM_KEYPOINTS)[:, None, None]) & (
     _OTHER[_OTHER] >= 0
@@ -118,6 +119,8 @@ class SkeletonBank:
         self._first = np.concatenate([self._first, fresh])[order]
 
     def remove(self, ids: np.ndarray) -> None:
+        if not len(ids):
+            return
         keep = ~np.isin(self.ids, ids)
         self.ids, self.length, self.samples = self.ids[keep], self.length[keep], self.samples[keep]
         self._first = self._first[keep]
@@ -170,53 +173,63 @@ class SkeletonBank:
         finite = np.isfinite(points).all(axis=-1)
         anchor = finite & (num_views > cfg.few_views)
         check = finite & ~anchor & np.isfinite(predicted).all(axis=-1)
-        if not check.any():
+        n, k = np.nonzero(check)
+        if not n.size:
             return points, confidence, placed
-        # Every keypoint's distances to its partners against the learned lengths.
-        learned = self.samples[:, _BONE] >= cfg.min_samples  # (N, K, P)
-        partner = points[:, _OTHER]  # (N, K, P, 3)
-        resid = np.linalg.norm(points[:, :, None] - partner, axis=-1) - self.length[:, _BONE]
-        known = learned & (_OTHER >= 0)[None] & finite[:, _OTHER] & finite[..., None]
+        # Per checked keypoint q: its partners' positions and the learned lengths.
+        others, bones = _OTHER[k], _BONE[k]  # (Q, P)
+        partner = points[n[:, None], others]  # (Q, P, 3)
+        lengths = self.length[n[:, None], bones]
+        known = (
+            _REAL_PARTNER[k]
+            & (self.samples[n[:, None], bones] >= cfg.min_samples)
+            & finite[n[:, None], others]
+        )
+        resid = np.abs(np.linalg.norm(points[n, k][:, None] - partner, axis=-1) - lengths)
         # Against well-seen partners, the RMS disagreement decides.
-        by_anchor = known & anchor[:, _OTHER]
-        n_anchor = by_anchor.sum(axis=-1)
-        rms = np.sqrt(np.where(by_anchor, resid**2, 0.0).sum(-1) / np.maximum(n_anchor, 1))
+        use = known & anchor[n[:, None], others]
+        n_anchor = use.sum(axis=-1)
+        by_anchors = n_anchor >= cfg.min_anchors
+        rms = np.sqrt(np.where(use, resid * resid, 0.0).sum(-1) / np.maximum(n_anchor, 1))
         # Where few partners are well seen (the whole animal seen by two views), the
         # partners vouch for each other: a keypoint far off disagrees with most of
         # them, a good one only with that one, so the median residual tells them apart.
-        absres = np.abs(resid)
-        n_known = known.sum(axis=-1)
-        med = _masked_median(absres, known)
-        by_anchors = n_anchor >= cfg.min_anchors
-        bad = check & np.where(
+        peer = ~by_anchors & (known.sum(axis=-1) >= cfg.min_anchors + 1)
+        bad = np.where(
             by_anchors,
             rms > cfg.tolerance_m,
-            (n_known >= cfg.min_anchors + 1) & (med > cfg.peer_tolerance_m),
+            peer & (_masked_median(resid, known) > cfg.peer_tolerance_m),
         )
         # A rigid part moves as a whole: a keypoint that jumped from its prediction
         # much farther than its partners did is wrong, even at the right distances
         # from them (a two-view point mirrored across the body keeps its bones).
-        with np.errstate(invalid="ignore"):
-            moved = np.linalg.norm(points - predicted, axis=-1)
-            partners_moved = _masked_median(moved[:, _OTHER], known & np.isfinite(moved)[:, _OTHER])
-        bad |= check & (moved - partners_moved > cfg.max_jump_m)
-        use = by_anchor.copy()
-        n, k = np.nonzero(bad & ~by_anchors)
-        if n.size:
+        moved = np.linalg.norm(points - predicted, axis=-1)  # NaN where either is missing
+        partners_moved = moved[n[:, None], others]
+        moved_known = known & np.isfinite(partners_moved)
+        bad |= moved[n, k] - _masked_median(partners_moved, moved_known) > cfg.max_jump_m
+        vote = np.nonzero(bad & ~by_anchors)[0]
+        if vote.size:
             # A partner vouches when its other bones (not the one to the keypoint
             # judged) agree with the learned lengths.
-            others = _OTHER[k]  # (Q, P)
-            rows = absres[n[:, None], others]  # (Q, P, P)
-            mask = known[n[:, None], others] & _BACK_ELSEWHERE[k]
-            vouch = known[n, k] & (mask.sum(-1) >= 1)
-            use[n, k] = vouch & (_masked_median(rows, mask) <= cfg.peer_tolerance_m)
+            nv, ov = n[vote, None, None], others[vote][..., None]  # (V, 1, 1), (V, P, 1)
+            far = _OTHER[others[vote]]  # (V, P, P): the partners' partners
+            far_bones = _BONE[others[vote]]
+            mask = (
+                _BACK_ELSEWHERE[k[vote]]
+                & (self.samples[nv, far_bones] >= cfg.min_samples)
+                & finite[nv, far]
+            )
+            far_resid = np.abs(
+                np.linalg.norm(points[nv, ov] - points[nv, far], axis=-1)
+                - self.length[nv, far_bones]
+            )
+            vouch = known[vote] & mask.any(axis=-1)
+            use[vote] = vouch & (_masked_median(far_resid, mask) <= cfg.peer_tolerance_m)
         bad &= use.sum(axis=-1) >= cfg.min_anchors
         if not bad.any():
             return points, confidence, placed
-        n, k = np.nonzero(bad)
-        A = partner[n, k]
-        L = self.length[n[:, None], _BONE[k]]
-        X = _fit_bones(predicted[n, k], A, L, use[n, k], cfg.prior_std_m)
+        n, k = n[bad], k[bad]
+        X = _fit_bones(predicted[n, k], partner[bad], lengths[bad], use[bad], cfg.prior_std_m)
         points = points.copy()
         confidence = confidence.copy()
         points[n, k] = X
@@ -226,12 +239,18 @@ class SkeletonBank:
 
 
 def _masked_median(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """Median over the last axis of the entries where ``mask``; inf where none."""
-    with np.errstate(invalid="ignore"):
-        filled = np.where(mask, values, np.nan)
-        out = np.full(values.shape[:-1], np.inf)
-        some = mask.any(axis=-1)
-        out[some] = np.nanmedian(filled[some], axis=-1)
+    """Median over the last (short) axis of the entries where ``mask``; inf where none.
+
+    Sorted with the masked entries last, the median of ``c`` entries is the mean
+    of entries ``(c - 1) // 2`` and ``c // 2``: one comparison per possible
+    count, far cheaper than ``np.nanmedian`` on such short axes.
+    """
+    ordered = np.sort(np.where(mask, values, np.inf), axis=-1)
+    count = mask.sum(axis=-1)
+    out = np.full(count.shape, np.inf)
+    for c in range(1, values.shape[-1] + 1):
+        mid = 0.5 * (ordered[..., (c - 1) // 2] + ordered[..., c // 2])
+        out = np.where(count == c, mid, out)
     return out
 
 

@@ -182,6 +182,8 @@ class PoseFilterBank:
 
     def remove(self, ids: np.ndarray | list[int]) -> None:
         """Drop the filters of identities ``ids``."""
+        if not len(ids):
+            return  # the common case, every frame set: copy no arrays
         keep = ~np.isin(self.ids, np.asarray(ids, dtype=np.int64))
         self.ids = self.ids[keep]
         for name in self._ROW_ARRAYS:
