@@ -261,8 +261,9 @@ class Fusion:
             )
 
         pixels, conf, box_size = self._gather(assoc, views)
+        # Each identity's prediction in the rows of the association (NaN for new ones).
+        prior = _rows_of(assoc.ids, predicted_ids, predicted)
         if cfg.motion_compensation and cfg.identity.mode != "paper":
-            prior = _rows_of(assoc.ids, predicted_ids, predicted)
             pixels = self._to_set_instant(pixels, views, t, prior)
         if cfg.identity.mode == "paper":
             # The paper's code triangulates every keypoint with pixels, whatever its
@@ -277,7 +278,6 @@ class Fusion:
         kp_conf = np.where(triangulated, used_conf / np.maximum(nv, 1), 0.0)
         points = tri.points
         if cfg.identity.mode != "paper":
-            prior = _rows_of(assoc.ids, predicted_ids, predicted)
             points, kp_conf, placed = self._skeleton.place(points, nv, kp_conf, prior)
             self._skeleton.learn(tri.points, nv)
         else:

@@ -271,5 +271,22 @@ def _fit_bones(
         J = np.where(valid[..., None], diff / dist[..., None] / _BONE_STD_M, 0.0)  # (Q, P, 3)
         H = np.einsum("qpi,qpj->qij", J, J) + eye
         g = np.einsum("qpi,qp->qi", J, r) + (X - prior) / prior_std**2
-        X = X - np.linalg.solve(H, g[..., None])[..., 0]
+        X = X - _solve3(H, g)
     return X
+
+
+def _solve3(H: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """``H^-1 g`` for a batch of symmetric positive definite 3 x 3 ``H``, by the adjugate.
+
+    Several times faster than ``np.linalg.solve`` on batches this small; the
+    prior term keeps ``H`` well conditioned.
+    """
+    a, b, c = H[:, 0, 0], H[:, 0, 1], H[:, 0, 2]
+    d, e, f = H[:, 1, 1], H[:, 1, 2], H[:, 2, 2]
+    adj = np.stack(
+        [d * f - e * e, c * e - b * f, b * e - c * d, a * f - c * c, b * c - a * e, a * d - b * b],
+        axis=-1,
+    )
+    det = a * adj[:, 0] + b * adj[:, 1] + c * adj[:, 2]
+    inv = adj[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(-1, 3, 3) / det[:, None, None]
+    return np.einsum("qij,qj->qi", inv, g)
