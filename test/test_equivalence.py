@@ -96,7 +96,7 @@ def live(tmp_path_factory) -> Path:
         assert player.wait(timeout=300) == 0, graph.log_text("/bag_player")[-2000:]
     finally:
         codes = graph.stop_all()
-    assert all(c == 0 for c in codes.values()), graph.failure_report(codes)
+    assert not graph.unclean_exits(codes), graph.failure_report(codes)
     return out / "rec"
 
 

@@ -188,3 +188,18 @@ def test_a_wait_set_failing_after_a_signal_is_a_clean_stop(case: str, tmp_path: 
         assert code == 0 and "Traceback" not in out, out[-3000:]
     else:  # the same error with the context still up is a real failure
         assert code == 1 and "RCLError" in out, out[-3000:]
+
+
+def test_the_graph_runner_tells_a_hung_teardown_from_a_failure(tmp_path: Path) -> None:
+    from muppet3d_ros.live.graph import LocalGraph
+
+    graph = LocalGraph(tmp_path)
+    # What faulthandler prints when the stuck middleware call holds the interpreter lock.
+    (tmp_path / "cam1.tracker_node.log").write_text(
+        "[INFO] tracking /cam1/detections -> /cam1/tracks\nTimeout (0:00:08)!\n"
+        'Thread 0x1 (most recent call first):\n  File "rclpy/node.py", line 1965 in destroy_node\n'
+    )
+    (tmp_path / "fusion_node.log").write_text("Traceback (most recent call last):\nValueError\n")
+    codes = {"/cam1/tracker_node": 1, "/fusion_node": 1, "/bag_player": 0}
+    assert graph.unclean_exits(codes) == {"/fusion_node": 1}
+    assert graph.teardown_hung("/cam1/tracker_node") and not graph.teardown_hung("/bag_player")

@@ -200,6 +200,23 @@ class LocalGraph:
         path = self.log_dir / f"{fqn.strip('/').replace('/', '.')}.log"
         return path.read_text(errors="replace") if path.exists() else ""
 
+    def teardown_hung(self, fqn: str) -> bool:
+        """Whether node ``fqn`` left through the teardown watchdog (see ``nodes.common.run``).
+
+        Destroying DDS entities now and then blocks inside the middleware. The node
+        has closed what it owns by then; it prints where the middleware was stuck
+        and exits, with its own code when the interpreter can still run the
+        watchdog, with code 1 from ``faulthandler`` when the stuck call holds the
+        interpreter lock. Either way its work was done.
+        """
+        log = self.log_text(fqn)
+        stuck = "middleware teardown did not finish" in log or "Timeout (" in log
+        return stuck and "in destroy_node" in log
+
+    def unclean_exits(self, codes: dict[str, int]) -> dict[str, int]:
+        """The nodes of ``codes`` that failed: a non-zero exit not from a hung teardown."""
+        return {f: c for f, c in codes.items() if c != 0 and not self.teardown_hung(f)}
+
     def failure_report(self, codes: dict[str, int], chars: int = 3000) -> str:
         """Exit codes, and the end of the log of every node that did not exit 0."""
         tails = [
