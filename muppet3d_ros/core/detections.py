@@ -80,3 +80,13 @@ class Detections:
             image_size=self.image_size,
             keypoint_names=self.keypoint_names,
         )
+
+
+def box_size(boxes: np.ndarray) -> np.ndarray:
+    """``sqrt(w h)`` of boxes ``(..., 4)`` given as ``x1, y1, x2, y2`` (sides at least 1 px).
+
+    The animal's apparent size: costs and errors divided by it mean the same
+    near and far and at any image resolution.
+    """
+    wh = np.clip(boxes[..., 2:] - boxes[..., :2], 1.0, None)
+    return np.sqrt(wh[..., 0] * wh[..., 1])

@@ -22,7 +22,7 @@ import numpy as np
 import yaml
 
 from .camera import Rig
-from .detections import Detections
+from .detections import Detections, box_size
 from .identity import Association, IdentityConfig, IdentityManager
 from .keypoints import NUM_KEYPOINTS
 from .paper import triangulate_paper
@@ -260,7 +260,7 @@ class Fusion:
                 f"identity table {assoc.ids.tolist()}; reset the fusion through Fusion.reset"
             )
 
-        pixels, conf, box_size = self._gather(assoc, views)
+        pixels, conf, sizes = self._gather(assoc, views)
         # Each identity's prediction in the rows of the association (NaN for new ones).
         prior = _rows_of(assoc.ids, predicted_ids, predicted)
         if cfg.motion_compensation and cfg.identity.mode != "paper":
@@ -291,7 +291,7 @@ class Fusion:
         with np.errstate(invalid="ignore", divide="ignore"):
             reproj = np.where(n_tri > 0, err / n_tri, np.nan)
             # In box sizes, as the matching gate: the same on any camera and at any distance.
-            size = np.where(assigned, box_size, 0.0).sum(0) / assigned.sum(0)
+            size = np.where(assigned, sizes, 0.0).sum(0) / assigned.sum(0)
             disagreement = reproj / size
         self.identity.observe(assoc.ids, seen, t, points, disagreement, nv.max(axis=1, initial=0))
         state = np.where(
@@ -360,9 +360,7 @@ class Fusion:
         boxes = np.concatenate([*(views[n].boxes for n in present), np.full((1, 4), np.nan)])
         rows = np.where(assoc.det_index >= 0, assoc.det_index + offsets[:, None], missing)
         kp = stacked[rows]  # (C, M, K, 3)
-        wh = np.clip(boxes[:, 2:] - boxes[:, :2], 1.0, None)
-        box_size = np.sqrt(wh[:, 0] * wh[:, 1])[rows]
-        return kp[..., :2], np.nan_to_num(kp[..., 2]), box_size
+        return kp[..., :2], np.nan_to_num(kp[..., 2]), box_size(boxes)[rows]
 
 
 def _rows_of(ids: np.ndarray, source_ids: np.ndarray, values: np.ndarray) -> np.ndarray:

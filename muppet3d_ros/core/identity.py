@@ -63,7 +63,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from .camera import Rig
-from .detections import Detections
+from .detections import Detections, box_size
 from .keypoints import KEYPOINT_NAMES
 from .paper import MATCH_KEYPOINTS, PaperMatcher
 
@@ -433,15 +433,13 @@ def _costs(
     count = valid.sum(axis=-1)
     px = np.where(valid, diff, 0.0).sum(axis=-1) / np.maximum(count, 1)
     px = np.where(count >= config.min_shared_keypoints, px, np.inf)
-    wh = np.clip(boxes[..., 2:] - boxes[..., :2], 1.0, None)
-    return px, px / np.sqrt(wh[..., 0] * wh[..., 1])[..., None, :]
+    return px, px / box_size(boxes)[..., None, :]
 
 
 @dataclass
 class _Identity:
     created_ns: int
     last_seen_ns: int
-    frames_seen: int = 0
     confidence: float = 0.0
     costs: dict[str, float] = field(default_factory=dict)
     last_pose: np.ndarray | None = None
@@ -620,7 +618,6 @@ class IdentityManager:
             if not s:
                 continue
             st.last_seen_ns = stamp_ns
-            st.frames_seen += 1
             st.last_pose = poses[m]
             if disagreement[m] > cfg.max_view_disagreement:
                 st.agreeing, st.disagreeing = 0, st.disagreeing + 1
@@ -628,10 +625,6 @@ class IdentityManager:
             st.agreeing, st.disagreeing = st.agreeing + 1, 0
             if st.agreeing >= self.confirm_frames or (by_views and views[m] >= 3):
                 st.confirmed = True
-
-    def frames_seen(self, ids: np.ndarray) -> np.ndarray:
-        """Frame sets in which each identity was triangulated."""
-        return np.array([self._identities[int(i)].frames_seen for i in ids], dtype=np.int64)
 
     def confirmed(self, ids: np.ndarray) -> np.ndarray:
         """Whether each identity has been confirmed (by a third view or consistent frames)."""
