@@ -71,6 +71,8 @@ def test_every_frame_set_is_fused_and_topics_reach_other_processes(run) -> None:
     log = graph.log_text("/graph_node")
     assert f"graph drained after the bag: {frames} frame sets fused" in log
     assert "0 pace timeouts" in log
+    # Nodes fed in memory report their link matched: the player need not time out.
+    assert "timed out" not in log, log
     assert sum(p.frame_sets_shed for p in read_recorded_poses(rec)) == 0
 
 

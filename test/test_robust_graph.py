@@ -134,9 +134,18 @@ def all_seen_again(records, since_ns: int, ids, where=lambda p: True) -> float:
 
 
 def steady_ids(records) -> frozenset[int]:
-    """Identities confirmed in at least half of ``records`` (single sets flicker under load)."""
-    seen = Counter(i for p in records for i in p.confirmed())
-    return frozenset(i for i, n in seen.items() if 2 * n >= len(records))
+    """Identities held in at least half of ``records``: confirmed once, present from then on.
+
+    An identity is confirmed in a record only when it was triangulated there; the
+    simulated detector misses birds and, under load, frame sets lack late views, so
+    a tracked identity coasts through single sets. Coasting is holding it.
+    """
+    since: set[int] = set()
+    held: Counter[int] = Counter()
+    for p in records:
+        since |= p.confirmed()
+        held.update(i for i in p.ids if i in since)
+    return frozenset(i for i, n in held.items() if 2 * n >= len(records))
 
 
 def timeline(records, seq) -> str:
@@ -198,7 +207,7 @@ def test_no_animals_for_a_while_then_back(graph, tmp_path):
     assert_trackers_got_all(before, after, empty)
     recs = poses_between(graph, at(seq, 0), at(seq, 7.0))
     ids = steady_ids([p for p in recs if at(seq, 1.2) <= p.stamp_ns < t0])
-    assert len(ids) >= 4
+    assert len(ids) >= 4, timeline(recs, seq)
     assert not any(p.confirmed() for p in recs if at(seq, 3.5) <= p.stamp_ns < t1)
     # The birds come back elsewhere: farther than re-acquisition reaches from where they
     # were last triangulated, so they are new identities (ids are never reused).

@@ -22,6 +22,12 @@ PACKAGE = "muppet3d_ros"
 STACK_DUMP_WAIT_S = 2.0
 # How long a replay waits for the graph's first nodes (a pose node loading its model).
 PLAYER_WAIT_S = 60.0
+# Node parameters for a paced replay. The player is never more than a few frame
+# sets ahead of the graph, so waiting longer for a set's last view costs no
+# frame set; the real-time waits (20 and 100 ms) would let a busy machine's
+# hiccup split a batch or a frame set, and the replay's output would then
+# depend on the machine's load.
+PACED_REPLAY = {"pose_node": {"batch_wait_s": 0.25}, "fusion_node": {"sync.deadline_s": 0.5}}
 
 
 def share_dir() -> Path:
@@ -68,6 +74,15 @@ def load_graph_config(path: Path | None = None) -> dict:
     path = path or share_dir() / "config" / "graph.yaml"
     with open(path, encoding="utf-8") as f:
         return yaml.safe_load(f)
+
+
+def merged(*overrides: dict[str, dict[str, object]]) -> dict[str, dict[str, object]]:
+    """Per-executable parameter overrides, later ones winning."""
+    out: dict[str, dict[str, object]] = {}
+    for layer in overrides:
+        for executable, params in layer.items():
+            out[executable] = {**out.get(executable, {}), **params}
+    return out
 
 
 def node_specs(

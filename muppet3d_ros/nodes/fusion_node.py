@@ -476,15 +476,13 @@ class FusionNode(Node):
         The DDS subscription of that camera is removed, so nothing arrives twice;
         the callable may be called from any thread (the work runs on this node's executor).
         """
-        index = self.cameras.index(cam)
-        self.destroy_subscription(self.subs[index])
-        link = LocalLink(self, lambda det: self._on_view(cam, det), self.diagnostics)
+        sub = self.subs[self.cameras.index(cam)]
+        link = LocalLink(self, sub, lambda det: self._on_view(cam, det), self.diagnostics)
         return lambda det, header: link.send(det)
 
     def take_local_shed(self) -> Callable[[Header], None]:
         """Like :meth:`take_local_input`, for the announcements of shed frame sets."""
-        self.destroy_subscription(self.shed_sub)
-        link = LocalLink(self, self._on_frames_shed, self.diagnostics)
+        link = LocalLink(self, self.shed_sub, self._on_frames_shed, self.diagnostics)
         return link.send
 
     def _on_frames_shed(self, msg: Header) -> None:

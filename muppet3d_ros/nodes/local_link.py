@@ -17,9 +17,11 @@ from typing import Any
 
 from rclpy.node import Node
 from rclpy.publisher import Publisher
+from rclpy.subscription import Subscription
 from std_msgs.msg import Header
 
 from ..core.detections import Detections
+from .common import Diagnostics
 from .convert import detections_to_msg
 
 # Items waiting for the receiver; beyond this the oldest is dropped and counted.
@@ -27,11 +29,25 @@ MAX_QUEUED = 64
 
 
 class LocalLink:
-    """A bounded queue into ``node``'s executor: ``send`` from any thread, ``callback`` there."""
+    """A bounded queue into ``node``'s executor: ``send`` from any thread, ``callback`` there.
+
+    It replaces the subscription ``replaces`` (destroyed, so nothing arrives
+    twice). The node's diagnostics report the sender in this process as that
+    topic's publisher (``publishers<topic>``: 1), so whoever waits until the
+    node's inputs are matched (the bag player's ``wait_for_nodes``, the demo)
+    sees this one matched.
+    """
 
     def __init__(
-        self, node: Node, callback: Callable[[Any], None], diagnostics: Any = None
+        self,
+        node: Node,
+        replaces: Subscription,
+        callback: Callable[[Any], None],
+        diagnostics: Diagnostics,
     ) -> None:
+        topic = replaces.topic_name
+        node.destroy_subscription(replaces)
+        diagnostics.set(f"publishers{topic}", 1)
         self._queue: collections.deque[Any] = collections.deque()
         self._lock = threading.Lock()
         self._callback = callback
@@ -42,8 +58,7 @@ class LocalLink:
         with self._lock:
             if len(self._queue) >= MAX_QUEUED:
                 self._queue.popleft()
-                if self._diagnostics is not None:
-                    self._diagnostics.count("dropped/local_queue_full")
+                self._diagnostics.count("dropped/local_queue_full")
             self._queue.append(item)
         self._guard.trigger()
 

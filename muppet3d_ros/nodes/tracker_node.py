@@ -109,8 +109,8 @@ class TrackerNode(Node):
         The DDS subscription of that camera is removed, so nothing arrives twice;
         the callable may be called from any thread (the work runs on this node's executor).
         """
-        self.destroy_subscription(self.subscriptions_by_camera.pop(camera))
-        link = LocalLink(self, lambda item: self._track(camera, *item), self.diagnostics)
+        sub = self.subscriptions_by_camera.pop(camera)
+        link = LocalLink(self, sub, lambda item: self._track(camera, *item), self.diagnostics)
         return lambda det, header: link.send((det, header))
 
     def hand_over(self, camera: str, sink: Callable[[Detections, Header], None]) -> None:

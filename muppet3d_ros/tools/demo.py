@@ -44,9 +44,11 @@ from ..eval.pipeline import PipelineResult, bag_rig
 from ..eval.recorded import POSES_TOPIC, RecordedPoses, read_recorded_poses
 from ..eval.report import evaluate, tracks3d_from_outputs
 from ..live.graph import (
+    PACED_REPLAY,
     LocalGraph,
     NodeSpec,
     load_graph_config,
+    merged,
     node_specs,
     player_spec,
     share_dir,
@@ -84,12 +86,11 @@ class DemoOptions:
 
 
 def _overrides(opts: DemoOptions) -> dict[str, dict[str, object]]:
-    overrides: dict[str, dict[str, object]] = (
-        {"fusion_node": {"mode": opts.mode}} if opts.mode else {}
+    return merged(
+        PACED_REPLAY if opts.paced else {},
+        {"fusion_node": {"mode": opts.mode}} if opts.mode else {},
+        {"pose_node": {"weights": opts.weights}} if opts.weights else {},
     )
-    if opts.weights:
-        overrides["pose_node"] = {"weights": opts.weights}
-    return overrides
 
 
 def _wait_for_player(graph: LocalGraph, proc, player: str) -> None:
