@@ -25,7 +25,7 @@ from typing import Any
 from ..bag.qos import is_latched
 from ..bag.reader import BagReader
 from ..bag.writer import BagWriter
-from .graph import LocalGraph, NodeSpec, node_specs
+from .graph import PLAYER_WAIT_S, LocalGraph, NodeSpec, node_specs
 
 POSES = "/muppet3d/poses"
 IDENTITIES = "/muppet3d/identities"
@@ -138,7 +138,7 @@ class DetectionGraph:
         self.node = rclpy.create_node("graph_observer", context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.node.create_subscription(
+        poses = self.node.create_subscription(
             AnimalPose3DArray, POSES, self._on_poses, QoSProfile(depth=1000)
         )
         self.node.create_subscription(
@@ -155,11 +155,12 @@ class DetectionGraph:
                 f"graph did not start: missing {missing}, exited {codes}; "
                 f"logs in {self.graph.log_dir}"
             )
-        # The recorder subscribes once it sees the publishers; wait for it and for this probe.
+        # The recorder subscribes once it sees the publishers; wait for it and for this
+        # probe's own end of the link (matched, not only discovered).
         want_poses = 2 if any(s.executable == "bag_recorder" for s in self.specs) else 1
         ready = self.spin_until(
             lambda: (
-                self.node.count_publishers(POSES) >= 1
+                poses.get_publisher_count() >= 1
                 and self.node.count_subscribers(POSES) >= want_poses
             ),
             timeout=30,
@@ -221,7 +222,12 @@ class DetectionGraph:
         timeout: float = 120.0,
         name: str = "bag_player",
     ) -> NodeSpec:
-        """Start a player of the cameras' detections and the calibration (not waited for)."""
+        """Start a player of the cameras' detections and the calibration (not waited for).
+
+        It plays once every node reports the played topics it reads matched: a
+        fusion node whose end of the latched calibration link has not matched
+        yet drops the first tracks.
+        """
         self.player = NodeSpec(
             "bag_player",
             name,
@@ -231,7 +237,8 @@ class DetectionGraph:
                 "loop": loop,
                 "topics": [CALIBRATION, *(detections_topic(c) for c in self.cameras)],
                 "wait_for_subscribers": 2,
-                "wait_timeout": 20.0,
+                "wait_for_nodes": [s.fqn for s in self.specs],
+                "wait_timeout": PLAYER_WAIT_S,
             },
         )
         self.graph.start(self.player)
