@@ -13,7 +13,7 @@ from muppet3d_ros.models.base import WeightsError, load_estimator
 from muppet3d_ros.models.coco import load_coco, write_coco
 from muppet3d_ros.models.evaluate import pose_accuracy
 from muppet3d_ros.models.fast_pose import decode, encode_targets, save_fast_pose
-from muppet3d_ros.models.fast_pose_net import STRIDE, FastPoseNet
+from muppet3d_ros.models.fast_pose_net import STRIDE, FastPoseNet, for_inference
 from muppet3d_ros.models.train_fast import Sample, augment, train
 
 
@@ -169,6 +169,26 @@ def test_training_learns_and_keeps_the_best_checkpoint(tmp_path):
     )
     (det,) = est.predict([cv2.imread(str(images[0].path))])
     assert det.keypoints.shape == (4, 9, 3) and det.image_size == (384, 224)
+
+
+def test_inference_folding_keeps_the_trained_function():
+    torch.manual_seed(0)
+    net = FastPoseNet(width=16)
+    # Batch norms with learned statistics, as after training, not the identity of a fresh one.
+    for m in net.modules():
+        if isinstance(m, torch.nn.BatchNorm2d):
+            m.running_mean.uniform_(-0.5, 0.5)
+            m.running_var.uniform_(0.5, 2.0)
+            m.weight.data.uniform_(0.5, 1.5)
+            m.bias.data.uniform_(-0.2, 0.2)
+    x = torch.randn(2, 3, 64, 96)
+    with torch.inference_mode():
+        want = net.eval()(x)
+        folded = for_inference(net)
+        got = folded(x)
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in folded.modules())
+    for key, value in want.items():
+        torch.testing.assert_close(got[key], value, atol=1e-4, rtol=1e-4)
 
 
 def test_estimator_batches_and_scales_back_to_image_pixels(tmp_path):

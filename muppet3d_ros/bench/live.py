@@ -216,7 +216,7 @@ def run_bench(quick: bool) -> list[dict]:
         }
         for t in range(len(frames))
     ]
-    rates = (10.0,) if quick else (5.0, 10.0, 15.0, 20.0, 25.0)
+    rates = (10.0,) if quick else (5.0, 7.5, 10.0, 12.5, 15.0, 20.0, 25.0)
     with tempfile.TemporaryDirectory() as tmp:
         for one_process in (True, False):
             for rate in rates:

@@ -19,7 +19,7 @@ import torch.nn.functional as F
 
 from ..core.keypoints import KEYPOINT_NAMES, NUM_KEYPOINTS
 from .base import PoseEstimator, WeightsError, load_checkpoint, resolve_device
-from .fast_pose_net import STRIDE, FastPoseNet
+from .fast_pose_net import STRIDE, FastPoseNet, for_inference
 
 CHECKPOINT_FORMAT = "muppet3d_fast_pose"
 DEFAULT_INPUT_SIZE = (512, 288)  # (width, height): 640x360 scaled by 0.8
@@ -301,7 +301,7 @@ class FastPoseEstimator(PoseEstimator):
         super().__init__(score_threshold, max_animals)
         self.device = resolve_device(device)
         net, ckpt = load_fast_pose(weights)
-        self.net = net.to(self.device)
+        self.net = for_inference(net).to(self.device)
         self.input_size = tuple(int(v) for v in ckpt["input_size"])
         self.keypoint_names = tuple(ckpt["keypoint_names"])
         self.meta = ckpt.get("meta", {})
