@@ -161,18 +161,19 @@ def test_a_hanging_middleware_teardown_still_ends_the_node_cleanly(tmp_path: Pat
 SHUTDOWN_RACE = """
 import sys
 import rclpy
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from muppet3d_ros.nodes.common import run
 
 
-def spin(node):
+def spin(executor):
     # What rclpy does when a signal shuts the context down between two waits.
     if sys.argv[1] == "signalled":
         rclpy.shutdown()
     raise rclpy._rclpy_pybind11.RCLError("failed to initialize wait set: context is not valid")
 
 
-rclpy.spin = spin
+SingleThreadedExecutor.spin = spin
 raise SystemExit(run(lambda: Node("shutdown_race"), sys.argv[:1]))
 """
 

@@ -56,6 +56,10 @@ def run(node_factory: Callable[[], Node | Sequence[Node]], args: list[str] | Non
     """
     rclpy.init(args=args if args is not None else sys.argv)
     try:
+        # Made before any node joins the graph, which is when supervisors start
+        # sending signals: a SIGTERM that shuts the context down while an executor
+        # is being built leaves a half-built one whose finaliser prints a traceback.
+        executor = SingleThreadedExecutor()
         built = node_factory()
     except StartupError as exc:
         print(f"[ERROR] {exc}", file=sys.stderr)
@@ -74,7 +78,7 @@ def run(node_factory: Callable[[], Node | Sequence[Node]], args: list[str] | Non
     nodes = [built] if isinstance(built, Node) else list(built)
     code = 0
     try:
-        code = _spin(nodes)
+        code = _spin(nodes, executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SystemExit as exc:  # a node that finishes its job (a player at the end of a bag)
@@ -104,12 +108,12 @@ def run(node_factory: Callable[[], Node | Sequence[Node]], args: list[str] | Non
     return code
 
 
-def _spin(nodes: list[Node]) -> int:
-    """Spin ``nodes`` until shutdown; a node ending its job raises SystemExit out of here."""
-    if len(nodes) == 1:
-        rclpy.spin(nodes[0])
-        return 0
-    alone = [n for n in nodes if getattr(n, "spins_alone", False)]
+def _spin(nodes: list[Node], executor: SingleThreadedExecutor) -> int:
+    """Spin ``nodes`` on ``executor`` until shutdown; a node ending its job raises SystemExit.
+
+    Of several nodes, each whose ``spins_alone`` is true gets an executor thread of its own.
+    """
+    alone = [n for n in nodes if len(nodes) > 1 and getattr(n, "spins_alone", False)]
     executors = [SingleThreadedExecutor() for _ in alone]
     threads = [
         threading.Thread(target=_spin_alone, args=(n, ex), name=f"spin_{n.get_name()}")
@@ -117,7 +121,6 @@ def _spin(nodes: list[Node]) -> int:
     ]
     for thread in threads:
         thread.start()
-    executor = SingleThreadedExecutor()
     for node in nodes:
         if node not in alone:
             executor.add_node(node)
