@@ -93,6 +93,22 @@ def test_launch_file_compiles_and_names_existing_executables() -> None:
             assert Path(path).exists(), path
 
 
+def test_a_paced_replay_waits_longer_for_a_capture_and_overrides_still_win() -> None:
+    from muppet3d_ros.live.graph import node_specs
+
+    def by_exe(specs):
+        return {s.executable: s.params for s in specs}
+
+    live = by_exe(node_specs(cameras=["cam0"]))
+    paced = by_exe(node_specs(cameras=["cam0"], paced=True))
+    assert "batch_wait_s" not in live["pose_node"] and "sync.deadline_s" not in live["fusion_node"]
+    assert paced["pose_node"]["batch_wait_s"] == 0.25
+    assert paced["fusion_node"]["sync.deadline_s"] == 0.5
+    over = {"fusion_node": {"sync.deadline_s": 2.0, "mode": "paper"}}
+    mine = by_exe(node_specs(cameras=["cam0"], overrides=over, paced=True))["fusion_node"]
+    assert mine["sync.deadline_s"] == 2.0 and mine["mode"] == "paper"
+
+
 @pytest.mark.skipif(
     shutil.which("colcon", path=str(Path(sys.executable).parent)) is None,
     reason="colcon is installed by make setup",

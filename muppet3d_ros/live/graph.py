@@ -76,25 +76,18 @@ def load_graph_config(path: Path | None = None) -> dict:
         return yaml.safe_load(f)
 
 
-def merged(*overrides: dict[str, dict[str, object]]) -> dict[str, dict[str, object]]:
-    """Per-executable parameter overrides, later ones winning."""
-    out: dict[str, dict[str, object]] = {}
-    for layer in overrides:
-        for executable, params in layer.items():
-            out[executable] = {**out.get(executable, {}), **params}
-    return out
-
-
 def node_specs(
     cameras: Sequence[str] | None = None,
     calibration: str | None = None,
     compressed: bool = True,
     batch_pose: bool | None = None,
     overrides: dict[str, dict[str, object]] | None = None,
+    paced: bool = False,
 ) -> list[NodeSpec]:
     """Pose, tracker and fusion nodes for ``cameras`` (default: those in graph.yaml).
 
-    ``overrides`` maps an executable name to extra parameters for every node of it.
+    ``overrides`` maps an executable name to extra parameters for every node of it;
+    ``paced``: the nodes are fed by a paced replay (:data:`PACED_REPLAY`).
     """
     graph = load_graph_config()
     config = share_dir() / "config"
@@ -103,8 +96,10 @@ def node_specs(
     batch = graph.get("batch_pose", True) if batch_pose is None else batch_pose
     extra = overrides or {}
 
+    waits = PACED_REPLAY if paced else {}
+
     def params(executable: str, **base: object) -> dict[str, object]:
-        return {**base, **extra.get(executable, {})}
+        return {**base, **waits.get(executable, {}), **extra.get(executable, {})}
 
     pose_file = [str(config / "pose.yaml")]
     specs: list[NodeSpec] = []

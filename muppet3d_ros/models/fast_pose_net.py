@@ -108,9 +108,10 @@ def for_inference(net: FastPoseNet) -> FastPoseNet:
     """``net`` in eval mode with every batch norm folded into its convolution, channels-last.
 
     The same function up to float rounding (1e-5 in the logits), and on CPU
-    about 40 % less time a batch: a batch norm at inference is one more pass
-    over each feature map, and oneDNN's convolutions read channels-last input
-    (what an NHWC image batch permuted to NCHW already is) without reordering.
+    about 10 % less time a batch of 640x360 images: a batch norm at inference
+    is one more pass over each feature map, and oneDNN's convolutions read
+    channels-last input (what an NHWC image batch permuted to NCHW already is)
+    without reordering.
     Only for inference: the folded network cannot be trained on.
     """
     net.eval()

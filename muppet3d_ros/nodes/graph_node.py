@@ -34,7 +34,7 @@ from typing import Any
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from ..live.graph import PACED_REPLAY, NodeSpec, load_graph_config, node_specs, player_spec
+from ..live.graph import NodeSpec, load_graph_config, node_specs, player_spec
 from .bag_player import BagPlayer
 from .bag_recorder import BagRecorder
 from .common import StartupError, run
@@ -90,7 +90,7 @@ class GraphNode(Node):
             calibration=self.calibration,
             compressed=self.compressed,
             batch_pose=True,
-            overrides=PACED_REPLAY if self.bag and self.paced else None,
+            paced=bool(self.bag) and self.paced,
         )
         if not self.pose:
             specs = [s for s in specs if s.executable != "pose_node"]

@@ -44,11 +44,9 @@ from ..eval.pipeline import PipelineResult, bag_rig
 from ..eval.recorded import POSES_TOPIC, RecordedPoses, read_recorded_poses
 from ..eval.report import evaluate, tracks3d_from_outputs
 from ..live.graph import (
-    PACED_REPLAY,
     LocalGraph,
     NodeSpec,
     load_graph_config,
-    merged,
     node_specs,
     player_spec,
     share_dir,
@@ -86,11 +84,12 @@ class DemoOptions:
 
 
 def _overrides(opts: DemoOptions) -> dict[str, dict[str, object]]:
-    return merged(
-        PACED_REPLAY if opts.paced else {},
-        {"fusion_node": {"mode": opts.mode}} if opts.mode else {},
-        {"pose_node": {"weights": opts.weights}} if opts.weights else {},
+    overrides: dict[str, dict[str, object]] = (
+        {"fusion_node": {"mode": opts.mode}} if opts.mode else {}
     )
+    if opts.weights:
+        overrides["pose_node"] = {"weights": opts.weights}
+    return overrides
 
 
 def _wait_for_player(graph: LocalGraph, proc, player: str) -> None:
@@ -152,7 +151,11 @@ def run_graph(bag: Path, out: Path, opts: DemoOptions) -> Path:
             codes = graph.stop_all()
         return recorded
     specs = node_specs(
-        cameras=cameras, calibration="", compressed=opts.compressed, overrides=_overrides(opts)
+        cameras=cameras,
+        calibration="",
+        compressed=opts.compressed,
+        overrides=_overrides(opts),
+        paced=opts.paced,
     )
     specs += [
         NodeSpec("pose_follower", "pose_follower"),
