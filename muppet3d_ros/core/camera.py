@@ -7,6 +7,7 @@ at the top-left corner of the top-left pixel, as OpenCV.
 
 from __future__ import annotations
 
+import operator
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 
@@ -14,29 +15,29 @@ import cv2
 import numpy as np
 
 
-def _distort(
-    x: np.ndarray, y: np.ndarray, K: np.ndarray, dist: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """OpenCV lens model: normalised ``x, y (C, P)`` to distorted pixels ``u, v (C, P)``.
+def _distort(n: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """OpenCV lens model: normalised ``n (C, 2, P)`` (rows x, y) to distorted pixels ``(C, 2, P)``.
 
-    ``K (C, 3, 3)`` and ``dist (C, 8)`` are the ``C`` cameras', row ``c`` of
-    ``x, y`` is seen by camera ``c``. On a few thousand points each numpy call
-    costs more than its arithmetic, so the coordinates come as separate
-    contiguous arrays and the rational and skew terms are skipped where they are zero.
+    ``K (C, 3, 3)`` and ``dist (C, 8)`` are the ``C`` cameras', slice ``c`` of
+    ``n`` is seen by camera ``c``. On a few thousand points each numpy call
+    costs more than its arithmetic, so x and y go through each term together
+    and the rational and skew terms are skipped where they are zero.
     """
-    k1, k2, p1, p2, k3, k4, k5, k6 = dist.T[:, :, None]
-    fx, skew, cx, _, fy, cy = K.reshape(-1, 9).T[:6, :, None]
-    xx, yy, xy2 = x * x, y * y, 2 * x * y
-    r2 = xx + yy
+    k1, k2, _, _, k3 = dist.T[:5, :, None]
+    sq = n * n
+    r2 = sq[:, 0] + sq[:, 1]
+    xy2 = 2 * n[:, 0] * n[:, 1]
     radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
     if dist[:, 5:].any():
+        k4, k5, k6 = dist.T[5:, :, None]
         radial /= 1 + r2 * (k4 + r2 * (k5 + r2 * k6))
-    xd = x * radial + p1 * xy2 + p2 * (r2 + 2 * xx)
-    yd = y * radial + p1 * (r2 + 2 * yy) + p2 * xy2
-    u = fx * xd + cx
+    # Tangential: x gets p1 2xy + p2 (r2 + 2x^2), y gets p1 (r2 + 2y^2) + p2 2xy.
+    p = dist[:, 2:4, None]
+    d = n * radial[:, None] + p * xy2[:, None] + p[:, ::-1] * (r2[:, None] + 2 * sq)
+    uv = K[:, :2, :2].diagonal(axis1=1, axis2=2)[:, :, None] * d + K[:, :2, 2:]
     if K[:, 0, 1].any():
-        u += skew * yd
-    return u, fy * yd + cy
+        uv[:, 0] += K[:, 0, 1, None] * d[:, 1]
+    return uv
 
 
 def _project(
@@ -45,14 +46,14 @@ def _project(
     """World points ``(P, 3)`` into ``C`` cameras: distorted pixels ``(C, P, 2)``, NaN behind.
 
     ``R (C, 3, 3)``, ``t (C, 3)``; one matrix product for all cameras, and the
-    camera coordinates kept as ``(C, 3, P)`` rows, which the lens model reads unstrided.
+    camera coordinates kept as ``(C, 3, P)`` rows, which the lens model reads unstrided
+    (the result is a transposed view of its ``(C, 2, P)`` pixels).
     """
     pc = (R.reshape(-1, 3) @ points.T).reshape(len(R), 3, -1) + t[:, :, None]
-    z = pc[:, 2]
+    z = pc[:, 2:]
     with np.errstate(divide="ignore", invalid="ignore"):
-        u, v = _distort(pc[:, 0] / z, pc[:, 1] / z, K, dist)
-    uv = np.stack([u, v], axis=-1)
-    uv[~(z > 0)] = np.nan
+        uv = _distort(pc[:, :2] / z, K, dist).transpose(0, 2, 1)
+    uv[~(z[:, 0] > 0)] = np.nan
     return uv
 
 
@@ -231,10 +232,11 @@ class Rig:
         # The sources themselves, not their ids: held here, they cannot be reused.
         sources = [a for c in self.cameras for a in (c, c.K, c.dist, c.R, c.t)]
         cached = self._arrays
+        # map() over operator.is_ runs in C: this check runs several times a frame.
         if (
             cached is None
             or len(cached[0]) != len(sources)
-            or any(a is not b for a, b in zip(cached[0], sources, strict=True))
+            or not all(map(operator.is_, cached[0], sources))
         ):
             R = np.stack([c.R for c in self.cameras])
             t = np.stack([c.t for c in self.cameras])

@@ -108,6 +108,8 @@ class SkeletonBank:
     def add(self, ids: np.ndarray) -> None:
         """New identities, no bones known yet; rows stay sorted by id."""
         ids = np.asarray(ids, np.int64)
+        if not ids.size:
+            return
         all_ids = np.concatenate([self.ids, ids])
         order = np.argsort(all_ids, kind="stable")
         self.ids = all_ids[order]
@@ -133,13 +135,13 @@ class SkeletonBank:
         seen = good[:, a] & good[:, b]
         if not seen.any():
             return
-        d = np.linalg.norm(points[:, a] - points[:, b], axis=-1)
+        d = _norm(points[:, a] - points[:, b])
         n_first = cfg.min_samples
         collect = seen & (self.samples < n_first)
         if collect.any():
             rows, bones = np.nonzero(collect)
             self._first[rows, bones, self.samples[rows, bones]] = d[rows, bones]
-        step = np.clip(d - self.length, -cfg.clip_m, cfg.clip_m)
+        step = np.minimum(np.maximum(d - self.length, -cfg.clip_m), cfg.clip_m)
         rate = 1.0 / np.minimum(self.samples + 1, 50)
         running = seen & (self.samples >= n_first)
         self.length = np.where(running, self.length + rate * step, self.length)
@@ -185,7 +187,7 @@ class SkeletonBank:
             & (self.samples[n[:, None], bones] >= cfg.min_samples)
             & finite[n[:, None], others]
         )
-        resid = np.abs(np.linalg.norm(points[n, k][:, None] - partner, axis=-1) - lengths)
+        resid = np.abs(_norm(points[n, k][:, None] - partner) - lengths)
         # Against well-seen partners, the RMS disagreement decides.
         use = known & anchor[n[:, None], others]
         n_anchor = use.sum(axis=-1)
@@ -195,15 +197,13 @@ class SkeletonBank:
         # partners vouch for each other: a keypoint far off disagrees with most of
         # them, a good one only with that one, so the median residual tells them apart.
         peer = ~by_anchors & (known.sum(axis=-1) >= cfg.min_anchors + 1)
-        bad = np.where(
-            by_anchors,
-            rms > cfg.tolerance_m,
-            peer & (_masked_median(resid, known) > cfg.peer_tolerance_m),
-        )
+        bad = by_anchors & (rms > cfg.tolerance_m)
+        if peer.any():
+            bad |= peer & (_masked_median(resid, known) > cfg.peer_tolerance_m)
         # A rigid part moves as a whole: a keypoint that jumped from its prediction
         # much farther than its partners did is wrong, even at the right distances
         # from them (a two-view point mirrored across the body keeps its bones).
-        moved = np.linalg.norm(points - predicted, axis=-1)  # NaN where either is missing
+        moved = _norm(points - predicted)  # NaN where either is missing
         partners_moved = moved[n[:, None], others]
         moved_known = known & np.isfinite(partners_moved)
         bad |= moved[n, k] - _masked_median(partners_moved, moved_known) > cfg.max_jump_m
@@ -219,10 +219,7 @@ class SkeletonBank:
                 & (self.samples[nv, far_bones] >= cfg.min_samples)
                 & finite[nv, far]
             )
-            far_resid = np.abs(
-                np.linalg.norm(points[nv, ov] - points[nv, far], axis=-1)
-                - self.length[nv, far_bones]
-            )
+            far_resid = np.abs(_norm(points[nv, ov] - points[nv, far]) - self.length[nv, far_bones])
             vouch = known[vote] & mask.any(axis=-1)
             use[vote] = vouch & (_masked_median(far_resid, mask) <= cfg.peer_tolerance_m)
         bad &= use.sum(axis=-1) >= cfg.min_anchors
@@ -236,6 +233,11 @@ class SkeletonBank:
         confidence[n, k] *= cfg.placed_confidence
         placed[n, k] = True
         return points, confidence, placed
+
+
+def _norm(v: np.ndarray) -> np.ndarray:
+    """Euclidean length over the last axis (of 3): ``np.linalg.norm``'s sum without its dispatch."""
+    return np.sqrt(np.einsum("...i,...i->...", v, v))
 
 
 def _masked_median(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -266,7 +268,7 @@ def _fit_bones(
     eye = np.eye(3) / prior_std**2
     for _ in range(_PLACE_ITERATIONS):
         diff = X[:, None] - anchors
-        dist = np.maximum(np.linalg.norm(diff, axis=-1), 1e-6)
+        dist = np.maximum(_norm(diff), 1e-6)
         r = np.where(valid, (dist - lengths) / _BONE_STD_M, 0.0)  # (Q, P)
         J = np.where(valid[..., None], diff / dist[..., None] / _BONE_STD_M, 0.0)  # (Q, P, 3)
         H = np.einsum("qpi,qpj->qij", J, J) + eye

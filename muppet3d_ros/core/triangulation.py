@@ -426,7 +426,7 @@ def _confidence_weights(
     confidences mark wrong points gets them down-weighted. A bin with too few
     residuals keeps the ``prior`` weights of its views.
     """
-    bins = np.digitize(conf, CONFIDENCE_BIN_EDGES)
+    bins = np.searchsorted(CONFIDENCE_BIN_EDGES, conf, side="right")  # np.digitize's bins
     known = np.isfinite(residuals)
     r, rb = residuals[known], bins[known]
     # One sort by bin, then residual, gives every bin's median at once.
@@ -438,7 +438,7 @@ def _confidence_weights(
         return prior
     scale = np.full(counts.size, np.nan)
     scale[enough] = ordered[starts[enough] + counts[enough] // 2]
-    ratio = np.maximum((np.nanmin(scale) / scale) ** 2, floor)
+    ratio = np.maximum((scale[enough].min() / scale) ** 2, floor)
     learned = ratio[bins]
     return np.where(used, np.where(np.isfinite(learned), learned, prior), 0.0)
 
@@ -553,6 +553,8 @@ def triangulate(
     if idx.size:
         err[:, idx] = _reprojection_errors(rig, points[idx], px[:, idx])
     for _ in range(C - min_views):
+        if not idx.size:
+            break
         count = used[:, idx].sum(axis=0)
         # Worst relative to each view's gate.
         masked = np.where(used[:, idx], err[:, idx] / gate[:, None], -np.inf)
