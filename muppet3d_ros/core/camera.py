@@ -62,19 +62,24 @@ _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-9
 
 
 def _undistort_points(pixels: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
-    """Distorted pixels ``(..., 2)`` to normalised coordinates (OpenCV, iterative).
+    """Distorted pixels ``(C, ..., 2)`` to normalised coordinates (OpenCV, iterative).
 
-    Non-finite pixels give NaN. OpenCV is handed every point, non-finite ones
-    included (masking them out first costs more than iterating on them), and
-    its output for those is overwritten.
+    Slice ``c`` of ``pixels`` is seen by the camera of ``K[c]`` ``(C, 3, 3)`` and
+    ``dist[c]`` ``(C, 8)``. Non-finite pixels give NaN. OpenCV is handed every
+    point, non-finite ones included (masking them out first costs more than
+    iterating on them), and its output for those is overwritten, for all
+    cameras at once.
     """
-    flat = np.ascontiguousarray(pixels, dtype=np.float64).reshape(-1, 1, 2)
-    if not len(flat):
-        return np.empty(pixels.shape)
-    und = cv2.undistortPointsIter(flat, K, dist, None, None, _UNDISTORT_CRITERIA)
-    und = und.reshape(pixels.shape)
-    und[~(np.isfinite(pixels[..., 0]) & np.isfinite(pixels[..., 1]))] = np.nan
-    return und
+    pixels = np.ascontiguousarray(pixels, dtype=np.float64)
+    out = np.empty(pixels.shape)
+    if not out.size:
+        return out
+    for c in range(len(pixels)):
+        flat = pixels[c].reshape(-1, 1, 2)
+        und = cv2.undistortPointsIter(flat, K[c], dist[c], None, None, _UNDISTORT_CRITERIA)
+        out[c] = und.reshape(pixels.shape[1:])
+    out[~(np.isfinite(pixels[..., 0]) & np.isfinite(pixels[..., 1]))] = np.nan
+    return out
 
 
 @dataclass
@@ -150,7 +155,7 @@ class Camera:
 
         NaN pixels stay NaN. Uses OpenCV's iterative inversion.
         """
-        return _undistort_points(np.asarray(pixels, dtype=np.float64), self.K, self.dist)
+        return _undistort_points(np.asarray(pixels)[None], self.K[None], self.dist[None])[0]
 
     def in_image(self, pixels: np.ndarray) -> np.ndarray:
         """Whether pixels ``(..., 2)`` lie inside the image (False for NaN)."""
@@ -271,9 +276,8 @@ class Rig:
         pixels = np.asarray(pixels, dtype=np.float64)
         if pixels.ndim < 2 or pixels.shape[0] != len(self) or pixels.shape[-1] != 2:
             raise ValueError(f"pixels have shape {pixels.shape}; expected ({len(self)}, ..., 2)")
-        return np.stack(
-            [_undistort_points(p, c.K, c.dist) for p, c in zip(pixels, self.cameras, strict=True)]
-        )
+        a = self.arrays
+        return _undistort_points(pixels, a.K, a.dist)
 
     @property
     def extrinsics(self) -> np.ndarray:

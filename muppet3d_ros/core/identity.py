@@ -801,9 +801,14 @@ class IdentityManager:
                 rows, cols = linear_sum_assignment(np.where(feasible, cost, _INFEASIBLE))
                 ok = feasible[rows, cols]
                 rows, cols = rows[ok], cols[ok]
-                assigned[name] = {
-                    int(ids[r]): (int(j), float(px[r, j])) for r, j in zip(rows, cols, strict=True)
-                }
+                # As Python numbers in one conversion each, not element by element.
+                assigned[name] = dict(
+                    zip(
+                        ids[rows].tolist(),
+                        zip(cols.tolist(), px[rows, cols].tolist(), strict=True),
+                        strict=True,
+                    )
+                )
                 free[cols] = False
                 self._update_bindings(name, det, assigned[name], events)
             present = {t for t in tracks if t >= 0}

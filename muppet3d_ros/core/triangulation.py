@@ -264,7 +264,8 @@ def _refine(
         At = A.swapaxes(1, 2)
         H = At @ A
         g = (At @ r[..., None])[..., 0]
-        ok = np.isfinite(cost) & np.isfinite(H).all(axis=(1, 2)) & np.isfinite(g).all(axis=1)
+        # A NaN or inf anywhere in a point's cost or equations makes their sum non-finite.
+        ok = np.isfinite(cost + H.sum(axis=(1, 2)) + g.sum(axis=1))
         damping = 1e-9 * np.trace(H, axis1=1, axis2=2) + 1e-300
         H = np.where(ok[:, None, None], H + damping[:, None, None] * eye, eye)
         step = np.linalg.solve(H, np.where(ok[:, None], -g, 0.0)[..., None])[..., 0]
