@@ -88,5 +88,5 @@ def box_size(boxes: np.ndarray) -> np.ndarray:
     The animal's apparent size: costs and errors divided by it mean the same
     near and far and at any image resolution.
     """
-    wh = np.clip(boxes[..., 2:] - boxes[..., :2], 1.0, None)
+    wh = np.maximum(boxes[..., 2:] - boxes[..., :2], 1.0)
     return np.sqrt(wh[..., 0] * wh[..., 1])

@@ -347,20 +347,25 @@ class Fusion:
         ``(C, M)`` of the assigned detections.
 
         All views' detections are taken in one indexing of their concatenation
-        (a row of NaN at the end stands for "no detection").
+        (a row at the end stands for "no detection": NaN pixels, confidence 0).
         """
         names = self.rig.names
         present = [n for n in names if n in views]
         sizes = [len(views[n]) if n in views else 0 for n in names]
         offsets = np.cumsum([0, *sizes[:-1]])
         missing = sum(sizes)
-        stacked = np.concatenate(
-            [*(views[n].keypoints for n in present), np.full((1, NUM_KEYPOINTS, 3), np.nan)]
-        )
+        stacked = np.concatenate([*(views[n].keypoints for n in present), _NO_DETECTION])
         boxes = np.concatenate([*(views[n].boxes for n in present), np.full((1, 4), np.nan)])
         rows = np.where(assoc.det_index >= 0, assoc.det_index + offsets[:, None], missing)
         kp = stacked[rows]  # (C, M, K, 3)
-        return kp[..., :2], np.nan_to_num(kp[..., 2]), box_size(boxes)[rows]
+        return kp[..., :2], kp[..., 2], box_size(boxes)[rows]
+
+
+#: The keypoints of "no detection" in :meth:`Fusion._gather`.
+_NO_DETECTION = np.concatenate(
+    [np.full((1, NUM_KEYPOINTS, 2), np.nan), np.zeros((1, NUM_KEYPOINTS, 1))], axis=-1
+)
+_NO_DETECTION.flags.writeable = False
 
 
 def _rows_of(ids: np.ndarray, source_ids: np.ndarray, values: np.ndarray) -> np.ndarray:

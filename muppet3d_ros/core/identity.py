@@ -604,10 +604,11 @@ class IdentityManager:
         cfg = self.config
         ids = np.asarray(ids).tolist()
         seen = np.asarray(seen, bool).tolist()
-        if disagreement is None:
-            disagreement = np.zeros(len(ids))
-        if views is None:
-            views = np.full(len(ids), 2)
+        # As Python lists: the loop below reads them element by element.
+        disagreement = (
+            [0.0] * len(ids) if disagreement is None else np.asarray(disagreement).tolist()
+        )
+        views = [2] * len(ids) if views is None else np.asarray(views).tolist()
         # A third view is an independent check of a two-view pairing; a smaller rig has none.
         by_views = len(self.rig) >= 3
         for m, (ident, s) in enumerate(zip(ids, seen, strict=True)):

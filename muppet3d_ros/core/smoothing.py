@@ -323,11 +323,14 @@ class PoseFilterBank:
 
     def _predict(self, stamp_ns: int, rows: np.ndarray) -> None:
         q = self.config.accel_std**2
-        # Rows share few distinct intervals (usually one): the noise terms are
-        # computed once per interval, in the scalar arithmetic of a single filter.
+        # Rows share few distinct intervals (usually one, which needs no np.unique):
+        # the noise terms are computed once per interval, in the scalar arithmetic
+        # of a single filter.
         dts = np.zeros(len(self))
         q00, q01, q11 = np.zeros(len(self)), np.zeros(len(self)), np.zeros(len(self))
-        for prev in np.unique(self.stamp_ns[rows]).tolist():
+        stamps = self.stamp_ns[rows]
+        distinct = stamps[:1] if (stamps == stamps[0]).all() else np.unique(stamps)
+        for prev in distinct.tolist():
             dt = (stamp_ns - prev) * 1e-9
             sel = rows & (self.stamp_ns == prev)
             dts[sel] = dt

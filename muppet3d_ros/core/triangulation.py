@@ -405,7 +405,7 @@ def _consensus_views(
         sample = eb[used & (eb <= bound) & out_of_pair[best].T]
         if sample.size >= MIN_SCALE_SAMPLES:
             median = np.partition(sample, sample.size // 2)[sample.size // 2]
-            bound = float(np.clip(outlier_scale * median, min_bound, 1.0))
+            bound = min(max(outlier_scale * float(median), min_bound), 1.0)
             best = _winner(err, used, bound)
     eb = err[best, :, points].T
     chosen = used & (eb <= bound)
