@@ -204,9 +204,14 @@ class SkeletonBank:
         # much farther than its partners did is wrong, even at the right distances
         # from them (a two-view point mirrored across the body keeps its bones).
         moved = _norm(points - predicted)  # NaN where either is missing
-        partners_moved = moved[n[:, None], others]
-        moved_known = known & np.isfinite(partners_moved)
-        bad |= moved[n, k] - _masked_median(partners_moved, moved_known) > cfg.max_jump_m
+        # Partners' distances are >= 0, so only a keypoint that moved more than the
+        # bound itself can exceed their median by it.
+        jumped = np.nonzero(moved[n, k] > cfg.max_jump_m)[0]
+        if jumped.size:
+            partners_moved = moved[n[jumped, None], others[jumped]]
+            moved_known = known[jumped] & np.isfinite(partners_moved)
+            median = _masked_median(partners_moved, moved_known)
+            bad[jumped] |= moved[n[jumped], k[jumped]] - median > cfg.max_jump_m
         vote = np.nonzero(bad & ~by_anchors)[0]
         if vote.size:
             # A partner vouches when its other bones (not the one to the keypoint
