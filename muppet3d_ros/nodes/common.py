@@ -59,7 +59,9 @@ def run(node_factory: Callable[[], Node | Sequence[Node]], args: list[str] | Non
         # Made before any node joins the graph, which is when supervisors start
         # sending signals: a SIGTERM that shuts the context down while an executor
         # is being built leaves a half-built one whose finaliser prints a traceback.
-        executor = SingleThreadedExecutor()
+        # rclpy's global executor is shut down by the context's own shutdown, in the
+        # thread that shuts the context down, never beside it.
+        executor = rclpy.get_global_executor()
         built = node_factory()
     except StartupError as exc:
         print(f"[ERROR] {exc}", file=sys.stderr)
@@ -128,10 +130,13 @@ def _spin(nodes: list[Node], executor: SingleThreadedExecutor) -> int:
         executor.spin()
     finally:
         # Executor threads must end before the nodes are destroyed under them.
-        for ex in [executor, *executors]:
+        for ex in executors:
             ex.shutdown(timeout_sec=TEARDOWN_TIMEOUT_S)
         for thread in threads:
             thread.join(timeout=TEARDOWN_TIMEOUT_S)
+        for node in nodes:
+            if node not in alone:
+                executor.remove_node(node)
     return 0
 
 
