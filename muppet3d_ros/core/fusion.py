@@ -355,17 +355,19 @@ class Fusion:
         offsets = np.cumsum([0, *sizes[:-1]])
         missing = sum(sizes)
         stacked = np.concatenate([*(views[n].keypoints for n in present), _NO_DETECTION])
-        boxes = np.concatenate([*(views[n].boxes for n in present), np.full((1, 4), np.nan)])
+        boxes = np.concatenate([*(views[n].boxes for n in present), _NO_BOX])
         rows = np.where(assoc.det_index >= 0, assoc.det_index + offsets[:, None], missing)
         kp = stacked[rows]  # (C, M, K, 3)
         return kp[..., :2], kp[..., 2], box_size(boxes)[rows]
 
 
-#: The keypoints of "no detection" in :meth:`Fusion._gather`.
+#: The keypoints and box of "no detection" in :meth:`Fusion._gather`.
 _NO_DETECTION = np.concatenate(
     [np.full((1, NUM_KEYPOINTS, 2), np.nan), np.zeros((1, NUM_KEYPOINTS, 1))], axis=-1
 )
+_NO_BOX = np.full((1, 4), np.nan)
 _NO_DETECTION.flags.writeable = False
+_NO_BOX.flags.writeable = False
 
 
 def _rows_of(ids: np.ndarray, source_ids: np.ndarray, values: np.ndarray) -> np.ndarray:

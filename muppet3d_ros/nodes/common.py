@@ -116,6 +116,7 @@ def _spin(nodes: list[Node], executor: SingleThreadedExecutor) -> int:
     Of several nodes, each whose ``spins_alone`` is true gets an executor thread of its own.
     """
     alone = [n for n in nodes if len(nodes) > 1 and getattr(n, "spins_alone", False)]
+    shared = [n for n in nodes if n not in alone]
     executors = [SingleThreadedExecutor() for _ in alone]
     threads = [
         threading.Thread(target=_spin_alone, args=(n, ex), name=f"spin_{n.get_name()}")
@@ -123,9 +124,8 @@ def _spin(nodes: list[Node], executor: SingleThreadedExecutor) -> int:
     ]
     for thread in threads:
         thread.start()
-    for node in nodes:
-        if node not in alone:
-            executor.add_node(node)
+    for node in shared:
+        executor.add_node(node)
     try:
         executor.spin()
     finally:
@@ -134,9 +134,8 @@ def _spin(nodes: list[Node], executor: SingleThreadedExecutor) -> int:
             ex.shutdown(timeout_sec=TEARDOWN_TIMEOUT_S)
         for thread in threads:
             thread.join(timeout=TEARDOWN_TIMEOUT_S)
-        for node in nodes:
-            if node not in alone:
-                executor.remove_node(node)
+        for node in shared:
+            executor.remove_node(node)
     return 0
 
 
