@@ -27,6 +27,9 @@
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <!-- Compiles the triangulation's per-point refinement (muppet3d_ros/core/jit.py);
+       without it that loop runs interpreted, the same results more slowly. -->
+  <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

@@ -6,10 +6,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.optimize import least_squares
 
 from muppet3d_ros.bench.triangulation import outlier_case_4k
+from muppet3d_ros.core import jit
 from muppet3d_ros.core.calibration import load_calibration
 from muppet3d_ros.core.triangulation import (
+    _gauss_newton,
     triangulate,
     triangulate_dlt,
     triangulate_pointwise_loop,
@@ -232,3 +235,48 @@ def test_weights_follow_what_the_confidence_is_worth(rig) -> None:
         for k, v in {"learned": learned, "equal": equal, "raw": raw}.items()
     }
     assert med["learned"] < 1.05 * med["equal"] and med["learned"] < med["raw"]
+
+
+def _refinement_case(rig, seed: int):
+    """Noisy normalised views of 40 points, a quarter of the views unused, starts 2 cm off."""
+    rng, X, px = _scene(rig, 5, seed)
+    X = X.reshape(-1, 3)
+    xy = _undistorted(rig, px + rng.normal(scale=2.0, size=px.shape)).reshape(len(rig), -1, 2)
+    sw = rng.uniform(0.3, 1.0, size=xy.shape[:2]) * 500.0
+    sw[rng.random(sw.shape) < 0.25] = 0.0
+    sw[:2] = np.maximum(sw[:2], 100.0)  # every point keeps two views
+    start = X + rng.normal(scale=0.02, size=X.shape)
+    return start, xy, sw
+
+
+def test_refinement_reaches_the_weighted_least_squares_optimum(rig) -> None:
+    start, xy, sw = _refinement_case(rig, 11)
+    a = rig.arrays
+    ours = _gauss_newton(start, xy, sw, a.R, a.t, 20, 1e-12)
+    for m in range(len(start)):
+        on = sw[:, m] > 0
+
+        def residuals(X, m=m, on=on):
+            pc = a.R[on] @ X + a.t[on]
+            return ((pc[:, :2] / pc[:, 2:] - xy[on, m]) * sw[on, m, None]).ravel()
+
+        ref = least_squares(residuals, start[m], x_scale="jac", xtol=1e-14, ftol=1e-14).x
+        np.testing.assert_allclose(ours[m], ref, rtol=0, atol=1e-8)
+
+
+def test_compiled_refinement_equals_the_python_it_is_written_in(rig, monkeypatch) -> None:
+    start, xy, sw = _refinement_case(rig, 12)
+    # Degenerate points come back as they went in: no usable view, a view at depth 0,
+    # a NaN start.
+    sw[:, 0] = 0.0
+    a = rig.arrays
+    start[1] = -(a.R[0].T @ a.t[0])  # camera 0's centre: depth 0 in that view
+    start[2] = np.nan
+    compiled = _gauss_newton(start, xy, sw, a.R, a.t, 3, 1e-4)
+    np.testing.assert_array_equal(compiled[:3], start[:3])
+    assert np.isfinite(compiled[3:]).all()
+    # The same source through the decorator as it is where numba is not installed.
+    source = getattr(_gauss_newton, "py_func", None) or _gauss_newton.__wrapped__
+    monkeypatch.setattr(jit, "numba", None)
+    interpreted = jit.kernel()(source)(start, xy, sw, a.R, a.t, 3, 1e-4)
+    np.testing.assert_allclose(compiled, interpreted, rtol=0, atol=1e-12)

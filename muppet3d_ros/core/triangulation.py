@@ -6,8 +6,10 @@ undistorts distorted pixels, weights each view by its keypoint confidence
 (with a floor), keeps the views that agree with the best two-view hypothesis
 or else rejects views whose reprojection error exceeds a gate (worst view
 first, while enough views remain), and refines the points by Gauss-Newton on
-the confidence-weighted reprojection error. Everything is numpy over whole arrays;
-the only Python loops run over cameras or rejection rounds, never over points.
+the confidence-weighted reprojection error. Everything but the refinement is
+numpy over whole arrays, with Python loops over cameras or rejection rounds only;
+the refinement is a per-point kernel (:mod:`muppet3d_ros.core.jit`), whose few
+dozen scalar operations per point cost less compiled than as array calls.
 
 Missing data is NaN in, NaN out: a point seen by fewer than ``min_views``
 usable views comes back as NaN, never as a guess.
@@ -21,6 +23,7 @@ from functools import cache
 import numpy as np
 
 from muppet3d_ros.core.camera import Rig
+from muppet3d_ros.core.jit import kernel
 
 #: Default reprojection gate in pixels (distorted image), for outlier views, for
 #: 640-pixel-wide images (see :data:`DEFAULT_GATE_REFERENCE_WIDTH`). A view of a
@@ -64,7 +67,7 @@ MIN_SCALE_SAMPLES = 12
 CONFIDENCE_BIN_EDGES = np.array([0.25, 0.5, 0.75])
 #: Most Gauss-Newton iterations of the final refinement.
 REFINE_ITERATIONS = 3
-#: The refinement stops early once no point moved more than this (metres) in a step.
+#: The refinement of a point stops early once its step is below this (metres).
 #: From a two-view start the steps shrink about a hundredfold each (7 mm, 70 um,
 #: 0.5 um at most over the simulator's 1 px noise), so the step it skips is a
 #: micrometre, far below any keypoint's accuracy.
@@ -226,61 +229,121 @@ def _refine(
     """Gauss-Newton on the weighted reprojection error in normalised coordinates.
 
     Residuals are scaled by each camera's mean focal length so that they are
-    roughly pixels; a step is kept per point only where it lowers the cost,
-    so the refinement never makes a point worse than its start. It stops after
-    ``iterations`` steps, or earlier once every kept step is below
-    :data:`REFINE_TOLERANCE_M`. Arrays are laid out point-major, ``(M, C, ...)``,
-    so that each point's ``2C`` residual rows form one matrix and its normal
-    equations are one batched product.
+    roughly pixels; a step is kept only where it lowers the point's cost, so
+    the refinement never makes a point worse than its start. Each point stops
+    after ``iterations`` steps, or earlier once its step is below
+    :data:`REFINE_TOLERANCE_M` or no longer lowers its cost.
     """
     a = rig.arrays
-    C, M = w.shape
     focal = (a.K[:, 0, 0] + a.K[:, 1, 1]) / 2
-    sw = (np.sqrt(w) * focal[:, None]).T  # (M, C): square-root weights, 0 = view not used
-    unused = ~(sw > 0)
-    target = xy.transpose(1, 0, 2).copy()
-    target[unused] = 0.0
-    R_all = a.R.reshape(3 * C, 3).T  # X @ R_all: every camera's rotation in one product
-    Rxy, Rz = a.R[:, :2, :], a.R[:, 2:3, :]
-    eye = np.eye(3)
+    sw = np.sqrt(w) * focal[:, None]  # (C, M) square-root weights, 0 = view not used
+    return _gauss_newton(points, xy, sw, a.R, a.t, iterations, REFINE_TOLERANCE_M)
 
-    def residuals(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        pc = (X @ R_all).reshape(M, C, 3) + a.t
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            proj = pc[..., :2] / pc[..., 2:]
-            r = (proj - target) * sw[..., None]
-        r[unused] = 0.0
-        r = r.reshape(M, 2 * C)
-        return r, pc, proj, np.einsum("mi,mi->m", r, r)
 
-    X = points.copy()
-    r, pc, proj, cost = residuals(X)
-    for it in range(iterations):
-        # Weighted d(proj_j)/dX = (R_j - proj_j R_3) / z for j = x, y: (M, C, 2, 3).
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            J = (Rxy - proj[..., None] * Rz) * (sw / pc[..., 2])[..., None, None]
-        J[unused] = 0.0
-        A = J.reshape(M, 2 * C, 3)
-        At = A.swapaxes(1, 2)
-        H = At @ A
-        g = (At @ r[..., None])[..., 0]
-        # A NaN or inf anywhere in a point's cost or equations makes their sum non-finite.
-        ok = np.isfinite(cost + H.sum(axis=(1, 2)) + g.sum(axis=1))
-        damping = 1e-9 * np.trace(H, axis1=1, axis2=2) + 1e-300
-        H = np.where(ok[:, None, None], H + damping[:, None, None] * eye, eye)
-        step = np.linalg.solve(H, np.where(ok[:, None], -g, 0.0)[..., None])[..., 0]
-        X_new = X + step
-        r_new, pc_new, proj_new, cost_new = residuals(X_new)
-        better = ok & (cost_new < cost)
-        X = np.where(better[:, None], X_new, X)
-        moved = np.abs(np.where(better[:, None], step, 0.0)).max(initial=0.0)
-        if it + 1 == iterations or moved < REFINE_TOLERANCE_M:
-            break  # the residuals of the last step are not needed
-        r = np.where(better[:, None], r_new, r)
-        pc = np.where(better[:, None, None], pc_new, pc)
-        proj = np.where(better[:, None, None], proj_new, proj)
-        cost = np.where(better, cost_new, cost)
-    return X
+@kernel()
+def _residual(
+    R: np.ndarray,
+    t: np.ndarray,
+    xy: np.ndarray,
+    s: float,
+    c: int,
+    m: int,
+    x: float,
+    y: float,
+    z: float,
+) -> tuple[float, float, float, float, float]:
+    """Weighted residual of point ``(x, y, z)`` in view ``c`` of point ``m``: ``rx, ry``,
+    the camera depth and the normalised projection ``u, v``."""
+    pz = R[c, 2, 0] * x + R[c, 2, 1] * y + R[c, 2, 2] * z + t[c, 2]
+    u = (R[c, 0, 0] * x + R[c, 0, 1] * y + R[c, 0, 2] * z + t[c, 0]) / pz
+    v = (R[c, 1, 0] * x + R[c, 1, 1] * y + R[c, 1, 2] * z + t[c, 1]) / pz
+    return (u - xy[c, m, 0]) * s, (v - xy[c, m, 1]) * s, pz, u, v
+
+
+@kernel(
+    "float64[:, ::1](Array(float64, 2, 'A', readonly=True), Array(float64, 3, 'A', readonly=True),"
+    " Array(float64, 2, 'A', readonly=True), Array(float64, 3, 'A', readonly=True),"
+    " Array(float64, 2, 'A', readonly=True), int64, float64)"
+)
+def _gauss_newton(
+    points: np.ndarray,
+    xy: np.ndarray,
+    sw: np.ndarray,
+    R: np.ndarray,
+    t: np.ndarray,
+    iterations: int,
+    tolerance: float,
+) -> np.ndarray:
+    """Per point ``m``, Gauss-Newton from ``points[m]`` on
+    ``sum_c |sw[c, m] (proj_c(X) - xy[c, m])|^2``.
+
+    ``points (M, 3)``, ``xy (C, M, 2)`` normalised coordinates, ``sw (C, M)``
+    (views with ``sw <= 0`` are not used), ``R (C, 3, 3)``, ``t (C, 3)``. The
+    3x3 normal equations are damped by 1e-9 of their trace and solved by
+    Cholesky; a non-finite cost or system ends the point's refinement.
+    """
+    C, M = sw.shape
+    out = np.empty((M, 3))
+    for m in range(M):
+        x, y, z = points[m, 0], points[m, 1], points[m, 2]
+        for _ in range(iterations):
+            cost = 0.0
+            h00 = h01 = h02 = h11 = h12 = h22 = 0.0
+            g0 = g1 = g2 = 0.0
+            for c in range(C):
+                s = sw[c, m]
+                if not s > 0:
+                    continue
+                rx, ry, pz, u, v = _residual(R, t, xy, s, c, m, x, y, z)
+                cost += rx * rx + ry * ry
+                # d(u, v)/dX = (R_0 - u R_2, R_1 - v R_2) / pz, weighted.
+                k = s / pz
+                a0 = (R[c, 0, 0] - u * R[c, 2, 0]) * k
+                a1 = (R[c, 0, 1] - u * R[c, 2, 1]) * k
+                a2 = (R[c, 0, 2] - u * R[c, 2, 2]) * k
+                b0 = (R[c, 1, 0] - v * R[c, 2, 0]) * k
+                b1 = (R[c, 1, 1] - v * R[c, 2, 1]) * k
+                b2 = (R[c, 1, 2] - v * R[c, 2, 2]) * k
+                h00 += a0 * a0 + b0 * b0
+                h01 += a0 * a1 + b0 * b1
+                h02 += a0 * a2 + b0 * b2
+                h11 += a1 * a1 + b1 * b1
+                h12 += a1 * a2 + b1 * b2
+                h22 += a2 * a2 + b2 * b2
+                g0 += a0 * rx + b0 * ry
+                g1 += a1 * rx + b1 * ry
+                g2 += a2 * rx + b2 * ry
+            total = cost + h00 + h01 + h02 + h11 + h12 + h22 + g0 + g1 + g2
+            if not np.isfinite(total):
+                break
+            damping = 1e-9 * (h00 + h11 + h22) + 1e-300
+            # Cholesky of the damped H, then forward and back substitution for H d = -g.
+            l00 = np.sqrt(h00 + damping)
+            l10 = h01 / l00
+            l20 = h02 / l00
+            l11 = np.sqrt(h11 + damping - l10 * l10)
+            l21 = (h12 - l20 * l10) / l11
+            l22 = np.sqrt(h22 + damping - l20 * l20 - l21 * l21)
+            y0 = -g0 / l00
+            y1 = (-g1 - l10 * y0) / l11
+            y2 = (-g2 - l20 * y0 - l21 * y1) / l22
+            d2 = y2 / l22
+            d1 = (y1 - l21 * d2) / l11
+            d0 = (y0 - l10 * d1 - l20 * d2) / l00
+            nx, ny, nz = x + d0, y + d1, z + d2
+            new_cost = 0.0
+            for c in range(C):
+                s = sw[c, m]
+                if s > 0:
+                    rx, ry, _, _, _ = _residual(R, t, xy, s, c, m, nx, ny, nz)
+                    new_cost += rx * rx + ry * ry
+            if not new_cost < cost:
+                break
+            x, y, z = nx, ny, nz
+            if max(abs(d0), abs(d1), abs(d2)) < tolerance:
+                break
+        out[m, 0], out[m, 1], out[m, 2] = x, y, z
+    return out
 
 
 def _ray_midpoints(
