@@ -192,7 +192,7 @@ def test_fusion_node_fuses_four_cameras_latches_identities_and_exits_cleanly():
     assert any("new id" in e or "bound" in e for e in table.events)
 
     assert markers and markers[-1].markers[0].action == 3  # DELETEALL
-    assert "marked stale" in out and "cam3" in out
+    assert "no message from camera cam3 yet" in out
 
     # diagnostics: staleness per camera, sync counters, state per identity
     assert float(values["staleness_s/cam3"]) > 0.3 and values["live/cam3"] == "False"

@@ -116,6 +116,10 @@ def test_status_before_any_message():
     assert sync.live_cameras(now_ns=0) == CAMS
     assert sync.staleness_s(now_ns=0)["cam0"] == float("inf")
     assert sync.live_cameras(now_ns=600 * MS) == []
+    # Never heard from is said as such, not as a camera that stopped.
+    texts = [text for kind, text in sync.pop_events() if kind == "went_stale"]
+    assert len(texts) == len(CAMS)
+    assert all("yet" in t and "since start-up" in t and "marked stale" not in t for t in texts)
 
 
 def test_below_min_views_is_dropped_and_counted():

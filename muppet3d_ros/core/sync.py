@@ -629,10 +629,14 @@ class FrameSynchronizer:
             since = self._start_ns if last is None else last
             if not self._stale[c] and now_ns - since > self.stale_timeout_ns:
                 self._stale[c] = True
+                silent = f"{(now_ns - since) * 1e-9:.2f} s"
                 self._count(
                     "went_stale",
-                    f"camera {c} sent nothing for {(now_ns - since) * 1e-9:.2f} s: marked stale, "
-                    "the other cameras no longer wait for it",
+                    f"camera {c} sent nothing for {silent}: marked stale, the other cameras "
+                    "no longer wait for it"
+                    if last is not None
+                    else f"no message from camera {c} yet ({silent} since start-up): the other "
+                    "cameras do not wait for it until it publishes",
                 )
 
     def _wait_ns(self, pivot_cam: str, undecided: list[str]) -> int:
