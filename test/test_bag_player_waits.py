@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from ros_process import spin_until, start, stop
 from std_msgs.msg import String
@@ -15,15 +14,6 @@ from muppet3d_ros.bag.writer import BagWriter
 
 TS = make_typestore()
 N = 20
-
-
-@pytest.fixture()
-def node():
-    rclpy.init()
-    n = rclpy.create_node("player_gate_test")
-    yield n
-    n.destroy_node()
-    rclpy.try_shutdown()
 
 
 @pytest.fixture()

@@ -4,19 +4,8 @@ from __future__ import annotations
 
 import sys
 
-import pytest
-import rclpy
 from message_samples import samples
 from ros_process import ROOT, spin_until, start, stop
-
-
-@pytest.fixture()
-def node():
-    rclpy.init()
-    n = rclpy.create_node("sample_listener")
-    yield n
-    n.destroy_node()
-    rclpy.try_shutdown()
 
 
 def test_every_message_type_round_trips_between_processes(node) -> None:

@@ -7,7 +7,6 @@ import time
 import cv2
 import numpy as np
 import pytest
-import rclpy
 import torch
 from pose_fixtures import synthetic_image
 from ros_process import spin_until, start, stop
@@ -27,15 +26,6 @@ def weights(tmp_path_factory):
     path = tmp_path_factory.mktemp("pose") / "fast.pt"
     save_fast_pose(path, FastPoseNet(width=8), (320, 192))
     return path
-
-
-@pytest.fixture()
-def node():
-    rclpy.init()
-    n = rclpy.create_node("pose_node_test")
-    yield n
-    n.destroy_node()
-    rclpy.try_shutdown()
 
 
 def _stamp(msg, k: int, frame_id: str) -> None:
