@@ -126,3 +126,18 @@ def test_garbage_detections_are_not_used_and_do_not_crash():
     out = fusion.step(fs)
     assert (out.num_views == 2).all() and (out.state == STATE_CONFIRMED).all()
     assert list(out.ids) == [1, 2, 3] and not out.table_changed
+
+
+def test_reconfigure_applies_from_the_next_frame_set_and_refuses_what_is_built_once():
+    p = poses(CENTRES)
+    fusion = Fusion(RIG, FusionConfig())
+    first = fusion.step(frame(0, p, ["cam0", "cam1"]))
+    assert list(first.state) == [STATE_TENTATIVE] * 3
+    fusion.reconfigure(FusionConfig.from_dict({"confirm_frames": 2, "skeleton.enabled": False}))
+    # Two agreeing frame sets now confirm (three by default), the identities kept.
+    second = fusion.step(frame(1, p, ["cam0", "cam1"]))
+    assert list(second.ids) == list(first.ids) and list(second.state) == [STATE_CONFIRMED] * 3
+    assert not fusion._skeleton.config.enabled  # the bank places by the new section
+    with pytest.raises(ValueError, match=r"smoothing\.accel_std.*restart"):
+        fusion.reconfigure(FusionConfig.from_dict({"smoothing.accel_std": 1.0}))
+    assert fusion.config.confirm_frames == 2 and fusion.config.smoothing.accel_std == 30.0

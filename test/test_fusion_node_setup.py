@@ -165,8 +165,9 @@ def test_set_parameters_refuses_fixed_and_wrong_values_and_applies_the_rest(grap
         "/fusion_node",
         cameras=["cam9"],
         algorithm__smoothing__accel_std=1.0,
+        algorithm__skeleton__min_samples=5,
     )
-    assert [r.successful for r in refused] == [False, False]
+    assert [r.successful for r in refused] == [False, False, False]
     assert all("read-only" in r.reason for r in refused), refused
     (banana,) = _set(probe, spin, "/fusion_node", algorithm__triangulation__reproj_gate_px="banana")
     assert not banana.successful and "expected a float" in banana.reason
@@ -176,6 +177,9 @@ def test_set_parameters_refuses_fixed_and_wrong_values_and_applies_the_rest(grap
     (ok,) = _set(probe, spin, "/fusion_node", algorithm__triangulation__reproj_gate_px=12)
     assert ok.successful, ok.reason
     assert fusion.fusion.config.triangulation.reproj_gate_px == 12.0
+    (ok,) = _set(probe, spin, "/fusion_node", algorithm__skeleton__enabled=False)
+    assert ok.successful, ok.reason
+    assert not fusion.fusion._skeleton.config.enabled  # applied, not only recorded
     assert fusion.get_parameter("cameras").value == ["cam0", "cam1", "cam2", "cam3"]
 
 

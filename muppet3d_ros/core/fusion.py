@@ -14,7 +14,7 @@ identities.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any, ClassVar, Protocol
 
@@ -187,6 +187,38 @@ class FusionOutput:
     problems: list[str] = field(default_factory=list)
 
 
+#: Dotted parameters (prefixes) a running :class:`Fusion` keeps from its start: the
+#: identity mode and its paper settings, the smoothing filters, the confidence
+#: window and the skeleton's first-sample store are built once from them.
+FIXED_ONCE_RUNNING = (
+    "identity.mode",
+    "identity.num_animals",
+    "identity.paper_",
+    "smoothing.",
+    "confidence_window",
+    "skeleton.min_samples",
+)
+
+
+def fixed_once_running(name: str) -> bool:
+    """Whether the dotted parameter ``name`` (``"skeleton.enabled"``) is fixed at start-up."""
+    return name.startswith(FIXED_ONCE_RUNNING)
+
+
+def flat_fields(config: Any, prefix: str = "") -> dict[str, Any]:
+    """Dotted name -> value of every field of a (nested) dataclass, as ROS parameters name them."""
+    out: dict[str, Any] = {}
+    for f in fields(config):
+        if f.name.startswith("_"):
+            continue
+        value = getattr(config, f.name)
+        if is_dataclass(value):
+            out.update(flat_fields(value, f"{prefix}{f.name}."))
+        else:
+            out[f"{prefix}{f.name}"] = value
+    return out
+
+
 class Fusion:
     """Per-frame-set fusion of tracked 2D poses of several cameras into 3D poses with identities."""
 
@@ -205,6 +237,25 @@ class Fusion:
         self.identity.reset()
         self._filters.remove(self._filters.ids)
         self._skeleton.remove(self._skeleton.ids)
+
+    def reconfigure(self, config: FusionConfig) -> None:
+        """Fuse with ``config`` from the next frame set on, keeping identities and filters.
+
+        Raises:
+            ValueError: ``config`` changes a parameter of :data:`FIXED_ONCE_RUNNING`
+                (nothing is applied then).
+        """
+        old = flat_fields(self.config)
+        fixed = [k for k, v in flat_fields(config).items() if v != old[k] and fixed_once_running(k)]
+        if fixed:
+            raise ValueError(
+                f"{fixed} cannot change while the fusion runs: what they configure is "
+                "built at start-up; restart the fusion with the new values"
+            )
+        self.config = config
+        self.identity.config = config.identity
+        self.identity.confirm_frames = config.confirm_frames
+        self._skeleton.config = config.skeleton
 
     def set_rig(self, rig: Rig) -> None:
         """Fuse with new cameras (a new calibration) from the next frame set on.

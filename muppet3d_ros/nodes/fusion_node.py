@@ -28,7 +28,6 @@ Parameters: ``cameras``, ``calibration``, ``calibration_unit_scale``, ``world_fr
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Callable
 from typing import Any
@@ -59,7 +58,7 @@ from ..core.calibration import (
 )
 from ..core.camera import Rig
 from ..core.detections import Detections
-from ..core.fusion import Fusion, FusionConfig
+from ..core.fusion import Fusion, FusionConfig, fixed_once_running, flat_fields
 from ..core.sync import SYNC_DEFAULTS, FrameSet, synchronizer
 from .common import (
     Diagnostics,
@@ -81,15 +80,6 @@ NO_CALIBRATION_WARN_S = 5.0
 # How often the graph is scanned for tracks topics of cameras this node does not fuse.
 UNKNOWN_TOPICS_PERIOD_S = 2.0
 STATE_NAMES = {0: "tentative", 1: "confirmed", 2: "coasting"}
-# algorithm.* parameters that cannot change at run time: the identity mode and its
-# paper settings and the smoothing filters are built once, from the start-up values.
-FIXED_ALGORITHM = ("identity.mode", "identity.num_animals", "identity.paper_", "smoothing.")
-FIXED_ALGORITHM_NAMES = ("confidence_window",)
-
-
-def runtime(name: str) -> bool:
-    """Whether ``algorithm.<name>`` may be set while the node runs."""
-    return name not in FIXED_ALGORITHM_NAMES and not name.startswith(FIXED_ALGORITHM)
 
 
 def _same_type(value: Any, default: Any) -> bool:
@@ -115,20 +105,6 @@ RUNTIME_RANGES: dict[str, tuple[float, float]] = {
 
 def _refused(reason: str) -> SetParametersResult:
     return SetParametersResult(successful=False, reason=reason)
-
-
-def flat_fields(config: Any, prefix: str) -> dict[str, Any]:
-    """Dotted parameter name -> default for every field of a (nested) dataclass."""
-    out: dict[str, Any] = {}
-    for f in dataclasses.fields(config):
-        if f.name.startswith("_"):
-            continue
-        value = getattr(config, f.name)
-        if dataclasses.is_dataclass(value):
-            out.update(flat_fields(value, f"{prefix}{f.name}."))
-        else:
-            out[f"{prefix}{f.name}"] = value
-    return out
 
 
 class FusionNode(Node):
@@ -160,10 +136,10 @@ class FusionNode(Node):
         publish_tf = bool(p("publish_tf", True, "cameras' frames on /tf_static"))
         depth = int(p("queue_depth", 10, "subscription queue depth per camera"))
 
-        defaults = flat_fields(FusionConfig(), "")
+        defaults = flat_fields(FusionConfig())
         algorithm = {
             name: self._coerce(
-                p(f"algorithm.{name}", value, "fusion algorithm", read_only=not runtime(name)),
+                p(f"algorithm.{name}", value, "fusion algorithm", fixed_once_running(name)),
                 value,
             )
             for name, value in defaults.items()
@@ -254,7 +230,7 @@ class FusionNode(Node):
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Validate run-time changes (read-only ones rclpy refuses first) and apply them."""
-        algorithm = flat_fields(self.config, "")
+        algorithm = flat_fields(self.config)
         lifetime = self.marker_lifetime_s
         for param in params:
             value = param.value
@@ -280,12 +256,12 @@ class FusionNode(Node):
             config = FusionConfig.from_dict(algorithm)
         except ValueError as exc:
             return _refused(str(exc))
-        self.config, self.marker_lifetime_s = config, lifetime
         if self.fusion is not None:
-            # Fusion and its identity manager read these sections at every frame set.
-            self.fusion.config = config
-            self.fusion.identity.config = config.identity
-            self.fusion.identity.confirm_frames = config.confirm_frames
+            try:
+                self.fusion.reconfigure(config)
+            except ValueError as exc:
+                return _refused(str(exc))
+        self.config, self.marker_lifetime_s = config, lifetime
         self.get_logger().info(f"parameters set: {[(p.name, p.value) for p in params]}")
         return SetParametersResult(successful=True)
 
