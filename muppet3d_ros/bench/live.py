@@ -78,11 +78,10 @@ def live_run(seq, jpegs, rate_hz: float, one_process: bool, workdir: Path) -> di
     import rclpy
     from rclpy.qos import QoSProfile, qos_profile_sensor_data
     from sensor_msgs.msg import CompressedImage
-    from std_msgs.msg import Header
 
     from muppet3d_ros.msg import AnimalPose3DArray
 
-    from ..nodes.common import ns_to_stamp, stamp_to_ns
+    from ..nodes.common import stamp_to_ns
 
     calibration = workdir / "rig.yaml"
     save_calibration(seq.rig, calibration)
@@ -119,12 +118,12 @@ def live_run(seq, jpegs, rate_hz: float, one_process: bool, workdir: Path) -> di
                 raise RuntimeError(f"the pose node never subscribed; logs in {graph.log_dir}")
             executor.spin_once(timeout_sec=0.1)
         # Warm-up: the model's first calls are slow; not counted.
-        sent = _publish(executor, pubs, jpegs[:10], 5.0, seq, Header, CompressedImage, ns_to_stamp)
+        sent = _publish(executor, pubs, jpegs[:10], 5.0, seq)
         _spin_for(executor, 2.0)
         received.clear()
         sampled = _cpu_counters(graph)
         cpu0, t0 = {k: _cpu_s(*ids) for k, ids in sampled.items()}, time.monotonic()
-        sent = _publish(executor, pubs, jpegs, rate_hz, seq, Header, CompressedImage, ns_to_stamp)
+        sent = _publish(executor, pubs, jpegs, rate_hz, seq)
         span = time.monotonic() - t0
         cpu = {k: 100.0 * (_cpu_s(*ids) - cpu0[k]) / span for k, ids in sampled.items()}
         _spin_for(executor, 2.0)
@@ -145,8 +144,13 @@ def live_run(seq, jpegs, rate_hz: float, one_process: bool, workdir: Path) -> di
     }
 
 
-def _publish(executor, pubs, jpegs, rate_hz, seq, header_cls, msg_cls, to_stamp) -> set[int]:
+def _publish(executor, pubs, jpegs, rate_hz, seq) -> set[int]:
     """Publish frame sets at ``rate_hz`` in real time; returns their stamps."""
+    from sensor_msgs.msg import CompressedImage
+    from std_msgs.msg import Header
+
+    from ..nodes.common import ns_to_stamp
+
     stamps: set[int] = set()
     period = 1.0 / rate_hz
     start = time.monotonic()
@@ -156,8 +160,8 @@ def _publish(executor, pubs, jpegs, rate_hz, seq, header_cls, msg_cls, to_stamp)
         now = time.time_ns()
         stamps.add(now)
         for c, (cam, pub) in enumerate(pubs.items()):
-            header = header_cls(stamp=to_stamp(now), frame_id=seq.rig[c].frame_id)
-            pub.publish(msg_cls(header=header, format="jpeg", data=views[cam]))
+            header = Header(stamp=ns_to_stamp(now), frame_id=seq.rig[c].frame_id)
+            pub.publish(CompressedImage(header=header, format="jpeg", data=views[cam]))
     return stamps
 
 
