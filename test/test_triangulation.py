@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -280,3 +283,19 @@ def test_compiled_refinement_equals_the_python_it_is_written_in(rig, monkeypatch
     monkeypatch.setattr(jit, "numba", None)
     interpreted = jit.kernel()(source)(start, xy, sw, a.R, a.t, 3, 1e-4)
     np.testing.assert_allclose(compiled, interpreted, rtol=0, atol=1e-12)
+
+
+def test_without_a_writable_cache_the_kernels_compile_in_each_process() -> None:
+    pytest.importorskip("numba")
+    # A locator that finds no place for this source: numba's error where no cache
+    # directory is writable (a read-only install without a home).
+    env = {**os.environ, "NUMBA_CACHE_LOCATOR_CLASSES": "ZipCacheLocator"}
+    code = (
+        "import numpy as np\n"
+        "from muppet3d_ros.core.triangulation import _gauss_newton\n"
+        "R = np.eye(3)[None].repeat(2, 0); t = np.array([[0, 0, 2.0], [-0.5, 0, 2.0]])\n"
+        "xy = np.array([[[0.05, 0.0]], [[-0.2, 0.0]]])\n"
+        "X = _gauss_newton(np.array([[0.0, 0.0, 0.0]]), xy, np.ones((2, 1)), R, t, 5, 1e-9)\n"
+        "assert np.allclose(X, [[0.1, 0.0, 0.0]]), X\n"
+    )
+    subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=300)

@@ -43,9 +43,13 @@ def kernel(signature: str | None = None) -> Callable[[F], F]:
                     return fn(*args)
 
             return interpreted  # type: ignore[return-value]
-        options = {"cache": True, "nogil": True, "error_model": "numpy"}
-        if signature is None:
-            return numba.njit(**options)(fn)
-        return numba.njit(signature, **options)(fn)
+        options = {"nogil": True, "error_model": "numpy"}
+        args = () if signature is None else (signature,)
+        try:
+            return numba.njit(*args, cache=True, **options)(fn)
+        except RuntimeError:
+            # No writable cache directory (a read-only install without a home):
+            # compiled in each process instead, about a second at import.
+            return numba.njit(*args, **options)(fn)
 
     return wrap
