@@ -30,7 +30,9 @@ step_done() {
   cat "$@" | sha256sum | cut -d' ' -f1 > "$STAMPS/$name"
 }
 
+NEW_VENV=
 if [ ! -x "$VENV/bin/python" ]; then
+  NEW_VENV=1
   PY=$(pick_python)
   echo "[setup] creating .venv with $($PY -V)"
   "$PY" -m venv "$VENV"
@@ -41,7 +43,34 @@ mkdir -p "$STAMPS" build
 touch "$VENV/COLCON_IGNORE" build/COLCON_IGNORE
 PIP="$VENV/bin/python -m pip --disable-pip-version-check"
 
+free_mb() { df -Pm "$1" | awk 'NR == 2 { print $4 }'; }
+
+# A first install fills about 7 GB of .venv (torch's CUDA libraries, needed even
+# on CPU) and holds about 3 GB of downloaded wheels in the temporary directory
+# until pip is done: measured at 9.9 GB on one fresh clone. pip's own message
+# when the disk fills names neither, so check first and say what to free.
+check_disk_for_first_install() {
+  local tmp=${TMPDIR:-/tmp} need_venv=7500 need_tmp=3000
+  if [ "$(stat -c %d "$VENV")" = "$(stat -c %d "$tmp")" ]; then
+    need_venv=$((need_venv + need_tmp)); need_tmp=0
+  fi
+  local have_venv have_tmp
+  have_venv=$(free_mb "$VENV"); have_tmp=$(free_mb "$tmp")
+  if [ "$have_venv" -lt "$need_venv" ] || [ "$have_tmp" -lt "$need_tmp" ]; then
+    echo "[setup] error: not enough free disk for the first install of the dependencies." >&2
+    if [ "$need_tmp" -eq 0 ]; then
+      echo "[setup]   needed: $need_venv MB on the file system of $VENV and $tmp (TMPDIR); free: $have_venv MB" >&2
+    else
+      echo "[setup]   needed: $need_venv MB beside $VENV and $need_tmp MB in $tmp (TMPDIR); free: $have_venv and $have_tmp MB" >&2
+    fi
+    echo "[setup] Free some space (an old clone's .venv is about 7 GB) or point TMPDIR at a larger disk, then run make again." >&2
+    rm -rf "$VENV"  # only the bare venv made above, so the next run checks again
+    exit 1
+  fi
+}
+
 if step_needed deps requirements.txt requirements-nodeps.txt constraints.txt; then
+  [ -z "$NEW_VENV" ] || check_disk_for_first_install
   echo "[setup] installing pinned dependencies (first time: a few minutes, torch is large)"
   $PIP install -q --upgrade pip
   $PIP install -q -r requirements.txt -c constraints.txt

@@ -162,3 +162,32 @@ def test_plain_colcon_build_of_a_workspace_builds_messages_and_nodes(tmp_path: P
         / "launch"
         / "muppet3d.launch.py"
     ).exists()
+
+
+def test_first_install_on_a_full_disk_stops_before_pip_and_says_what_to_free(
+    tmp_path: Path,
+) -> None:
+    # A copy of the set-up's inputs, and a df that reports 2 GB free everywhere.
+    for name in ["scripts/setup_venv.sh", *(p.name for p in ROOT.glob("*requirements*.txt"))]:
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(ROOT / name, tmp_path / name)
+    shutil.copy(ROOT / "constraints.txt", tmp_path / "constraints.txt")
+    fake = tmp_path / "fakebin"
+    fake.mkdir()
+    (fake / "df").write_text(
+        "#!/bin/sh\necho 'Filesystem 1048576-blocks Used Available Capacity Mounted on'\n"
+        "echo 'fake 100000 98000 2000 98% /'\n"
+    )
+    (fake / "df").chmod(0o755)
+    env = {**os.environ, "PATH": f"{fake}:{os.environ['PATH']}", "TMPDIR": str(tmp_path)}
+    run = subprocess.run(
+        ["bash", str(tmp_path / "scripts" / "setup_venv.sh")],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 1, run.stdout + run.stderr
+    assert "not enough free disk" in run.stderr and "free: 2000 MB" in run.stderr, run.stderr
+    assert "installing pinned dependencies" not in run.stdout
+    assert not (tmp_path / ".venv").exists()  # the next run checks again
