@@ -12,6 +12,9 @@
     score_threshold: 0.3
     # At most this many animals per image.
     max_animals: 10
+    # Also run the model on each image's mirror and average the two (left and right
+    # keypoints swapped back): twice the model's work for more accurate keypoints.
+    flip_test: false
     # Subscribe image_raw/compressed (CompressedImage) if true, else image_raw (Image).
     compressed: true
     # Cameras served by this node, batched through one forward pass: [""] = the node's own

@@ -95,7 +95,7 @@ def test_compressed_images_give_detections_with_their_headers(node, weights):
     assert "not decodable" in out
 
 
-def test_one_node_batches_several_cameras_of_raw_images(node, weights):
+def test_one_node_batches_several_cameras_of_raw_images_with_the_flip_test(node, weights):
     proc = start(
         "pose_node",
         [
@@ -110,6 +110,8 @@ def test_one_node_batches_several_cameras_of_raw_images(node, weights):
             "score_threshold:=0.0",
             "-p",
             "batch_wait_s:=0.5",
+            "-p",
+            "flip_test:=true",
         ],
     )
     try:
@@ -152,6 +154,7 @@ def test_one_node_batches_several_cameras_of_raw_images(node, weights):
         code, out = stop(proc)
     assert code == 0, out
     assert "unsupported encoding '32FC1'" in out
+    assert "flip_test=True" in out
 
 
 def test_missing_weights_fail_fast_with_what_to_fix(tmp_path):

@@ -1,4 +1,5 @@
-"""Pose-model speed: the fast model at batch 1 and 4, KeypointRCNN default vs tuned settings.
+"""Pose-model speed: the fast model at batch 1 and 4 and with the flip test, KeypointRCNN
+default vs tuned settings.
 
 Images are rendered simulator frames (640x360). The fast model runs with the
 shipped weights; KeypointRCNN with seeded random weights in the upstream
@@ -72,6 +73,11 @@ def run_bench(quick: bool) -> list[dict]:
             s = _time(fast, images, batch, 2 if quick else 5)
             rows.append(_row("fast", f"input {size}, threads {n_threads}", batch, s))
     torch.set_num_threads(threads)
+    # The flip test, against the plain model timed just before it.
+    flipped = load_estimator("fast", default_weights("fast"), device="cpu", flip_test=True)
+    plain = _time(fast, images, 4, 2 if quick else 5)
+    flip = _time(flipped, images, 4, 2 if quick else 5)
+    rows.append(_row("fast", f"input {size}, flip test", 4, flip, speedup=plain[0] / flip[0]))
     # Bottom-up: the network's cost does not depend on the birds, the decoding does.
     # 25 birds is about what the simulated arena's floor holds without overlap.
     for birds in (1, 2, 5, 10, 25) if not quick else (1, 10, 25):

@@ -38,6 +38,17 @@ FLIP_PAIRS: tuple[tuple[int, int], ...] = (
     (INDEX["bp_leftShoulder"], INDEX["bp_rightShoulder"]),
 )
 
+
+def _flip_index() -> tuple[int, ...]:
+    index = list(range(NUM_KEYPOINTS))
+    for a, b in FLIP_PAIRS:
+        index[a], index[b] = b, a
+    return tuple(index)
+
+
+# keypoints[:, FLIP_INDEX] relabels an animal seen in a mirrored image (left is right).
+FLIP_INDEX = _flip_index()
+
 # Skeleton edges for drawing (index pairs into KEYPOINT_NAMES).
 SKELETON: tuple[tuple[int, int], ...] = (
     (BEAK, NOSE),

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..core import flip_test
 from ..core.detections import Detections
 from ..core.keypoints import NUM_KEYPOINTS, reorder_index
 
@@ -53,14 +54,20 @@ class PoseEstimator(abc.ABC):
     Subclasses set :attr:`keypoint_names` (the model's own output order) and
     :attr:`device`, and implement :meth:`_predict_raw`; :meth:`predict` maps
     their keypoints to the canonical order and packs :class:`Detections`.
+    With ``flip_test``, each image's mirror joins the batch and the two results
+    are merged (:mod:`muppet3d_ros.core.flip_test`): more accurate keypoints for
+    twice the model's work.
     """
 
     keypoint_names: tuple[str, ...]
     device: torch.device
 
-    def __init__(self, score_threshold: float = 0.5, max_animals: int = 10) -> None:
+    def __init__(
+        self, score_threshold: float = 0.5, max_animals: int = 10, flip_test: bool = False
+    ) -> None:
         self.score_threshold = float(score_threshold)
         self.max_animals = int(max_animals)
+        self.flip_test = bool(flip_test)
 
     @abc.abstractmethod
     def _predict_raw(
@@ -75,15 +82,24 @@ class PoseEstimator(abc.ABC):
             check_image(image, f"image {i}")
         if not images:
             return []
+        batch = list(images)
+        if self.flip_test:
+            batch += [flip_test.mirror(image) for image in images]
         index = reorder_index(self.keypoint_names)
         out = []
         with torch.inference_mode():
-            raw = self._predict_raw(images)
-        for image, (boxes, scores, keypoints) in zip(images, raw, strict=True):
+            raw = self._predict_raw(batch)
+        for image, (boxes, scores, keypoints) in zip(batch, raw, strict=True):
             keypoints = np.asarray(keypoints, dtype=np.float64).reshape(-1, NUM_KEYPOINTS, 3)
             keypoints = keypoints[:, index, :]
             h, w = image.shape[:2]
             out.append(Detections(boxes, scores, keypoints, image_size=(w, h)))
+        if self.flip_test:
+            n = len(images)
+            out = [
+                flip_test.merge(det, flip_test.unmirror(mirrored, det.image_size[0]))
+                for det, mirrored in zip(out[:n], out[n:], strict=True)
+            ]
         return out
 
 

@@ -297,8 +297,9 @@ class FastPoseEstimator(PoseEstimator):
         device: str = "auto",
         score_threshold: float = 0.3,
         max_animals: int = 10,
+        flip_test: bool = False,
     ) -> None:
-        super().__init__(score_threshold, max_animals)
+        super().__init__(score_threshold, max_animals, flip_test)
         self.device = resolve_device(device)
         net, ckpt = load_fast_pose(weights)
         self.net = for_inference(net).to(self.device)

@@ -155,13 +155,14 @@ class KeypointRCNNEstimator(PoseEstimator):
         device: str = "auto",
         score_threshold: float = 0.5,
         max_animals: int = 10,
+        flip_test: bool = False,
         preset: str = "tuned",
         min_size: int = 800,
         max_size: int = 1333,
     ) -> None:
         if preset == "upstream":
             score_threshold = TORCHVISION_SCORE_THRESHOLD
-        super().__init__(score_threshold, max_animals)
+        super().__init__(score_threshold, max_animals, flip_test)
         self.device = resolve_device(device)
         self.preset = preset
         settings = preset_settings(preset, self.score_threshold, self.max_animals)

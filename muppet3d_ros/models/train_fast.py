@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 import torch
 
-from ..core.keypoints import FLIP_PAIRS, NUM_KEYPOINTS
+from ..core.keypoints import FLIP_INDEX, NUM_KEYPOINTS
 from .base import WeightsError
 from .coco import CocoImage, read_image
 from .fast_pose import (
@@ -33,10 +33,6 @@ from .fast_pose import (
     save_fast_pose,
 )
 from .fast_pose_net import STRIDE, FastPoseNet
-
-FLIP_INDEX = np.arange(NUM_KEYPOINTS)
-for _a, _b in FLIP_PAIRS:
-    FLIP_INDEX[_a], FLIP_INDEX[_b] = _b, _a
 
 
 @dataclass

@@ -70,6 +70,7 @@ class PoseNode(Node):
                 ("device", "auto"),
                 ("score_threshold", 0.3),
                 ("max_animals", 10),
+                ("flip_test", False),
                 ("compressed", True),
                 ("batch_wait_s", 0.02),
                 ("frame_set_slop_s", 0.015),
@@ -93,6 +94,7 @@ class PoseNode(Node):
                 device=p["device"],
                 score_threshold=p["score_threshold"],
                 max_animals=p["max_animals"],
+                flip_test=p["flip_test"],
             )
         except (WeightsError, RuntimeError, ValueError) as exc:
             raise StartupError(f"pose model {p['model']!r}: {exc}") from exc
@@ -142,7 +144,7 @@ class PoseNode(Node):
         est = self.estimator
         self.get_logger().info(
             f"pose model {p['model']} on {est.device} (score_threshold={est.score_threshold}, "
-            f"max_animals={est.max_animals}); "
+            f"max_animals={est.max_animals}, flip_test={est.flip_test}); "
             + ", ".join(
                 f"{s.topic_name} -> {pub.topic_name}"
                 for s, pub in zip(self._inputs, self._outputs.values(), strict=True)

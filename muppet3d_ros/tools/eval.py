@@ -54,6 +54,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", choices=KINDS, default="fast", help="pose model")
     parser.add_argument("--weights", default="", help="pose weights (default: shipped)")
     parser.add_argument("--device", default="auto", help="auto | cpu | cuda")
+    parser.add_argument(
+        "--flip-test",
+        action="store_true",
+        help="also run the pose model on each image's mirror and average the two "
+        "(twice the model's work, more accurate keypoints)",
+    )
     parser.add_argument("--pred", type=Path, help="3D-POP only: score this tracks3d.csv")
     parser.add_argument("--max-frames", type=int, help="3D-POP only: stop after this many")
     parser.add_argument(
@@ -134,7 +140,9 @@ def run(args: argparse.Namespace) -> int:
         if needs_model:
             from muppet3d_ros.models.base import load_estimator
 
-            estimator = load_estimator(args.model, args.weights or None, device=args.device)
+            estimator = load_estimator(
+                args.model, args.weights or None, device=args.device, flip_test=args.flip_test
+            )
         if _is_bag(args.input) and not _has_truth(args.input):
             from muppet3d_ros.eval.no_truth import describe_bag
 

@@ -84,6 +84,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "selection (N: the 3D-POP sequence's birds, else 10)",
     )
     parser.add_argument(
+        "--flip-test", action="store_true", help="--evaluate: average each image with its mirror"
+    )
+    parser.add_argument(
         "--init", metavar="CKPT", help="start from this fast pose checkpoint's weights"
     )
     parser.add_argument("--ship", metavar="PT", help="copy the best checkpoint here when done")
@@ -120,7 +123,7 @@ def _evaluate(args: argparse.Namespace, seq: Pop3DSequence | None) -> int:
     from ..models.coco import load_coco, read_image
     from ..models.evaluate import pose_accuracy
 
-    params: dict[str, object] = {"device": args.device}
+    params: dict[str, object] = {"device": args.device, "flip_test": args.flip_test}
     if args.model == "keypoint_rcnn":
         birds = seq.num_individuals if seq is not None else 10
         params.update(preset="upstream", max_animals=birds)
