@@ -29,16 +29,25 @@ def mirror(image: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(image[:, ::-1])
 
 
-def unmirror(det: Detections, width: int) -> Detections:
-    """Detections of a mirrored image of ``width`` pixels, in the original image's pixels.
+def mirror_labels(
+    boxes: np.ndarray, keypoints: np.ndarray, width: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Boxes ``(N, 4)`` and keypoints ``(N, K, >=2)`` of an image ``width`` pixels wide, as
+    they are in its mirror (new arrays; mirroring twice gives them back).
 
     Pixel coordinates have their origin at the left edge of the image, so a
     mirrored ``x`` is ``width - x``; left and right keypoints trade places.
     """
-    boxes = det.boxes.copy()
-    boxes[:, [0, 2]] = width - det.boxes[:, [2, 0]]
-    keypoints = det.keypoints[:, FLIP_INDEX].copy()
-    keypoints[..., 0] = width - keypoints[..., 0]
+    mirrored_boxes = np.array(boxes, dtype=np.float64)
+    mirrored_boxes[:, [0, 2]] = width - mirrored_boxes[:, [2, 0]]
+    mirrored_keypoints = np.array(keypoints, dtype=np.float64)[:, FLIP_INDEX]
+    mirrored_keypoints[..., 0] = width - mirrored_keypoints[..., 0]
+    return mirrored_boxes, mirrored_keypoints
+
+
+def unmirror(det: Detections, width: int) -> Detections:
+    """Detections of a mirrored image of ``width`` pixels, in the original image's pixels."""
+    boxes, keypoints = mirror_labels(det.boxes, det.keypoints, width)
     return Detections(boxes, det.scores.copy(), keypoints, image_size=det.image_size)
 
 

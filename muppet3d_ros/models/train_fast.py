@@ -20,7 +20,8 @@ import cv2
 import numpy as np
 import torch
 
-from ..core.keypoints import FLIP_INDEX, NUM_KEYPOINTS
+from ..core.flip_test import mirror_labels
+from ..core.keypoints import NUM_KEYPOINTS
 from .base import WeightsError
 from .coco import CocoImage, read_image
 from .fast_pose import (
@@ -70,9 +71,7 @@ def augment(sample: Sample, rng: np.random.Generator) -> Sample:
     kp[..., 1] = kp[..., 1] * s + ty
     if rng.random() < 0.5:
         image = image[:, ::-1]
-        boxes = np.stack([w - boxes[:, 2], boxes[:, 1], w - boxes[:, 0], boxes[:, 3]], 1)
-        kp[..., 0] = w - kp[..., 0]
-        kp = kp[:, FLIP_INDEX]
+        boxes, kp = mirror_labels(boxes, kp, w)
     out_of_image = (kp[..., 0] < 0) | (kp[..., 0] >= w) | (kp[..., 1] < 0) | (kp[..., 1] >= h)
     kp[out_of_image, 2] = 0
     centre = (boxes[:, :2] + boxes[:, 2:]) / 2
