@@ -13,6 +13,12 @@
     calibration_unit_scale: 0.0
     # Frame of the published poses and markers (REP-103, metres, z up).
     world_frame: world
+    # Keypoint layout: a shipped skeleton (pigeon, mouse, fly, human; muppet3d_ros/skeletons/)
+    # or the path of a skeleton YAML. Tracks are reordered to it by the names they carry
+    # (messages of other names are rejected: rejected/keypoint_names); poses carry its
+    # names, markers its edges, and its body length scales the distance gates. Nodes
+    # started by the launch file, graph_node or the demo take config/graph.yaml's instead.
+    skeleton: pigeon
     # Identity mode: reassociate | cluster_once | paper. Empty: algorithm.identity.mode.
     mode: ""
     # QoS of the tracks subscriptions: reliable | best_effort | sensor_data.
@@ -86,13 +92,15 @@
         require_confirmed_tracks: true
         # Identities unseen this long are retired (IDs are never reused) (s).
         retire_after_s: 3.0
-        # A 3D candidate with a keypoint below/above these heights (world z, floor
-        # at 0) is no animal: a wrong cross-view pairing is off its true depth (m).
+        # A 3D candidate with a keypoint below/above these heights above the floor
+        # is no animal: a wrong cross-view pairing is off its true depth (m). Only
+        # where the world's up axis and floor are known (the world section).
         min_height_m: -0.03
         max_height_m: 3.0
-        # A 3D candidate's largest keypoint distance must lie within these (m).
-        min_body_size_m: 0.08
-        max_body_size_m: 0.6
+        # A 3D candidate's largest keypoint distance must lie within these (m);
+        # .nan: the skeleton's size priors (its file's size: min_body_m, max_body_m).
+        min_body_size_m: .nan
+        max_body_size_m: .nan
         # An identity's views agree when its keypoints reproject within this many
         # box sizes of its detections (mean); right pairings stay near the noise.
         max_view_disagreement: 0.2
@@ -167,3 +175,17 @@
         prior_std_m: 0.02
         # Factor on the confidence of a placed keypoint.
         placed_confidence: 0.3
+      world:
+        # The world frame's up axis and floor (core/world.py WorldConfig): the
+        # height gates need both. [] / .nan: from the calibration where it declares
+        # them (our YAML's up/floor_m, 3D-POP's Vicon world), else estimated from
+        # where the animals walk. The simulator's world: up [0.0, 0.0, 1.0], floor 0.0.
+        up: []
+        floor_m: .nan
+        # Estimate what neither gives (logged as an identity event when found).
+        estimate: true
+        # Animal poses the estimate waits for.
+        estimate_samples: 60
+        # Accept the floor only where the animals' spread across it is at most this
+        # fraction of their spread along it.
+        max_flatness: 0.25

@@ -13,9 +13,9 @@ from muppet3d_ros.core.calibration import (
     CalibrationError,
     load_calibration,
     load_partial_calibration,
-    plausibility_problems,
     save_calibration,
 )
+from muppet3d_ros.core.calibration_health import calibration_problems
 
 EXAMPLE = "config/calibration_example.yaml"
 
@@ -71,20 +71,23 @@ def test_fisheye_camera_info_and_strict_loading_say_what_to_do(tmp_path):
 
 def test_plausibility_flags_wrong_units_and_focal_lengths(tmp_path):
     rig = load_calibration(EXAMPLE)
-    assert plausibility_problems(rig) == []
+    assert calibration_problems(rig) == []
     # An Anipose file in metres without [metadata] unit_scale is read as millimetres.
     save_calibration(rig, tmp_path / "m.toml", unit_scale=1.0)
     text = (tmp_path / "m.toml").read_text().split("[metadata]")[0]
     (tmp_path / "m.toml").write_text(text)
-    kinds = [k for k, _ in plausibility_problems(load_calibration(tmp_path / "m.toml"))]
+    kinds = [p.kind for p in calibration_problems(load_calibration(tmp_path / "m.toml"))]
     assert kinds == ["unit"]
-    assert plausibility_problems(load_calibration(tmp_path / "m.toml", unit_scale=1.0)) == []
+    assert calibration_problems(load_calibration(tmp_path / "m.toml", unit_scale=1.0)) == []
     rig["cam2"].K[0, 0] = 8.0  # a focal length in millimetres
     rig["cam3"].K[0, 2] = 2500.0  # K of a larger image
-    problems = plausibility_problems(rig)
-    assert [k for k, _ in problems] == ["intrinsics", "intrinsics"]
-    assert "'cam2': focal length fx = 8 px" in problems[0][1]
-    assert "'cam3': principal point" in problems[1][1]
+    problems = calibration_problems(rig)
+    assert [(p.kind, p.cameras) for p in problems] == [
+        ("intrinsics", ("cam2",)),
+        ("intrinsics", ("cam3",)),
+    ]
+    assert "'cam2': focal length fx = 8 px" in problems[0].text
+    assert "'cam3': principal point" in problems[1].text
 
 
 def test_complete_files_need_no_camera_info():

@@ -14,6 +14,7 @@ from muppet3d_ros.core.fusion import (
     STATE_TENTATIVE,
     Fusion,
     FusionConfig,
+    flat_fields,
 )
 from muppet3d_ros.core.sync import FrameSet
 
@@ -109,8 +110,11 @@ def test_config_from_nested_or_dotted_keys_and_yaml():
         FusionConfig.from_dict({"foo": 1})
     with pytest.raises(ValueError, match="mode 'ours' is unknown"):
         FusionConfig.from_dict({"identity.mode": "ours"})
-    # The shipped parameter file states every default explicitly.
-    assert FusionConfig.from_yaml(CONFIG_YAML) == FusionConfig()
+    # The shipped parameter file states every default explicitly (NaN: "not given").
+    shipped, default = flat_fields(FusionConfig.from_yaml(CONFIG_YAML)), flat_fields(FusionConfig())
+    assert shipped.keys() == default.keys()
+    for key, value in default.items():
+        assert shipped[key] == value or (value != value and shipped[key] != shipped[key]), key
 
 
 def test_garbage_detections_are_not_used_and_do_not_crash():

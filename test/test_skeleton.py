@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from muppet3d_ros.core.keypoints import BOTTOM_KEEL, NUM_KEYPOINTS
-from muppet3d_ros.core.skeleton import BONES, SkeletonBank, SkeletonConfig
+from muppet3d_ros.core.keypoints import BOTTOM_KEEL, NUM_KEYPOINTS, PIGEON
+from muppet3d_ros.core.skeleton import SkeletonBank, SkeletonConfig
+
+BONES = PIGEON.bones
 
 
 def _pose(rng: np.random.Generator) -> np.ndarray:

@@ -5,6 +5,8 @@ Three sources are read by :func:`load_calibration`, chosen from the path:
 ``*.yaml`` / ``*.yml`` -- our own schema, metres throughout::
 
     world_frame: world            # frame the extrinsics refer to (default "world")
+    up: [0, 0, 1]                 # optional: the up axis in that frame
+    floor_m: 0.0                  # optional: the floor's height along up (file units)
     cameras:
       - name: cam0                # unique; also the camera's topic namespace
         frame_id: cam0_optical_frame   # optional, default <name>_optical_frame
@@ -25,11 +27,13 @@ Three sources are read by :func:`load_calibration`, chosen from the path:
   millimetres. The scale to metres is, in order: the ``unit_scale`` argument,
   ``[metadata] unit_scale`` (metres per file unit, written by
   :func:`save_calibration`), else 0.001 (millimetres) with a logged note.
+  ``[metadata] up`` and ``floor_m`` declare the up axis and floor, as in YAML.
 
 a directory -- a 3D-POP sequence (or its ``CalibrationInfo`` folder) holding
   ``{Trial}-Cam{k}-Intrinsics.p`` = pickle ``(K 3x3, dist 1x5)`` and
   ``{Trial}-Cam{k}-Extrinsics.p`` = pickle ``(rvec, tvec)``, world to camera
-  in millimetres (``unit_scale`` default 0.001). Cameras are named
+  in millimetres (``unit_scale`` default 0.001), in the Vicon world (z up,
+  floor at 0). Cameras are named
   ``cam{k}``; the image size is 3840x2160 unless ``image_size`` says otherwise.
 
 Every camera is validated; problems raise :class:`CalibrationError` naming the
@@ -53,6 +57,7 @@ import numpy as np
 import yaml
 
 from muppet3d_ros.core.camera import Camera, Rig
+from muppet3d_ros.core.world import WorldFrame
 
 log = logging.getLogger(__name__)
 
@@ -179,7 +184,9 @@ def make_camera(
     return Camera(name=name, width=w, height=h, K=K, dist=d, R=R, t=t, frame_id=frame_id)
 
 
-def _make_rig(cameras: list[Camera], world_frame: Any, source: str) -> Rig:
+def _make_rig(
+    cameras: list[Camera], world_frame: Any, source: str, world: WorldFrame | None = None
+) -> Rig:
     if not cameras:
         raise _err(source, None, "cameras", "no cameras found; a rig needs at least one")
     if not isinstance(world_frame, str) or not world_frame:
@@ -188,7 +195,23 @@ def _make_rig(cameras: list[Camera], world_frame: Any, source: str) -> Rig:
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
         raise _err(source, dupes[0], "name", f"duplicate camera names {dupes}; rename them")
-    return Rig(cameras, world_frame)
+    return Rig(cameras, world_frame, world or WorldFrame())
+
+
+def _declared_world(entry: Mapping[str, Any], source: str, scale: float) -> WorldFrame:
+    """The ``up`` axis and ``floor_m`` (file units) a calibration declares; unknown where absent."""
+    up = entry.get("up")
+    floor = entry.get("floor_m")
+    if up is None and floor is None:
+        return WorldFrame()
+    try:
+        return WorldFrame(
+            None if up is None else np.asarray(up, dtype=np.float64),
+            None if floor is None else float(floor) * scale,
+            f"declared by {source}",
+        )
+    except (TypeError, ValueError) as exc:
+        raise _err(source, None, "up/floor_m", f"{exc}; give up: [x, y, z], floor_m: h") from None
 
 
 def _require(entry: Mapping[str, Any], key: str, source: str, cam: str | None) -> Any:
@@ -221,8 +244,8 @@ def _pose_only(source: str, entry: Mapping[str, Any], scale: float) -> dict[str,
 
 def _read_yaml(
     path: Path, unit_scale: float | None
-) -> tuple[list[Camera], dict[str, dict[str, Any]], str, list[str]]:
-    """Complete cameras, poses of cameras without ``K``, world frame, file's camera order."""
+) -> tuple[list[Camera], dict[str, dict[str, Any]], str, list[str], WorldFrame]:
+    """Complete cameras, poses of cameras without ``K``, world frame, camera order, up/floor."""
     source = str(path)
     try:
         doc = yaml.safe_load(path.read_text())
@@ -258,11 +281,12 @@ def _read_yaml(
         )
         cam.t = cam.t * scale
         cameras.append(cam)
-    return cameras, poses, doc.get("world_frame", "world"), order
+    world = _declared_world(doc, source, scale)
+    return cameras, poses, doc.get("world_frame", "world"), order, world
 
 
 def _load_yaml(path: Path, unit_scale: float | None) -> Rig:
-    cameras, poses, world_frame, _ = _read_yaml(path, unit_scale)
+    cameras, poses, world_frame, _, world = _read_yaml(path, unit_scale)
     if poses:
         raise _err(
             str(path),
@@ -271,7 +295,7 @@ def _load_yaml(path: Path, unit_scale: float | None) -> Rig:
             "is missing; add it, or run the fusion node, which takes the intrinsics of "
             f"cameras without K from their camera_info topics (cameras without K: {sorted(poses)})",
         )
-    return _make_rig(cameras, world_frame, str(path))
+    return _make_rig(cameras, world_frame, str(path), world)
 
 
 def _trimmed_dist(cam: Camera) -> list[float]:
@@ -281,9 +305,20 @@ def _trimmed_dist(cam: Camera) -> list[float]:
     return [float(v) for v in d[:n]]
 
 
+def _world_fields(world: WorldFrame, unit_scale: float) -> dict[str, Any]:
+    """``up`` and ``floor_m`` (file units) for a file, where known."""
+    out: dict[str, Any] = {}
+    if world.up is not None:
+        out["up"] = [float(v) for v in world.up]
+    if world.floor_m is not None:
+        out["floor_m"] = world.floor_m / unit_scale
+    return out
+
+
 def _save_yaml(rig: Rig, path: Path) -> None:
     doc = {
         "world_frame": rig.world_frame,
+        **_world_fields(rig.world, 1.0),
         "cameras": [
             {
                 "name": c.name,
@@ -350,7 +385,8 @@ def _load_toml(path: Path, unit_scale: float | None) -> Rig:
         )
         cam.t = cam.t * unit_scale
         cameras.append(cam)
-    return _make_rig(cameras, "world", source)
+    world = _declared_world(meta if isinstance(meta, dict) else {}, source, unit_scale)
+    return _make_rig(cameras, "world", source, world)
 
 
 def _toml_value(value: Any) -> str:
@@ -380,7 +416,9 @@ def _save_toml(rig: Rig, path: Path, unit_scale: float) -> None:
         lines.append(f"[cam_{i}]")
         lines += [f"{k} = {_toml_value(v)}" for k, v in fields.items()]
         lines.append("")
-    lines += ["[metadata]", f"unit_scale = {_toml_value(unit_scale)}", ""]
+    lines += ["[metadata]", f"unit_scale = {_toml_value(unit_scale)}"]
+    lines += [f"{k} = {_toml_value(v)}" for k, v in _world_fields(rig.world, unit_scale).items()]
+    lines.append("")
     path.write_text("\n".join(lines))
 
 
@@ -485,7 +523,9 @@ def _load_pop3d(
         )
         cam.t = cam.t * scale
         cameras.append(cam)
-    return _make_rig(cameras, "world", str(folder))
+    # 3D-POP's world is its Vicon system's: z up, the floor at 0.
+    vicon = WorldFrame(np.array([0.0, 0.0, 1.0]), 0.0, "3D-POP's Vicon world")
+    return _make_rig(cameras, "world", str(folder), vicon)
 
 
 # --- public API -------------------------------------------------------------------------------
@@ -635,6 +675,7 @@ class PartialCalibration:
     world_frame: str
     source: str
     order: list[str]
+    world: WorldFrame = dataclasses.field(default_factory=WorldFrame)
 
     @property
     def names(self) -> list[str]:
@@ -668,7 +709,9 @@ class PartialCalibration:
             # A frame id written in the file wins over the driver's.
             cam.frame_id = self.poses[cam.name]["frame_id"] or cam.frame_id
         by_name = {c.name: c for c in [*self.cameras, *from_infos]}
-        return _make_rig([by_name[n] for n in self.order], self.world_frame, self.source)
+        return _make_rig(
+            [by_name[n] for n in self.order], self.world_frame, self.source, self.world
+        )
 
 
 def load_partial_calibration(
@@ -680,7 +723,7 @@ def load_partial_calibration(
     """
     path = Path(path)
     if path.suffix.lower() in (".yaml", ".yml") and path.is_file():
-        cameras, poses, world_frame, order = _read_yaml(path, unit_scale)
+        cameras, poses, world_frame, order, world = _read_yaml(path, unit_scale)
         if not order:
             raise _err(str(path), None, "cameras", "no cameras found; a rig needs at least one")
         dupes = sorted({n for n in order if order.count(n) > 1})
@@ -688,62 +731,6 @@ def load_partial_calibration(
             raise _err(str(path), dupes[0], "name", f"duplicate camera names {dupes}; rename them")
         if not isinstance(world_frame, str) or not world_frame:
             raise _err(str(path), None, "world_frame", f"is {world_frame!r}; expected a frame name")
-        return PartialCalibration(cameras, poses, world_frame, str(path), order)
+        return PartialCalibration(cameras, poses, world_frame, str(path), order, world)
     rig = load_calibration(path, unit_scale)
-    return PartialCalibration(list(rig), {}, rig.world_frame, str(path), rig.names)
-
-
-# Plausible span of a rig's camera centres (m): a loft or a lab room, not a
-# tabletop of millimetres nor kilometres (a unit read as the wrong one is 1000x off).
-PLAUSIBLE_RIG_SPAN_M = (0.05, 100.0)
-# Plausible fx / image width: a horizontal field of view between about 2 and 170 degrees.
-PLAUSIBLE_FOCAL_PER_WIDTH = (0.05, 30.0)
-
-
-def plausibility_problems(rig: Rig) -> list[tuple[str, str]]:
-    """Signs of a wrong unit or image size, as ``(kind, text)``; ``kind`` is "unit" or "intrinsics".
-
-    Nothing here is an error (a rig can be odd on purpose); a caller warns and
-    names the setting that would fix it.
-    """
-    problems: list[tuple[str, str]] = []
-    if len(rig) >= 2:
-        centres = np.array([c.center for c in rig])
-        span = float(np.linalg.norm(centres[:, None] - centres[None], axis=-1).max())
-        lo, hi = PLAUSIBLE_RIG_SPAN_M
-        if span < lo:
-            problems.append(
-                (
-                    "unit",
-                    f"camera centres are at most {span * 1000:.3g} mm apart; translations are "
-                    "likely in a larger unit than assumed (metres read as millimetres?)",
-                )
-            )
-        elif span > hi:
-            problems.append(
-                (
-                    "unit",
-                    f"camera centres are up to {span:.4g} m apart; translations are likely in "
-                    "a smaller unit than assumed (millimetres read as metres?)",
-                )
-            )
-    lo, hi = PLAUSIBLE_FOCAL_PER_WIDTH
-    for c in rig:
-        fx, cx, cy = c.K[0, 0], c.K[0, 2], c.K[1, 2]
-        if not lo <= fx / c.width <= hi:
-            problems.append(
-                (
-                    "intrinsics",
-                    f"camera {c.name!r}: focal length fx = {fx:.4g} px for an image {c.width} px "
-                    "wide is implausible (K in millimetres, or a wrong image size?)",
-                )
-            )
-        if not (0 <= cx <= c.width and 0 <= cy <= c.height):
-            problems.append(
-                (
-                    "intrinsics",
-                    f"camera {c.name!r}: principal point ({cx:.1f}, {cy:.1f}) lies outside the "
-                    f"{c.width}x{c.height} image (K calibrated at another resolution?)",
-                )
-            )
-    return problems
+    return PartialCalibration(list(rig), {}, rig.world_frame, str(path), rig.names, rig.world)

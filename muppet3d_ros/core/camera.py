@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from .world import WorldFrame
+
 
 def _distort(n: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
     """OpenCV lens model: normalised ``n (C, 2, P)`` (rows x, y) to distorted pixels ``(C, 2, P)``.
@@ -186,10 +188,15 @@ class RigArrays:
 
 @dataclass
 class Rig:
-    """The cameras of one recording set-up, sharing a world frame."""
+    """The cameras of one recording set-up, sharing a world frame.
+
+    ``world`` is the frame's up axis and floor where the calibration declares
+    them (:class:`~muppet3d_ros.core.world.WorldFrame`; unknown by default).
+    """
 
     cameras: list[Camera]
     world_frame: str = "world"
+    world: WorldFrame = field(default_factory=WorldFrame, compare=False)
     _index: dict[str, int] = field(init=False, repr=False)
     _arrays: tuple[list[object], RigArrays] | None = field(
         init=False, repr=False, compare=False, default=None
@@ -225,7 +232,7 @@ class Rig:
 
     def subset(self, names: Sequence[str]) -> Rig:
         """A rig of the named cameras, in the given order."""
-        return Rig([self[n] for n in names], self.world_frame)
+        return Rig([self[n] for n in names], self.world_frame, self.world)
 
     @property
     def arrays(self) -> RigArrays:

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .keypoints import KEYPOINT_NAMES, NUM_KEYPOINTS
+from .keypoints import KEYPOINT_NAMES, Skeleton
 
 TRACK_ID_NONE = -1
 
@@ -19,13 +19,14 @@ class Detections:
         boxes: ``(N, 4)`` float, ``x1, y1, x2, y2`` in pixels.
         scores: ``(N,)`` float in [0, 1].
         keypoints: ``(N, K, 3)`` float, ``x, y, confidence`` per keypoint in
-            canonical order; NaN ``x, y`` and confidence 0 where missing.
+            the order of ``keypoint_names``; NaN ``x, y`` and confidence 0 where missing.
         track_ids: ``(N,)`` int64, :data:`TRACK_ID_NONE` before tracking.
         confirmed: ``(N,)`` bool, whether the track is confirmed.
         stamp_ns: exposure time of the source image, nanoseconds.
         camera: camera name in the rig calibration.
         frame_id: optical frame of the camera.
         image_size: ``(width, height)`` of the source image in pixels.
+        keypoint_names: the keypoints' order (the default skeleton's by default).
     """
 
     boxes: np.ndarray
@@ -59,12 +60,25 @@ class Detections:
     @classmethod
     def empty(cls, **meta: object) -> Detections:
         """No detections (a normal frame, not an error)."""
+        names = meta.get("keypoint_names", KEYPOINT_NAMES)
         return cls(
             np.zeros((0, 4)),
             np.zeros(0),
-            np.zeros((0, NUM_KEYPOINTS, 3)),
+            np.zeros((0, len(names), 3)),  # type: ignore[arg-type]
             **meta,  # type: ignore[arg-type]
         )
+
+    def reordered(self, skeleton: Skeleton) -> Detections:
+        """These detections with their keypoints in ``skeleton``'s order.
+
+        Raises :class:`~muppet3d_ros.core.keypoints.SkeletonError` where the
+        names are not a permutation of the skeleton's.
+        """
+        index = skeleton.reorder_index(self.keypoint_names)
+        out = self.select(slice(None))
+        out.keypoints = self.keypoints[:, index]
+        out.keypoint_names = skeleton.keypoints
+        return out
 
     def select(self, mask: np.ndarray) -> Detections:
         """The subset selected by a boolean mask or index array, metadata kept."""

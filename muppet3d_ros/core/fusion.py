@@ -24,7 +24,7 @@ import yaml
 from .camera import Rig
 from .detections import Detections, box_size
 from .identity import Association, IdentityConfig, IdentityManager
-from .keypoints import NUM_KEYPOINTS
+from .keypoints import PIGEON, Skeleton, SkeletonError
 from .paper import triangulate_paper
 from .skeleton import SkeletonBank, SkeletonConfig
 from .smoothing import PoseFilterBank, SmoothingConfig
@@ -37,6 +37,7 @@ from .triangulation import (
     DEFAULT_WEIGHT_FLOOR,
     triangulate,
 )
+from .world import FloorEstimator, WorldConfig, WorldFrame, resolve_world
 
 STATE_TENTATIVE = 0
 STATE_CONFIRMED = 1
@@ -80,12 +81,15 @@ class FusionConfig:
         motion_compensation: move each view taken away from the frame set's
             stamp (free-running shutters) to that stamp with the identity's
             filtered velocity before triangulating (see :meth:`Fusion.step`).
+        world: the world frame's up axis and floor
+            (:class:`~muppet3d_ros.core.world.WorldConfig`).
     """
 
     identity: IdentityConfig = field(default_factory=IdentityConfig)
     triangulation: TriangulationConfig = field(default_factory=TriangulationConfig)
     smoothing: SmoothingConfig = field(default_factory=SmoothingConfig)
     skeleton: SkeletonConfig = field(default_factory=SkeletonConfig)
+    world: WorldConfig = field(default_factory=WorldConfig)
     confirm_frames: int = 3
     confidence_window: int = 30
     motion_compensation: bool = True
@@ -95,6 +99,7 @@ class FusionConfig:
         "triangulation": TriangulationConfig,
         "smoothing": SmoothingConfig,
         "skeleton": SkeletonConfig,
+        "world": WorldConfig,
     }
 
     @classmethod
@@ -172,6 +177,7 @@ class FusionOutput:
         table_changed: whether the identity table changed in this step.
         events: the table's changes, human readable.
         problems: bad input met in this step (and skipped), human readable.
+        world: the world frame's up axis and floor as known after this step.
     """
 
     stamp_ns: int
@@ -185,6 +191,7 @@ class FusionOutput:
     table_changed: bool
     events: list[str]
     problems: list[str] = field(default_factory=list)
+    world: WorldFrame = field(default_factory=WorldFrame)
 
 
 #: Dotted parameters (prefixes) a running :class:`Fusion` keeps from its start: the
@@ -197,12 +204,19 @@ FIXED_ONCE_RUNNING = (
     "smoothing.",
     "confidence_window",
     "skeleton.min_samples",
+    "world.",
 )
 
 
 def fixed_once_running(name: str) -> bool:
     """Whether the dotted parameter ``name`` (``"skeleton.enabled"``) is fixed at start-up."""
     return name.startswith(FIXED_ONCE_RUNNING)
+
+
+def _differs(a: Any, b: Any) -> bool:
+    """``a != b``, where two NaNs (a parameter's "not given") are the same."""
+    both_nan = isinstance(a, float) and isinstance(b, float) and a != a and b != b
+    return not both_nan and a != b
 
 
 def flat_fields(config: Any, prefix: str = "") -> dict[str, Any]:
@@ -220,17 +234,62 @@ def flat_fields(config: Any, prefix: str = "") -> dict[str, Any]:
 
 
 class Fusion:
-    """Per-frame-set fusion of tracked 2D poses of several cameras into 3D poses with identities."""
+    """Per-frame-set fusion of tracked 2D poses of several cameras into 3D poses with identities.
 
-    def __init__(self, rig: Rig, config: FusionConfig | None = None):
+    ``skeleton`` is the animals' keypoint layout: every view's keypoints are
+    taken in its order (reordered by name where a view declares another
+    order), and the distance gates, filter noise and bone tolerances, tuned on
+    pigeons, are scaled by its size.
+    """
+
+    def __init__(self, rig: Rig, config: FusionConfig | None = None, skeleton: Skeleton = PIGEON):
         self.rig = rig
         self.config = config or FusionConfig()
+        self.skeleton = skeleton
         self.identity = IdentityManager(
-            rig, self.config.identity, self.config.confidence_window, self.config.confirm_frames
+            rig,
+            self.config.identity,
+            self.config.confidence_window,
+            self.config.confirm_frames,
+            skeleton,
         )
         self.counters: dict[str, int] = {"frame_sets": 0, "unknown_camera": 0, "bad_keypoints": 0}
-        self._filters = PoseFilterBank(self.config.smoothing, NUM_KEYPOINTS)
-        self._skeleton = SkeletonBank(self.config.skeleton)
+        self._filters = PoseFilterBank(
+            self.config.smoothing.scaled(skeleton.scale), skeleton.num_keypoints
+        )
+        self._skeleton = SkeletonBank(self.config.skeleton, skeleton)
+        k = skeleton.num_keypoints
+        self._no_detection = np.concatenate(
+            [np.full((1, k, 2), np.nan), np.zeros((1, k, 1))], axis=-1
+        )
+        self._set_world()
+
+    def _set_world(self) -> None:
+        """The world frame from the parameters and the calibration; an estimator for the rest."""
+        self.world = resolve_world(self.config.world, self.rig.world)
+        self.identity.world = self.world
+        self._floor = (
+            FloorEstimator(
+                self.config.world,
+                np.array([c.center for c in self.rig]),
+                self.skeleton.body_length_m,
+            )
+            if self.config.world.estimate and not self.world.known
+            else None
+        )
+
+    def _learn_world(self, poses: np.ndarray) -> list[str]:
+        """Feed the floor estimator confirmed poses; once it has an estimate, use it."""
+        if self._floor is None:
+            return []
+        self._floor.add(poses)
+        found = self._floor.estimate(self.world.up)
+        if found is None:
+            return []
+        self.world = found
+        self.identity.world = found
+        self._floor = None
+        return [f"world frame: {found.describe()}"]
 
     def reset(self) -> None:
         """Forget all identities and filters (a restarted source); IDs are not reused."""
@@ -246,7 +305,8 @@ class Fusion:
                 (nothing is applied then).
         """
         old = flat_fields(self.config)
-        fixed = [k for k, v in flat_fields(config).items() if v != old[k] and fixed_once_running(k)]
+        new = flat_fields(config)
+        fixed = [k for k, v in new.items() if _differs(v, old[k]) and fixed_once_running(k)]
         if fixed:
             raise ValueError(
                 f"{fixed} cannot change while the fusion runs: what they configure is "
@@ -265,6 +325,7 @@ class Fusion:
         """
         self.rig = rig
         self.identity.rig = rig
+        self._set_world()
         self.reset()
 
     def _clean_views(
@@ -279,13 +340,13 @@ class Fusion:
                     "(check the calibration and the tracker namespaces)"
                 )
                 continue
-            if det.keypoints.shape[1] != NUM_KEYPOINTS:
-                self.counters["bad_keypoints"] += 1
-                problems.append(
-                    f"view {name!r} has {det.keypoints.shape[1]} keypoints per animal, "
-                    f"expected {NUM_KEYPOINTS} in canonical order; skipped"
-                )
-                continue
+            if tuple(det.keypoint_names) != self.skeleton.keypoints:
+                try:
+                    det = det.reordered(self.skeleton)
+                except SkeletonError as exc:
+                    self.counters["bad_keypoints"] += 1
+                    problems.append(f"view {name!r}: {exc}; skipped")
+                    continue
             out[name] = det
         return out
 
@@ -350,6 +411,7 @@ class Fusion:
             np.where(self.identity.confirmed(assoc.ids), STATE_CONFIRMED, STATE_TENTATIVE),
             STATE_COASTING,
         ).astype(np.uint8)
+        events = assoc.events + self._learn_world(points[state == STATE_CONFIRMED])
         return FusionOutput(
             stamp_ns=t,
             ids=assoc.ids,
@@ -360,8 +422,9 @@ class Fusion:
             state=state,
             table=self.identity.table(),
             table_changed=assoc.changed,
-            events=assoc.events,
+            events=events,
             problems=problems,
+            world=self.world,
         )
 
     def _to_set_instant(
@@ -405,19 +468,15 @@ class Fusion:
         sizes = [len(views[n]) if n in views else 0 for n in names]
         offsets = np.cumsum([0, *sizes[:-1]])
         missing = sum(sizes)
-        stacked = np.concatenate([*(views[n].keypoints for n in present), _NO_DETECTION])
+        stacked = np.concatenate([*(views[n].keypoints for n in present), self._no_detection])
         boxes = np.concatenate([*(views[n].boxes for n in present), _NO_BOX])
         rows = np.where(assoc.det_index >= 0, assoc.det_index + offsets[:, None], missing)
         kp = stacked[rows]  # (C, M, K, 3)
         return kp[..., :2], kp[..., 2], box_size(boxes)[rows]
 
 
-#: The keypoints and box of "no detection" in :meth:`Fusion._gather`.
-_NO_DETECTION = np.concatenate(
-    [np.full((1, NUM_KEYPOINTS, 2), np.nan), np.zeros((1, NUM_KEYPOINTS, 1))], axis=-1
-)
+#: The box of "no detection" in :meth:`Fusion._gather`.
 _NO_BOX = np.full((1, 4), np.nan)
-_NO_DETECTION.flags.writeable = False
 _NO_BOX.flags.writeable = False
 
 

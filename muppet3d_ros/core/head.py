@@ -1,9 +1,10 @@
-"""Head position and gaze direction of a bird from its 3D keypoints.
+"""Head position and gaze direction of an animal from its 3D keypoints.
 
-The head frame: x forward (nose -> beak), y to the bird's left (right eye ->
-left eye, made orthogonal to x), z up (x cross y). A pigeon's eyes look
-sideways, so "gaze" here is the head's forward axis, the direction a VR
-stimulus is usually placed relative to.
+The skeleton's ``head`` names the keypoints (:class:`~muppet3d_ros.core.keypoints.HeadKeypoints`).
+The head frame: x forward (back -> front: a pigeon's nose -> beak), y to the
+animal's left (right -> left keypoint, made orthogonal to x), z up (x cross
+y). A pigeon's eyes look sideways, so "gaze" here is the head's forward axis,
+the direction a VR stimulus is usually placed relative to.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .keypoints import BEAK, LEFT_EYE, NOSE, RIGHT_EYE
+from .keypoints import PIGEON, Skeleton, SkeletonError
 
 
 @dataclass
@@ -48,26 +49,43 @@ def rotation_to_quaternion(R: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q)
 
 
-def head_pose(keypoints: np.ndarray) -> HeadPose | None:
-    """The head pose from ``(K, 3)`` canonical keypoints, or None when the head is not seen.
+def head_pose(
+    keypoints: np.ndarray, skeleton: Skeleton = PIGEON, up: np.ndarray | None = None
+) -> HeadPose | None:
+    """The head pose from ``(K, 3)`` keypoints in ``skeleton``'s order, or None when not seen.
 
-    Needs the beak and the nose; the eyes, when both are present, fix the roll
-    and join the head position (the mean of the head keypoints present).
+    Needs the head's front and back; the left and right keypoints, when both
+    are present, fix the roll (without them the head is kept level about
+    ``up``, the world's up axis: REP-103's z by default); the head position is
+    the mean of the head keypoints present. Raises
+    :class:`~muppet3d_ros.core.keypoints.SkeletonError` when the skeleton declares no head.
     """
+    if skeleton.head is None:
+        raise SkeletonError(
+            f"skeleton {skeleton.name!r} declares no head (its file's 'head:' entry); "
+            "a head pose needs at least its front and back keypoints"
+        )
     with np.errstate(all="ignore"):  # non-finite input ends in None, not in a warning
-        return _head_pose(np.asarray(keypoints, dtype=np.float64))
+        up = _Z_UP if up is None else np.asarray(up, dtype=np.float64)
+        return _head_pose(np.asarray(keypoints, dtype=np.float64), skeleton, up)
 
 
-def _head_pose(kp: np.ndarray) -> HeadPose | None:
-    forward = _unit(kp[BEAK] - kp[NOSE])
+_Z_UP = np.array([0.0, 0.0, 1.0])
+
+
+def _head_pose(kp: np.ndarray, skeleton: Skeleton, up: np.ndarray) -> HeadPose | None:
+    h = skeleton.head
+    assert h is not None
+    forward = _unit(kp[h.front] - kp[list(h.back)].mean(axis=0))
     if forward is None:
         return None
-    head = kp[[BEAK, NOSE, LEFT_EYE, RIGHT_EYE]]
+    head = kp[list(h.indices)]
     position = np.nanmean(head[np.isfinite(head).all(axis=1)], axis=0)
-    lateral = kp[LEFT_EYE] - kp[RIGHT_EYE]
+    no_pair = h.left is None or h.right is None
+    lateral = np.full(3, np.nan) if no_pair else kp[h.left] - kp[h.right]
     left = _unit(lateral - forward * float(lateral @ forward))
     if left is None:  # eyes missing: keep the head level (no roll)
-        left = _unit(np.cross(np.array([0.0, 0.0, 1.0]), forward))
+        left = _unit(np.cross(up, forward))
         if left is None:  # looking straight up or down
             left = np.array([0.0, 1.0, 0.0])
     up = np.cross(forward, left)

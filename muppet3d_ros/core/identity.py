@@ -55,6 +55,7 @@ above, so a switch costs no wrong triangulations, only a late table update.
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -64,8 +65,9 @@ from scipy.optimize import linear_sum_assignment
 
 from .camera import Rig
 from .detections import Detections, box_size
-from .keypoints import KEYPOINT_NAMES
+from .keypoints import PIGEON, Skeleton
 from .paper import MATCH_KEYPOINTS, PaperMatcher
+from .world import WorldFrame
 
 MODES = ("reassociate", "cluster_once", "paper")
 #: Old mode names, still accepted: old name -> current name.
@@ -107,12 +109,18 @@ class IdentityConfig:
         paper_reference_camera: rig index of the camera ``paper`` mode re-matches
             through: 0 as TrackingInference.py, 1 as Eval_KPRCNN.py.
         min_height_m, max_height_m: a 3D candidate with a keypoint below or
-            above these heights (world z, floor at 0) is not an animal: pairing
+            above these heights above the floor is not an animal: pairing
             two animals' detections across two views the wrong way round puts
-            the "animal" off its true depth, often under the floor.
+            the "animal" off its true depth, often under the floor. Applied
+            only where the world's up axis and floor are known
+            (:mod:`~muppet3d_ros.core.world`).
         min_body_size_m, max_body_size_m: the largest distance between a 3D
-            candidate's keypoints must lie within these (a pigeon is about 0.3 m
-            from beak to tail; a wrong pairing shrinks or stretches it).
+            candidate's keypoints must lie within these (a wrong pairing shrinks
+            or stretches the animal); NaN: the skeleton's size priors.
+
+    Lengths (``*_m``) are for a pigeon-sized animal; :class:`AnimalGates`
+    multiplies them by the skeleton's :attr:`~muppet3d_ros.core.keypoints.Skeleton.scale`
+    (all but ``max_height_m``, a property of the room).
     """
 
     mode: str = "reassociate"
@@ -132,8 +140,8 @@ class IdentityConfig:
     paper_reference_camera: int = 0
     min_height_m: float = -0.03
     max_height_m: float = 3.0
-    min_body_size_m: float = 0.08
-    max_body_size_m: float = 0.6
+    min_body_size_m: float = math.nan
+    max_body_size_m: float = math.nan
     max_view_disagreement: float = 0.2
     dissolve_frames: int = 10
 
@@ -167,13 +175,39 @@ class IdentityConfig:
                 "identity mode 'paper' needs IdentityConfig.num_animals (the number of "
                 "animals in the recording), as the paper's code does"
             )
-        if self.paper_match_keypoint not in KEYPOINT_NAMES:
-            raise ValueError(
-                f"IdentityConfig.paper_match_keypoint {self.paper_match_keypoint!r} is not "
-                f"one of {KEYPOINT_NAMES}"
-            )
         if self.paper_reference_camera < 0:
             raise ValueError("IdentityConfig.paper_reference_camera must be >= 0")
+
+
+@dataclass(frozen=True)
+class AnimalGates:
+    """:class:`IdentityConfig`'s distance gates for one kind of animal in one world."""
+
+    cluster_max_distance_m: float
+    candidate_max_ray_gap_m: float
+    new_identity_min_separation_m: float
+    min_body_m: float
+    max_body_m: float
+    min_height_m: float
+    max_height_m: float
+    world: WorldFrame
+
+    @classmethod
+    def of(
+        cls, config: IdentityConfig, skeleton: Skeleton = PIGEON, world: WorldFrame | None = None
+    ) -> AnimalGates:
+        """The config's lengths times the skeleton's scale; body sizes its own if not given."""
+        s = skeleton.scale
+        return cls(
+            config.cluster_max_distance_m * s,
+            config.candidate_max_ray_gap_m * s,
+            config.new_identity_min_separation_m * s,
+            skeleton.min_body_m if math.isnan(config.min_body_size_m) else config.min_body_size_m,
+            skeleton.max_body_m if math.isnan(config.max_body_size_m) else config.max_body_size_m,
+            config.min_height_m * s,
+            config.max_height_m,
+            world or WorldFrame(),
+        )
 
 
 @dataclass
@@ -231,7 +265,7 @@ def _keypoint_rays(rig: Rig, name: str, keypoints: np.ndarray, min_conf: float):
     return cam.center, d, valid
 
 
-def _pair_candidates(ray_a, ray_b, cfg: IdentityConfig):
+def _pair_candidates(ray_a, ray_b, cfg: IdentityConfig, gates: AnimalGates):
     """Midpoint triangulation of every detection pair of two views.
 
     Returns the candidate points ``(Na, Nb, K, 3)`` (NaN where a keypoint is
@@ -257,12 +291,12 @@ def _pair_candidates(ray_a, ray_b, cfg: IdentityConfig):
     points = np.where(ok[..., None], 0.5 * (p + q), np.nan)
     count = ok.sum(axis=-1)
     mean_gap = np.where(ok, gap, 0.0).sum(axis=-1) / np.maximum(count, 1)
-    feasible = (count >= cfg.min_shared_keypoints) & (mean_gap <= cfg.candidate_max_ray_gap_m)
-    return points, feasible & _plausible(points, feasible, cfg)
+    feasible = (count >= cfg.min_shared_keypoints) & (mean_gap <= gates.candidate_max_ray_gap_m)
+    return points, feasible & _plausible(points, feasible, gates)
 
 
-def _plausible(points: np.ndarray, feasible: np.ndarray, cfg: IdentityConfig) -> np.ndarray:
-    """Which candidates ``(..., K, 3)`` have an animal's height and size (:class:`IdentityConfig`).
+def _plausible(points: np.ndarray, feasible: np.ndarray, gates: AnimalGates) -> np.ndarray:
+    """Which candidates ``(..., K, 3)`` have an animal's height and size (:class:`AnimalGates`).
 
     Only the ``feasible`` ones are measured; the others come back False.
     """
@@ -270,18 +304,17 @@ def _plausible(points: np.ndarray, feasible: np.ndarray, cfg: IdentityConfig) ->
     if not feasible.any():
         return out
     pts = points[feasible]  # (F, K, 3)
-    z = pts[..., 2]
     with np.errstate(invalid="ignore"):
-        low = np.nanmin(np.where(np.isfinite(z), z, np.inf), axis=-1)
-        high = np.nanmax(np.where(np.isfinite(z), z, -np.inf), axis=-1)
         size = np.nan_to_num(np.linalg.norm(pts[:, :, None] - pts[:, None], axis=-1), nan=0.0)
     size = size.max(axis=(1, 2))
-    out[feasible] = (
-        (low >= cfg.min_height_m)
-        & (high <= cfg.max_height_m)
-        & (size >= cfg.min_body_size_m)
-        & (size <= cfg.max_body_size_m)
-    )
+    ok = (size >= gates.min_body_m) & (size <= gates.max_body_m)
+    if gates.world.known:
+        h = gates.world.heights(pts)
+        with np.errstate(invalid="ignore"):
+            low = np.nanmin(np.where(np.isfinite(h), h, np.inf), axis=-1)
+            high = np.nanmax(np.where(np.isfinite(h), h, -np.inf), axis=-1)
+        ok &= (low >= gates.min_height_m) & (high <= gates.max_height_m)
+    out[feasible] = ok
     return out
 
 
@@ -302,6 +335,7 @@ def cluster_detections(
     views: Mapping[str, Detections],
     config: IdentityConfig,
     allowed: Mapping[str, np.ndarray] | None = None,
+    gates: AnimalGates | None = None,
 ) -> list[Cluster]:
     """Group detections of several views into animals (Huang et al. 2020).
 
@@ -319,7 +353,10 @@ def cluster_detections(
         config: thresholds.
         allowed: camera name -> boolean mask of detections that may take part;
             all by default.
+        gates: the distance gates; by default ``config``'s for a pigeon in an
+            unknown world (no height gate).
     """
+    gates = gates or AnimalGates.of(config)
     names = [n for n in rig.names if n in views and len(views[n])]
     if allowed is not None:
         names = [n for n in names if np.asarray(allowed[n], bool).any()]
@@ -336,7 +373,7 @@ def cluster_detections(
     cand_points = []
     for ia, a in enumerate(names):
         for b in names[ia + 1 :]:
-            pts, feasible = _pair_candidates(rays[a], rays[b], config)
+            pts, feasible = _pair_candidates(rays[a], rays[b], config, gates)
             ii, jj = np.nonzero(feasible)
             cand_points.append(pts[ii, jj])
             cand_members += [
@@ -348,7 +385,7 @@ def cluster_detections(
     dist = mean_pose_distance(points, points)
     iu, ju = np.triu_indices(len(points), 1)
     dd = dist[iu, ju]
-    close = np.nonzero(dd < config.cluster_max_distance_m)[0]
+    close = np.nonzero(dd < gates.cluster_max_distance_m)[0]
     order = close[np.argsort(dd[close], kind="stable")]
 
     # Union of candidates; each root keeps its camera -> detection map.
@@ -463,9 +500,14 @@ class IdentityManager:
         config: IdentityConfig | None = None,
         confidence_window: int = 30,
         confirm_frames: int = 3,
+        skeleton: Skeleton = PIGEON,
+        world: WorldFrame | None = None,
     ):
         self.rig = rig
         self.config = config or IdentityConfig()
+        self.skeleton = skeleton
+        #: The world frame the height gates measure in; the fusion updates it.
+        self.world = world or WorldFrame()
         self._alpha = 1.0 / max(1, confidence_window)
         self.confirm_frames = confirm_frames
         self.reset()
@@ -483,14 +525,20 @@ class IdentityManager:
             PaperMatcher(
                 self.config.num_animals,
                 self.config.paper_match_keypoint,
-                self.config.cluster_max_distance_m,
+                self.gates.cluster_max_distance_m,
                 self.config.paper_reference_camera,
+                self.skeleton,
             )
             if self.config.mode == "paper"
             else None
         )
         if not hasattr(self, "_next_id"):
             self._next_id = 1
+
+    @property
+    def gates(self) -> AnimalGates:
+        """The distance gates of the current config, skeleton and world."""
+        return AnimalGates.of(self.config, self.skeleton, self.world)
 
     @property
     def ids(self) -> np.ndarray:
@@ -670,7 +718,8 @@ class IdentityManager:
     ) -> list[int]:
         """Cluster the allowed detections; a cluster re-acquires a lost identity or founds one."""
         new_ids = []
-        clusters = cluster_detections(self.rig, views, self.config, allowed)
+        gates = self.gates
+        clusters = cluster_detections(self.rig, views, self.config, allowed, gates)
         if not clusters:
             return new_ids
         near = np.full((len(clusters), len(ids)), np.nan)
@@ -691,7 +740,7 @@ class IdentityManager:
             if len(ids):
                 with np.errstate(invalid="ignore"):
                     m = int(np.nanargmin(np.where(np.isfinite(near[k]), near[k], np.inf)))
-                if near[k, m] < self.config.new_identity_min_separation_m:
+                if near[k, m] < gates.new_identity_min_separation_m:
                     target = int(ids[m])
                     if views_of[target] >= self.config.min_views_new:
                         continue  # an identity already triangulated: stray detections of it

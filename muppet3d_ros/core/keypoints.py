@@ -181,7 +181,8 @@ class Skeleton:
         if self.head is not None:
             h = self.head
             head: dict[str, Any] = {"front": n[h.front], "back": [n[i] for i in h.back]}
-            head.update({k: n[i] for k, i in (("left", h.left), ("right", h.right)) if i is not None})
+            sides = (("left", h.left), ("right", h.right))
+            head.update({k: n[i] for k, i in sides if i is not None})
             out["head"] = head
         return out
 

@@ -75,7 +75,7 @@ from scipy.optimize import linear_sum_assignment
 
 from .camera import Rig
 from .detections import Detections
-from .keypoints import INDEX
+from .keypoints import PIGEON, Skeleton
 from .triangulation import TriangulationResult
 
 #: The keypoint each upstream pipeline matches on, by its script.
@@ -172,6 +172,7 @@ def match_views(
     keypoints: Mapping[str, np.ndarray],
     keypoint: str = MATCH_KEYPOINTS["TrackingInference"],
     max_distance_m: float = CLUSTER_DISTANCE_M,
+    skeleton: Skeleton = PIGEON,
 ) -> list[dict[str, int]]:
     """Upstream's ``MatchingAlgorithm``: clusters of detections, one dict per cluster.
 
@@ -180,12 +181,13 @@ def match_views(
         keypoints: camera name -> ``(n, K, 3)`` keypoints of its (top-N) detections.
         keypoint: the one keypoint candidates are compared on (:data:`MATCH_KEYPOINTS`).
         max_distance_m: ``DminThresh``.
+        skeleton: the keypoint layout of ``keypoints``.
 
     Returns:
         Clusters in upstream's order (their index is upstream's global index):
         camera name -> detection index, for the cameras the cluster has.
     """
-    k = INDEX[keypoint]
+    k = skeleton.require(keypoint, "the paper's matching keypoint")
     names = rig.names
     entries: list[tuple[tuple[str, int], tuple[str, int]]] = []
     points = []
@@ -254,6 +256,7 @@ class PaperMatcher:
         keypoint: str = MATCH_KEYPOINTS["TrackingInference"],
         max_distance_m: float = CLUSTER_DISTANCE_M,
         reference_camera: int = 0,
+        skeleton: Skeleton = PIGEON,
     ):
         if num_animals < 1:
             raise ValueError(f"the paper's matching needs the number of animals, got {num_animals}")
@@ -261,6 +264,8 @@ class PaperMatcher:
         self.keypoint = keypoint
         self.max_distance_m = max_distance_m
         self.reference_camera = reference_camera
+        self.skeleton = skeleton
+        skeleton.require(keypoint, "the paper's matching keypoint")
         self.reset()
 
     def reset(self) -> None:
@@ -290,7 +295,7 @@ class PaperMatcher:
 
         def matched() -> list[dict[str, int]]:
             kp = {n: views[n].keypoints[top[n]] for n in names if n in views}
-            return match_views(rig, kp, self.keypoint, self.max_distance_m)
+            return match_views(rig, kp, self.keypoint, self.max_distance_m, self.skeleton)
 
         if not self.rematched:
             clusters = matched()

@@ -16,46 +16,55 @@ steps, all such keypoints at once), and its confidence is lowered.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from itertools import combinations
 
 import numpy as np
 
-from .keypoints import INDEX, NUM_KEYPOINTS
-
-_PARTS = (
-    ("hd_beak", "hd_nose", "hd_leftEye", "hd_rightEye"),
-    ("bp_leftShoulder", "bp_rightShoulder", "bp_topKeel", "bp_bottomKeel", "bp_tail"),
-)
-#: Bones: every pair of keypoints of one rigid part, ``(B, 2)``.
-BONES = np.array([(INDEX[a], INDEX[b]) for part in _PARTS for a, b in combinations(part, 2)])
+from .keypoints import PIGEON, Skeleton
 
 
-def _partners() -> tuple[np.ndarray, np.ndarray]:
-    """Per keypoint its bones' other ends and bone indices, ``(K, P)``, -1 padded."""
-    lists: list[list[tuple[int, int]]] = [[] for _ in range(NUM_KEYPOINTS)]
-    for bone, (a, b) in enumerate(BONES):
-        lists[a].append((b, bone))
-        lists[b].append((a, bone))
-    width = max(len(x) for x in lists)
-    other = np.full((NUM_KEYPOINTS, width), -1)
-    bone = np.full((NUM_KEYPOINTS, width), -1)
-    for k, entries in enumerate(lists):
-        for p, (o, b) in enumerate(entries):
-            other[k, p], bone[k, p] = o, b
-    return other, bone
+@dataclass(frozen=True)
+class _BoneTables:
+    """Index tables of one skeleton's bones, built once per bank.
 
+    Attributes:
+        bones: ``(B, 2)`` every pair of keypoints of one rigid part.
+        other: ``(K, P)`` per keypoint its bones' other ends, -1 padded.
+        bone: ``(K, P)`` the matching bone indices, -1 padded.
+        real: ``(K, P)`` which entries are partners, not padding.
+        back_elsewhere: ``[k, p, q]``: partner ``p`` of keypoint ``k`` has a bone
+            ``q`` to another keypoint than ``k``.
+    """
 
-_OTHER, _BONE = _partners()
-_REAL_PARTNER = _OTHER >= 0  # (K, P): the padding is no partner
-#: ``[k, p, q]``: partner ``p`` of keypoint ``k`` has a bone ``q`` to another keypoint than ``k``.
-_BACK_ELSEWHERE = (_OTHER[_OTHER] != np.arange(NUM_KEYPOINTS)[:, None, None]) & (
-    _OTHER[_OTHER] >= 0
-)
+    bones: np.ndarray
+    other: np.ndarray
+    bone: np.ndarray
+    real: np.ndarray
+    back_elsewhere: np.ndarray
+
+    @classmethod
+    def of(cls, skeleton: Skeleton) -> _BoneTables:
+        bones = skeleton.bones
+        num = skeleton.num_keypoints
+        lists: list[list[tuple[int, int]]] = [[] for _ in range(num)]
+        for index, (a, b) in enumerate(bones):
+            lists[a].append((b, index))
+            lists[b].append((a, index))
+        width = max((len(x) for x in lists), default=0)
+        other = np.full((num, width), -1)
+        bone = np.full((num, width), -1)
+        for k, entries in enumerate(lists):
+            for p, (o, b) in enumerate(entries):
+                other[k, p], bone[k, p] = o, b
+        back = (other[other] != np.arange(num)[:, None, None]) & (other[other] >= 0)
+        return cls(bones, other, bone, other >= 0, back)
 
 
 @dataclass
 class SkeletonConfig:
-    """Parameters of :class:`SkeletonBank` (SI units).
+    """Parameters of :class:`SkeletonBank` (SI units, for a pigeon-sized animal).
+
+    The bank multiplies every length by the skeleton's :attr:`~Skeleton.scale`,
+    so the same values serve a mouse or a fly.
 
     Attributes:
         enabled: check and place few-view keypoints by the learned bones.
@@ -95,15 +104,27 @@ _PLACE_ITERATIONS = 4
 
 
 class SkeletonBank:
-    """Learned bone lengths of many identities; rows follow the caller's identity order."""
+    """Learned bone lengths of many identities; rows follow the caller's identity order.
 
-    def __init__(self, config: SkeletonConfig | None = None):
+    The bones are the keypoint pairs of the skeleton's ``rigid_parts``; a
+    skeleton without rigid parts has none, and the bank then places nothing.
+    """
+
+    def __init__(self, config: SkeletonConfig | None = None, skeleton: Skeleton = PIGEON):
         self.config = config or SkeletonConfig()
+        self._tables = _BoneTables.of(skeleton)
+        self._scale = skeleton.scale
+        nb = len(self._tables.bones)
         self.ids = np.zeros(0, np.int64)
-        self.length = np.zeros((0, len(BONES)))
-        self.samples = np.zeros((0, len(BONES)), np.int64)
+        self.length = np.zeros((0, nb))
+        self.samples = np.zeros((0, nb), np.int64)
         # The first min_samples lengths of each bone, whose median starts it.
-        self._first = np.zeros((0, len(BONES), self.config.min_samples))
+        self._first = np.zeros((0, nb, self.config.min_samples))
+
+    @property
+    def bones(self) -> np.ndarray:
+        """``(B, 2)`` keypoint index pairs whose lengths are learned."""
+        return self._tables.bones
 
     def add(self, ids: np.ndarray) -> None:
         """New identities, no bones known yet; rows stay sorted by id."""
@@ -113,10 +134,9 @@ class SkeletonBank:
         all_ids = np.concatenate([self.ids, ids])
         order = np.argsort(all_ids, kind="stable")
         self.ids = all_ids[order]
-        self.length = np.concatenate([self.length, np.zeros((len(ids), len(BONES)))])[order]
-        self.samples = np.concatenate([self.samples, np.zeros((len(ids), len(BONES)), np.int64)])[
-            order
-        ]
+        nb = len(self._tables.bones)
+        self.length = np.concatenate([self.length, np.zeros((len(ids), nb))])[order]
+        self.samples = np.concatenate([self.samples, np.zeros((len(ids), nb), np.int64)])[order]
         fresh = np.full((len(ids), *self._first.shape[1:]), np.nan)
         self._first = np.concatenate([self._first, fresh])[order]
 
@@ -131,17 +151,18 @@ class SkeletonBank:
         """Update the lengths from ``(N, K, 3)`` triangulated points and their ``(N, K)`` views."""
         cfg = self.config
         good = np.isfinite(points).all(axis=-1) & (num_views >= cfg.learn_min_views)
-        a, b = BONES[:, 0], BONES[:, 1]
+        a, b = self._tables.bones[:, 0], self._tables.bones[:, 1]
         seen = good[:, a] & good[:, b]
         if not seen.any():
             return
+        clip = cfg.clip_m * self._scale
         d = _norm(points[:, a] - points[:, b])
         n_first = cfg.min_samples
         collect = seen & (self.samples < n_first)
         if collect.any():
             rows, bones = np.nonzero(collect)
             self._first[rows, bones, self.samples[rows, bones]] = d[rows, bones]
-        step = np.minimum(np.maximum(d - self.length, -cfg.clip_m), cfg.clip_m)
+        step = np.minimum(np.maximum(d - self.length, -clip), clip)
         rate = 1.0 / np.minimum(self.samples + 1, 50)
         running = seen & (self.samples >= n_first)
         self.length = np.where(running, self.length + rate * step, self.length)
@@ -170,8 +191,9 @@ class SkeletonBank:
         """
         cfg = self.config
         placed = np.zeros(num_views.shape, bool)
-        if not cfg.enabled or not len(points):
+        if not cfg.enabled or not len(points) or not len(self._tables.bones):
             return points, confidence, placed
+        t, scale = self._tables, self._scale
         finite = np.isfinite(points).all(axis=-1)
         anchor = finite & (num_views > cfg.few_views)
         check = finite & ~anchor & np.isfinite(predicted).all(axis=-1)
@@ -179,11 +201,11 @@ class SkeletonBank:
         if not n.size:
             return points, confidence, placed
         # Per checked keypoint q: its partners' positions and the learned lengths.
-        others, bones = _OTHER[k], _BONE[k]  # (Q, P)
+        others, bones = t.other[k], t.bone[k]  # (Q, P)
         partner = points[n[:, None], others]  # (Q, P, 3)
         lengths = self.length[n[:, None], bones]
         known = (
-            _REAL_PARTNER[k]
+            t.real[k]
             & (self.samples[n[:, None], bones] >= cfg.min_samples)
             & finite[n[:, None], others]
         )
@@ -197,41 +219,44 @@ class SkeletonBank:
         # partners vouch for each other: a keypoint far off disagrees with most of
         # them, a good one only with that one, so the median residual tells them apart.
         peer = ~by_anchors & (known.sum(axis=-1) >= cfg.min_anchors + 1)
-        bad = by_anchors & (rms > cfg.tolerance_m)
+        bad = by_anchors & (rms > cfg.tolerance_m * scale)
         if peer.any():
-            bad |= peer & (_masked_median(resid, known) > cfg.peer_tolerance_m)
+            bad |= peer & (_masked_median(resid, known) > cfg.peer_tolerance_m * scale)
         # A rigid part moves as a whole: a keypoint that jumped from its prediction
         # much farther than its partners did is wrong, even at the right distances
         # from them (a two-view point mirrored across the body keeps its bones).
         moved = _norm(points - predicted)  # NaN where either is missing
         # Partners' distances are >= 0, so only a keypoint that moved more than the
         # bound itself can exceed their median by it.
-        jumped = np.nonzero(moved[n, k] > cfg.max_jump_m)[0]
+        max_jump = cfg.max_jump_m * scale
+        jumped = np.nonzero(moved[n, k] > max_jump)[0]
         if jumped.size:
             partners_moved = moved[n[jumped, None], others[jumped]]
             moved_known = known[jumped] & np.isfinite(partners_moved)
             median = _masked_median(partners_moved, moved_known)
-            bad[jumped] |= moved[n[jumped], k[jumped]] - median > cfg.max_jump_m
+            bad[jumped] |= moved[n[jumped], k[jumped]] - median > max_jump
         vote = np.nonzero(bad & ~by_anchors)[0]
         if vote.size:
             # A partner vouches when its other bones (not the one to the keypoint
             # judged) agree with the learned lengths.
             nv, ov = n[vote, None, None], others[vote][..., None]  # (V, 1, 1), (V, P, 1)
-            far = _OTHER[others[vote]]  # (V, P, P): the partners' partners
-            far_bones = _BONE[others[vote]]
+            far = t.other[others[vote]]  # (V, P, P): the partners' partners
+            far_bones = t.bone[others[vote]]
             mask = (
-                _BACK_ELSEWHERE[k[vote]]
+                t.back_elsewhere[k[vote]]
                 & (self.samples[nv, far_bones] >= cfg.min_samples)
                 & finite[nv, far]
             )
             far_resid = np.abs(_norm(points[nv, ov] - points[nv, far]) - self.length[nv, far_bones])
             vouch = known[vote] & mask.any(axis=-1)
-            use[vote] = vouch & (_masked_median(far_resid, mask) <= cfg.peer_tolerance_m)
+            use[vote] = vouch & (_masked_median(far_resid, mask) <= cfg.peer_tolerance_m * scale)
         bad &= use.sum(axis=-1) >= cfg.min_anchors
         if not bad.any():
             return points, confidence, placed
         n, k = n[bad], k[bad]
-        X = _fit_bones(predicted[n, k], partner[bad], lengths[bad], use[bad], cfg.prior_std_m)
+        X = _fit_bones(
+            predicted[n, k], partner[bad], lengths[bad], use[bad], cfg.prior_std_m * scale, scale
+        )
         points = points.copy()
         confidence = confidence.copy()
         points[n, k] = X
@@ -262,20 +287,26 @@ def _masked_median(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
 
 
 def _fit_bones(
-    prior: np.ndarray, anchors: np.ndarray, lengths: np.ndarray, valid: np.ndarray, prior_std: float
+    prior: np.ndarray,
+    anchors: np.ndarray,
+    lengths: np.ndarray,
+    valid: np.ndarray,
+    prior_std: float,
+    scale: float,
 ) -> np.ndarray:
     """Points ``(Q, 3)`` at the learned distances from their anchors, near ``prior``.
 
     Gauss-Newton on ``(|X - A_p| - L_p) / bone_std`` over the valid partners and
-    ``(X - prior) / prior_std``, all points at once.
+    ``(X - prior) / prior_std``, all points at once; ``scale`` sizes the bone std.
     """
     X = prior.copy()
+    bone_std = _BONE_STD_M * scale
     eye = np.eye(3) / prior_std**2
     for _ in range(_PLACE_ITERATIONS):
         diff = X[:, None] - anchors
         dist = np.maximum(_norm(diff), 1e-6)
-        r = np.where(valid, (dist - lengths) / _BONE_STD_M, 0.0)  # (Q, P)
-        J = np.where(valid[..., None], diff / dist[..., None] / _BONE_STD_M, 0.0)  # (Q, P, 3)
+        r = np.where(valid, (dist - lengths) / bone_std, 0.0)  # (Q, P)
+        J = np.where(valid[..., None], diff / dist[..., None] / bone_std, 0.0)  # (Q, P, 3)
         H = np.einsum("qpi,qpj->qij", J, J) + eye
         g = np.einsum("qpi,qp->qi", J, r) + (X - prior) / prior_std**2
         X = X - _solve3(H, g)

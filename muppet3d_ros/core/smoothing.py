@@ -27,7 +27,7 @@ on the prediction for up to ``max_coast_s``; after that they are NaN.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import IntEnum
 
 import numpy as np
@@ -87,6 +87,15 @@ class SmoothingConfig:
             raise ValueError(
                 f"SmoothingConfig.gate_reset_after must be >= 1, got {self.gate_reset_after}"
             )
+
+    def scaled(self, factor: float) -> SmoothingConfig:
+        """The same noise model for an animal ``factor`` times a pigeon's size (lengths scaled)."""
+        return replace(
+            self,
+            accel_std=self.accel_std * factor,
+            measurement_std=self.measurement_std * factor,
+            init_velocity_std=self.init_velocity_std * factor,
+        )
 
     @property
     def gate_d2(self) -> float:

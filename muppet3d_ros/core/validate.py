@@ -120,7 +120,7 @@ def validate_detections(
         if len(names) != len(expected) or set(names) != set(expected):
             reason = (
                 f"keypoint order {list(names)} is not a permutation of {list(expected)}; "
-                "publish keypoints in the canonical order or declare the model's order"
+                "publish keypoints in the skeleton's order or declare the model's order"
             )
             rejected = [Rejection(i, "keypoint_names", reason) for i in range(n)]
             return _with_keypoints(det, np.zeros(n, dtype=bool), None, expected), rejected

@@ -20,10 +20,18 @@ Topics (relative, so the node can live in a namespace):
     (``publish_tf``: false leaves it to another broadcaster).
 
 Parameters: ``cameras``, ``calibration``, ``calibration_unit_scale``, ``world_frame``,
-``mode`` (overrides ``algorithm.identity.mode`` when set), ``publish_tf``, ``sync.*`` (see
-:class:`~muppet3d_ros.core.sync.FrameSynchronizer`), ``marker_lifetime_s``,
+``skeleton`` (a shipped skeleton's name or a skeleton YAML path; tracks are reordered
+from the names they carry to it, the poses carry its names and the markers its
+edges), ``mode`` (overrides ``algorithm.identity.mode`` when set), ``publish_tf``,
+``sync.*`` (see :class:`~muppet3d_ros.core.sync.FrameSynchronizer`), ``marker_lifetime_s``,
 ``tracks_reliability``, ``queue_depth`` and ``algorithm.*`` (every field of
-:class:`~muppet3d_ros.core.fusion.FusionConfig`, e.g. ``algorithm.smoothing.accel_std``).
+:class:`~muppet3d_ros.core.fusion.FusionConfig`, e.g. ``algorithm.smoothing.accel_std``;
+``algorithm.world.up`` and ``algorithm.world.floor_m`` give the world frame's up axis
+and floor where the calibration does not: empty and NaN leave them to be estimated).
+
+Diagnostics: besides the counters, a status ``keypoints`` (ERROR while a camera's
+tracks carry names that are not the skeleton's) and ``cameras`` (WARN naming each
+camera the fusion flags as inconsistent with the others, with its error and reason).
 """
 
 from __future__ import annotations
@@ -53,9 +61,9 @@ from ..core.calibration import (
     CalibrationError,
     PartialCalibration,
     load_partial_calibration,
-    plausibility_problems,
     rig_from_camera_infos,
 )
+from ..core.calibration_health import calibration_problems
 from ..core.camera import Rig
 from ..core.detections import Detections
 from ..core.fusion import Fusion, FusionConfig, fixed_once_running, flat_fields
@@ -66,11 +74,13 @@ from .common import (
     latched_qos,
     qos_from_params,
     run,
+    skeleton_param,
     stamp_to_ns,
     subscribe,
 )
-from .convert import detections_from_msg
+from .convert import detections_from_msg, in_skeleton_order
 from .fusion_msgs import identity_table_to_msg, markers_to_msg, poses_to_msg
+from .keypoint_order import KeypointOrderCheck
 from .local_link import LocalLink
 from .tf import rig_transforms
 
@@ -83,11 +93,19 @@ STATE_NAMES = {0: "tentative", 1: "confirmed", 2: "coasting"}
 
 
 def _same_type(value: Any, default: Any) -> bool:
-    """A value fit for a parameter of ``default``'s type (an integer for a float too)."""
+    """A value fit for a parameter of ``default``'s type (an integer for a float too).
+
+    A list default (``algorithm.world.up``) takes any list of numbers, the empty one too.
+    """
     if isinstance(default, bool) or isinstance(value, bool):
         return isinstance(value, bool) and isinstance(default, bool)
     if isinstance(default, float):
         return isinstance(value, (int, float))
+    if isinstance(default, (list, tuple)):
+        return value is None or (
+            isinstance(value, (list, tuple))
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+        )
     return isinstance(value, type(default))
 
 
@@ -134,6 +152,7 @@ class FusionNode(Node):
             p("marker_lifetime_s", 0.5, "marker lifetime (s)", read_only=False)
         )
         publish_tf = bool(p("publish_tf", True, "cameras' frames on /tf_static"))
+        self.skeleton = skeleton_param(self)
         depth = int(p("queue_depth", 10, "subscription queue depth per camera"))
 
         defaults = flat_fields(FusionConfig())
@@ -157,6 +176,8 @@ class FusionNode(Node):
         self.diagnostics = Diagnostics(self, task="fusion")
         self.diagnostics.refresh_with(self._report_sync_figures)
         self.diagnostics.task("calibration", DiagnosticStatus.ERROR, "no rig calibration yet")
+        self.keypoint_check = KeypointOrderCheck(self, self.diagnostics, self.skeleton)
+        self._flagged: set[str] = set()
         self.fusion: Fusion | None = None
         self._calibration_msg: RigCalibration | None = None
         self._last_log: dict[str, float] = {}
@@ -271,6 +292,9 @@ class FusionNode(Node):
             return value
         if isinstance(default, float) and isinstance(value, int):
             return float(value)
+        if isinstance(default, (list, tuple)):
+            # An empty list in a parameter file arrives unset (None); numbers as floats.
+            return type(default)(float(v) for v in value or ())
         return value
 
     def _own_cameras(self, rig: Rig, source: str) -> Rig:
@@ -285,7 +309,7 @@ class FusionNode(Node):
 
     def _set_rig(self, rig: Rig, source: str) -> None:
         self.rig = self._own_cameras(rig, source)
-        self.fusion = Fusion(self.rig, self.config)
+        self.fusion = Fusion(self.rig, self.config, skeleton=self.skeleton)
         self.get_logger().info(f"rig calibration from {source}: {self.rig.names}")
         self.diagnostics.task("calibration", DiagnosticStatus.OK, f"from {source}")
         self._check_plausible(source)
@@ -308,9 +332,12 @@ class FusionNode(Node):
             if from_file
             else "check the publisher's intrinsics",
         }
-        for kind, text in plausibility_problems(self.rig):
-            self.diagnostics.count(f"calibration/implausible_{kind}")
-            self.get_logger().warning(f"calibration from {source}: {text}; {fixes[kind]}")
+        logger = self.get_logger()
+        for problem in calibration_problems(self.rig):
+            self.diagnostics.count(f"calibration/implausible_{problem.kind}")
+            say = logger.error if problem.severity == "error" else logger.warning
+            fix = f"; {fixes[problem.kind]}" if problem.kind in fixes else ""
+            say(f"calibration from {source}: {problem.text}{fix}")
 
     def _warn_no_calibration(self) -> None:
         """Say every few seconds, until there is a rig, why nothing is fused and what to pass."""
@@ -453,8 +480,13 @@ class FusionNode(Node):
         the callable may be called from any thread (the work runs on this node's executor).
         """
         sub = self.subs[self.cameras.index(cam)]
-        link = LocalLink(self, sub, lambda det: self._on_view(cam, det), self.diagnostics)
+        link = LocalLink(self, sub, lambda det: self._on_local(cam, det), self.diagnostics)
         return lambda det, header: link.send(det)
+
+    def _on_local(self, cam: str, det: Detections) -> None:
+        det, mismatch = in_skeleton_order(det, self.skeleton)
+        self.keypoint_check.check(cam, [mismatch] if mismatch else [])
+        self._on_view(cam, det)
 
     def take_local_shed(self) -> Callable[[Header], None]:
         """Like :meth:`take_local_input`, for the announcements of shed frame sets."""
@@ -467,10 +499,10 @@ class FusionNode(Node):
             self._shed_since_publish += 1
 
     def _on_tracks(self, cam: str, msg: Detection2DArray) -> None:
-        det, problems = detections_from_msg(msg)
-        for problem in problems:
+        det, rejections = detections_from_msg(msg, self.skeleton)
+        for problem in self.keypoint_check.check(cam, rejections):
             self.diagnostics.count(f"rejected/{cam}/detection")
-            self._warn(f"problem/{cam}", problem)
+            self._warn(f"problem/{cam}", str(problem))
         self._on_view(cam, det)
 
     def _on_view(self, cam: str, det: Detections) -> None:
@@ -514,13 +546,15 @@ class FusionNode(Node):
             for problem in out.problems:
                 self.diagnostics.count("fusion/problems")
                 self._warn("fusion", problem)
-            msg = poses_to_msg(out, self.world_frame, list(fs.views))
+            msg = poses_to_msg(out, self.world_frame, list(fs.views), self.skeleton.keypoints)
             msg.frame_sets_shed = self._shed_since_publish
             self._shed_since_publish = 0
             self._newest_emitted_ns = max(self._newest_emitted_ns, fs.stamp_ns)
             self.poses_pub.publish(msg)
             self.markers_pub.publish(
-                markers_to_msg(out, self.world_frame, lifetime_s=self.marker_lifetime_s)
+                markers_to_msg(
+                    out, self.world_frame, self.marker_lifetime_s, skeleton=self.skeleton
+                )
             )
             if out.table_changed:
                 self.table_pub.publish(
@@ -532,6 +566,7 @@ class FusionNode(Node):
                     self.get_logger().info(f"identity: {event}")
             self.diagnostics.tick("frame_sets")
             self._report_identities(out)
+            self._report_cameras(out.camera_health)
 
     def _check_unknown_tracks(self) -> None:
         """Warn (once per topic) and count tracks published under a namespace not in ``cameras``."""
@@ -560,6 +595,27 @@ class FusionNode(Node):
         for ident, state in zip(out.ids.tolist(), out.state.tolist(), strict=True):
             self.diagnostics.set(f"identity/{ident}", STATE_NAMES.get(state, str(state)))
         self._identity_keys = keys
+
+    def _report_cameras(self, health: dict[str, dict[str, Any]]) -> None:
+        """The fusion's per-camera consistency: a WARN naming each flagged camera, and its error."""
+        for cam, h in health.items():
+            self.diagnostics.set(f"camera_error_px/{cam}", f"{h['error_px']:.2f}")
+        flagged = {cam: h for cam, h in health.items() if h["flagged"]}
+        for cam in sorted(set(flagged) - self._flagged):
+            h = flagged[cam]
+            self.get_logger().warning(
+                f"camera {cam} disagrees with the others: {h['reason']} (error "
+                f"{h['error_px']:.1f} px over {h['frames']} frame sets); check its calibration"
+            )
+        self._flagged = set(flagged)
+        if flagged:
+            text = "; ".join(
+                f"{cam} flagged: {h['reason']} ({h['error_px']:.1f} px over {h['frames']} frames)"
+                for cam, h in sorted(flagged.items())
+            )
+            self.diagnostics.task("cameras", DiagnosticStatus.WARN, text)
+        elif health:
+            self.diagnostics.task("cameras", DiagnosticStatus.OK, "every camera agrees")
 
     def _report_sync_figures(self) -> None:
         """The synchroniser's counters, staleness, lag and phase, once per diagnostics period."""

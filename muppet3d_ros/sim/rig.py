@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from muppet3d_ros.core.camera import Camera, Rig
+from muppet3d_ros.core.world import WorldFrame
 
 #: Half extents (x, y) of the arena floor, metres.
 ARENA_HALF = np.array([1.0, 0.75])
@@ -77,4 +78,4 @@ def make_rig(n_cameras: int = 4, width: int = 640, height: int = 360, seed: int 
         )
         dist = NOMINAL_DIST * (1 + rng.uniform(-0.25, 0.25, 5))
         cams.append(Camera(f"cam{k}", width, height, K, dist, R, -R @ center))
-    return Rig(cams)
+    return Rig(cams, world=WorldFrame(np.array([0.0, 0.0, 1.0]), 0.0, "the simulator's loft"))
