@@ -49,166 +49,50 @@ from typing import Any
 
 import cv2
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from muppet3d_ros.bag.typestore import make_typestore
+from muppet3d_ros.bag.messages import (
+    CALIBRATION_TOPIC,
+    JPEG_QUALITY,
+    TF_STATIC_TOPIC,
+    MessageBuilder,
+    camera_info_topic,
+    detections_topic,
+    image_topic,
+)
 from muppet3d_ros.bag.writer import BagWriter
 from muppet3d_ros.core.calibration import save_calibration
-from muppet3d_ros.core.camera import Camera
-from muppet3d_ros.core.detections import Detections
 from muppet3d_ros.core.keypoints import BOTTOM_KEEL, KEYPOINT_NAMES
 from muppet3d_ros.sim.noise import DetectionNoise, frame_rng, noisy_detections
 from muppet3d_ros.sim.render import Renderer
 from muppet3d_ros.sim.sequence import SimSequence
 from muppet3d_ros.sim.visibility import VISIBLE
 
-CALIBRATION_TOPIC = "/muppet3d/calibration"
 GT_POSES_TOPIC = "/ground_truth/poses"
-JPEG_QUALITY = 85
 
 
-def image_topic(cam: str, raw: bool) -> str:
-    return f"/{cam}/image_raw" if raw else f"/{cam}/image_raw/compressed"
-
-
-class _Messages:
-    """Builds rosbags message objects of our typestore."""
-
-    def __init__(self, jpeg_quality: int = JPEG_QUALITY) -> None:
-        self.jpeg_quality = jpeg_quality
-        self.ts = make_typestore()
-        self.T = self.ts.types
-
-    def header(self, stamp_ns: int, frame_id: str) -> Any:
-        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-        return self.T["std_msgs/msg/Header"](
-            stamp=self.T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=frame_id
+def _gt_poses(msgs: MessageBuilder, seq: SimSequence, t: int) -> Any:
+    """The ground-truth AnimalPose3DArray of frame ``t``."""
+    pt, ap = msgs.T["geometry_msgs/msg/Point"], msgs.T["muppet3d_ros/msg/AnimalPose3D"]
+    views = (seq.visibility[t] == VISIBLE) & seq.camera_active[t][:, None, None]
+    n_views = views.sum(axis=0).astype(np.uint8)  # (A, 9)
+    animals = [
+        ap(
+            id=int(seq.ids[a]),
+            state=1,
+            keypoints=[pt(x=float(x), y=float(y), z=float(z)) for x, y, z in seq.poses3d[t, a]],
+            confidence=np.ones(len(KEYPOINT_NAMES), np.float32),
+            num_views=n_views[a].copy(),
+            reprojection_error=0.0,
         )
-
-    def compressed(self, stamp_ns: int, cam: Camera, image: np.ndarray) -> Any:
-        ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
-        if not ok:
-            raise RuntimeError(f"JPEG encoding failed for {cam.name}")
-        return self.T["sensor_msgs/msg/CompressedImage"](
-            header=self.header(stamp_ns, cam.frame_id), format="jpeg", data=jpeg.ravel()
-        )
-
-    def raw(self, stamp_ns: int, cam: Camera, image: np.ndarray) -> Any:
-        h, w = image.shape[:2]
-        return self.T["sensor_msgs/msg/Image"](
-            header=self.header(stamp_ns, cam.frame_id),
-            height=h,
-            width=w,
-            encoding="bgr8",
-            is_bigendian=0,
-            step=3 * w,
-            data=np.ascontiguousarray(image).ravel(),
-        )
-
-    def camera_info(self, stamp_ns: int, cam: Camera) -> Any:
-        P = np.hstack([cam.K, np.zeros((3, 1))])
-        roi = self.T["sensor_msgs/msg/RegionOfInterest"](
-            x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
-        )
-        dist = cam.dist if np.any(cam.dist[5:]) else cam.dist[:5]
-        return self.T["sensor_msgs/msg/CameraInfo"](
-            header=self.header(stamp_ns, cam.frame_id),
-            height=cam.height,
-            width=cam.width,
-            distortion_model="rational_polynomial" if len(dist) == 8 else "plumb_bob",
-            d=dist.copy(),
-            k=cam.K.ravel().copy(),
-            r=np.eye(3).ravel(),
-            p=P.ravel(),
-            binning_x=0,
-            binning_y=0,
-            roi=roi,
-        )
-
-    def rig_calibration(self, stamp_ns: int, seq: SimSequence) -> Any:
-        cams = [
-            self.T["muppet3d_ros/msg/CameraCalibration"](
-                name=c.name,
-                frame_id=c.frame_id,
-                width=c.width,
-                height=c.height,
-                k=c.K.ravel().copy(),
-                d=c.dist[:5].copy() if not np.any(c.dist[5:]) else c.dist.copy(),
-                r=c.R.ravel().copy(),
-                t=c.t.copy(),
-            )
-            for c in seq.rig
-        ]
-        return self.T["muppet3d_ros/msg/RigCalibration"](
-            header=self.header(stamp_ns, seq.rig.world_frame), cameras=cams
-        )
-
-    def tf_static(self, stamp_ns: int, seq: SimSequence) -> Any:
-        transforms = []
-        for c in seq.rig:
-            # Pose of the optical frame in the world: rotation camera -> world.
-            x, y, z, w = Rotation.from_matrix(c.R.T).as_quat()
-            tx, ty, tz = c.center
-            transforms.append(
-                self.T["geometry_msgs/msg/TransformStamped"](
-                    header=self.header(stamp_ns, seq.rig.world_frame),
-                    child_frame_id=c.frame_id,
-                    transform=self.T["geometry_msgs/msg/Transform"](
-                        translation=self.T["geometry_msgs/msg/Vector3"](x=tx, y=ty, z=tz),
-                        rotation=self.T["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w),
-                    ),
-                )
-            )
-        return self.T["tf2_msgs/msg/TFMessage"](transforms=transforms)
-
-    def detections(self, det: Detections) -> Any:
-        kp_t, d_t = self.T["muppet3d_ros/msg/Keypoint2D"], self.T["muppet3d_ros/msg/Detection2D"]
-        items = [
-            d_t(
-                x1=float(b[0]),
-                y1=float(b[1]),
-                x2=float(b[2]),
-                y2=float(b[3]),
-                score=float(s),
-                keypoints=[kp_t(x=float(x), y=float(y), confidence=float(c)) for x, y, c in k],
-                track_id=int(i),
-                track_confirmed=bool(ok),
-            )
-            for b, s, k, i, ok in zip(
-                det.boxes, det.scores, det.keypoints, det.track_ids, det.confirmed, strict=True
-            )
-        ]
-        return self.T["muppet3d_ros/msg/Detection2DArray"](
-            header=self.header(det.stamp_ns, det.frame_id),
-            camera_name=det.camera,
-            image_width=det.image_size[0],
-            image_height=det.image_size[1],
-            keypoint_names=list(det.keypoint_names),
-            detections=items,
-        )
-
-    def poses(self, seq: SimSequence, t: int) -> Any:
-        pt, ap = self.T["geometry_msgs/msg/Point"], self.T["muppet3d_ros/msg/AnimalPose3D"]
-        views = (seq.visibility[t] == VISIBLE) & seq.camera_active[t][:, None, None]
-        n_views = views.sum(axis=0).astype(np.uint8)  # (A, 9)
-        animals = [
-            ap(
-                id=int(seq.ids[a]),
-                state=1,
-                keypoints=[pt(x=float(x), y=float(y), z=float(z)) for x, y, z in seq.poses3d[t, a]],
-                confidence=np.ones(len(KEYPOINT_NAMES), np.float32),
-                num_views=n_views[a].copy(),
-                reprojection_error=0.0,
-            )
-            for a in np.flatnonzero(seq.present[t])
-        ]
-        return self.T["muppet3d_ros/msg/AnimalPose3DArray"](
-            header=self.header(seq.stamps_ns[t], seq.rig.world_frame),
-            keypoint_names=list(KEYPOINT_NAMES),
-            cameras=[c for c, on in zip(seq.rig.names, seq.camera_active[t], strict=True) if on],
-            animals=animals,
-            frame_sets_shed=0,
-        )
+        for a in np.flatnonzero(seq.present[t])
+    ]
+    return msgs.T["muppet3d_ros/msg/AnimalPose3DArray"](
+        header=msgs.header(seq.stamps_ns[t], seq.rig.world_frame),
+        keypoint_names=list(KEYPOINT_NAMES),
+        cameras=[c for c, on in zip(seq.rig.names, seq.camera_active[t], strict=True) if on],
+        animals=animals,
+        frame_sets_shed=0,
+    )
 
 
 def write_bag(
@@ -223,28 +107,28 @@ def write_bag(
     jpeg_quality: int = JPEG_QUALITY,
 ) -> dict[str, int]:
     """Write the bag described in the module docstring; returns message counts per topic."""
-    msgs = _Messages(jpeg_quality)
+    msgs = MessageBuilder(jpeg_quality)
     renderer = Renderer(seq.rig, len(seq.ids), seq.scenario.seed) if images else None
     noise_seed = seq.scenario.seed if noise_seed is None else noise_seed
     t0 = int(seq.stamps_ns[0])
     img_type = "sensor_msgs/msg/Image" if raw_images else "sensor_msgs/msg/CompressedImage"
     det_type = "muppet3d_ros/msg/Detection2DArray"
     with BagWriter(path, msgs.ts) as bag:
-        bag.add_topic("/tf_static", "tf2_msgs/msg/TFMessage", latched=True)
+        bag.add_topic(TF_STATIC_TOPIC, "tf2_msgs/msg/TFMessage", latched=True)
         bag.add_topic(CALIBRATION_TOPIC, "muppet3d_ros/msg/RigCalibration", latched=True)
         for cam in seq.rig:
-            bag.add_topic(f"/{cam.name}/camera_info", "sensor_msgs/msg/CameraInfo", latched=True)
+            bag.add_topic(camera_info_topic(cam.name), "sensor_msgs/msg/CameraInfo", latched=True)
             if images:
                 bag.add_topic(image_topic(cam.name, raw_images), img_type)
             bag.add_topic(f"/{cam.name}/ground_truth/detections", det_type)
             if detections:
-                bag.add_topic(f"/{cam.name}/detections", det_type)
+                bag.add_topic(detections_topic(cam.name), det_type)
         bag.add_topic(GT_POSES_TOPIC, "muppet3d_ros/msg/AnimalPose3DArray")
 
-        bag.write("/tf_static", t0, msgs.tf_static(t0, seq))
-        bag.write(CALIBRATION_TOPIC, t0, msgs.rig_calibration(t0, seq))
+        bag.write(TF_STATIC_TOPIC, t0, msgs.tf_static(t0, seq.rig))
+        bag.write(CALIBRATION_TOPIC, t0, msgs.rig_calibration(t0, seq.rig))
         for cam in seq.rig:
-            bag.write(f"/{cam.name}/camera_info", t0, msgs.camera_info(t0, cam))
+            bag.write(camera_info_topic(cam.name), t0, msgs.camera_info(t0, cam))
         for t in range(seq.n_frames):
             for c, cam in enumerate(seq.rig):
                 if not seq.camera_active[t, c]:
@@ -258,8 +142,8 @@ def write_bag(
                 bag.write(f"/{cam.name}/ground_truth/detections", stamp, gt)
                 if detections:
                     det = noisy_detections(seq, t, c, frame_rng(noise_seed, t, c), noise)
-                    bag.write(f"/{cam.name}/detections", stamp, msgs.detections(det))
-            bag.write(GT_POSES_TOPIC, int(seq.stamps_ns[t]), msgs.poses(seq, t))
+                    bag.write(detections_topic(cam.name), stamp, msgs.detections(det))
+            bag.write(GT_POSES_TOPIC, int(seq.stamps_ns[t]), _gt_poses(msgs, seq, t))
             if progress is not None:
                 progress(t)
         return dict(bag.counts)
