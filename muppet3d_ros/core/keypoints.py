@@ -32,7 +32,6 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cache
-from importlib import resources
 from itertools import combinations
 from pathlib import Path
 from typing import Any
@@ -239,10 +238,15 @@ def skeleton_from_dict(data: Mapping[str, Any], source: str = "") -> Skeleton:
     )
 
 
+# Beside this package's modules, not through importlib.resources: the package
+# spans two directories (the generated interfaces live in another), and
+# resources would look in the first one only.
+SKELETON_DIR = Path(__file__).resolve().parents[1] / "skeletons"
+
+
 def shipped_skeletons() -> list[str]:
     """Names of the skeleton files shipped with the package."""
-    folder = resources.files("muppet3d_ros") / "skeletons"
-    return sorted(p.name[: -len(".yaml")] for p in folder.iterdir() if p.name.endswith(".yaml"))
+    return sorted(p.stem for p in SKELETON_DIR.glob("*.yaml"))
 
 
 @cache
@@ -250,7 +254,7 @@ def load_skeleton(name_or_path: str | Path = "pigeon") -> Skeleton:
     """A shipped skeleton by name (``"mouse"``) or a skeleton YAML file by path."""
     text = str(name_or_path)
     if text in shipped_skeletons():
-        path = resources.files("muppet3d_ros") / "skeletons" / f"{text}.yaml"
+        path = SKELETON_DIR / f"{text}.yaml"
         return skeleton_from_dict(yaml.safe_load(path.read_text()), f"{text}.yaml")
     file = Path(text).expanduser()
     if not file.is_file():
