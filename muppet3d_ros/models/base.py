@@ -1,4 +1,4 @@
-"""The pose-estimator interface: BGR images in, per-image detections in canonical order out."""
+"""The pose-estimator interface: BGR images in, per-image detections in the skeleton's order out."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import torch
 
 from ..core import flip_test
 from ..core.detections import Detections
-from ..core.keypoints import NUM_KEYPOINTS, reorder_index
+from ..core.keypoints import PIGEON, Skeleton, load_skeleton
 
 
 class WeightsError(RuntimeError):
@@ -48,18 +48,29 @@ def load_checkpoint(path: str | Path) -> object:
         ) from exc
 
 
+def as_skeleton(skeleton: Skeleton | str | Path | None, default: Skeleton = PIGEON) -> Skeleton:
+    """``skeleton`` itself, a shipped skeleton by name or a skeleton file by path, else
+    ``default``."""
+    if skeleton is None or str(skeleton) == "":
+        return default
+    return skeleton if isinstance(skeleton, Skeleton) else load_skeleton(str(skeleton))
+
+
 class PoseEstimator(abc.ABC):
     """A multi-animal 2D pose model.
 
-    Subclasses set :attr:`keypoint_names` (the model's own output order) and
-    :attr:`device`, and implement :meth:`_predict_raw`; :meth:`predict` maps
-    their keypoints to the canonical order and packs :class:`Detections`.
+    Subclasses set :attr:`keypoint_names` (the model's own output order),
+    :attr:`skeleton` (the order it is delivered in, and the left/right pairs of
+    the flip test; the pigeon unless set) and :attr:`device`, and implement :meth:`_predict_raw`;
+    :meth:`predict` maps their keypoints to the skeleton's order and packs
+    :class:`Detections` that carry the skeleton's keypoint names.
     With ``flip_test``, each image's mirror joins the batch and the two results
     are merged (:mod:`muppet3d_ros.core.flip_test`): more accurate keypoints for
     twice the model's work.
     """
 
     keypoint_names: tuple[str, ...]
+    skeleton: Skeleton = PIGEON
     device: torch.device
 
     def __init__(
@@ -68,6 +79,14 @@ class PoseEstimator(abc.ABC):
         self.score_threshold = float(score_threshold)
         self.max_animals = int(max_animals)
         self.flip_test = bool(flip_test)
+
+    def check_keypoint_order(self, what: str) -> None:
+        """Raise :class:`WeightsError` naming ``what`` unless the model's keypoint names are
+        a permutation of the skeleton's (called once the subclass has set both)."""
+        try:
+            self.skeleton.reorder_index(self.keypoint_names)
+        except ValueError as exc:
+            raise WeightsError(f"{what}: {exc}") from exc
 
     @abc.abstractmethod
     def _predict_raw(
@@ -85,19 +104,22 @@ class PoseEstimator(abc.ABC):
         batch = list(images)
         if self.flip_test:
             batch += [flip_test.mirror(image) for image in images]
-        index = reorder_index(self.keypoint_names)
+        index = self.skeleton.reorder_index(self.keypoint_names)
+        names = self.skeleton.keypoints
         out = []
         with torch.inference_mode():
             raw = self._predict_raw(batch)
         for image, (boxes, scores, keypoints) in zip(batch, raw, strict=True):
-            keypoints = np.asarray(keypoints, dtype=np.float64).reshape(-1, NUM_KEYPOINTS, 3)
+            keypoints = np.asarray(keypoints, dtype=np.float64).reshape(-1, len(index), 3)
             keypoints = keypoints[:, index, :]
             h, w = image.shape[:2]
-            out.append(Detections(boxes, scores, keypoints, image_size=(w, h)))
+            out.append(
+                Detections(boxes, scores, keypoints, image_size=(w, h), keypoint_names=names)
+            )
         if self.flip_test:
             n = len(images)
             out = [
-                flip_test.merge(det, flip_test.unmirror(mirrored, det.image_size[0]))
+                flip_test.merge(det, flip_test.unmirror(mirrored, det.image_size[0], self.skeleton))
                 for det, mirrored in zip(out[:n], out[n:], strict=True)
             ]
         return out
@@ -139,8 +161,9 @@ def load_estimator(kind: str, weights: str | Path | None = None, **params: objec
     """Build the estimator ``kind`` (``'fast'`` or ``'keypoint_rcnn'``) from ``weights``.
 
     ``params`` go to the estimator (``device``, ``score_threshold``,
-    ``max_animals``, and model-specific settings). Raises :class:`WeightsError`
-    naming the file when the weights are missing or do not fit.
+    ``max_animals``, ``skeleton``, and model-specific settings). Raises
+    :class:`WeightsError` naming the file when the weights are missing or do not
+    fit, or when their keypoints are not the given skeleton's.
     """
     if weights is None or str(weights) == "":
         weights = default_weights(kind)

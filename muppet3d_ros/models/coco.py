@@ -4,7 +4,8 @@ The format labs export from annotation tools: ``images`` (``id``,
 ``file_name``, ``width``, ``height``), ``annotations`` (``image_id``, ``bbox``
 ``[x, y, w, h]``, ``keypoints`` ``[x, y, v] * K`` with v = 0 unlabelled,
 1 labelled but occluded, 2 visible), one category whose ``keypoints`` list
-names the keypoint order (mapped to the canonical order here).
+names the keypoint order (mapped to the skeleton's order here) and whose
+``skeleton`` lists its edges (1-based keypoint numbers).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from ..core.keypoints import KEYPOINT_NAMES, NUM_KEYPOINTS, SKELETON, reorder_index
+from ..core.keypoints import PIGEON, Skeleton, SkeletonError, skeleton_from_dict
 
 if TYPE_CHECKING:
     from ..eval.pop3d import Pop3DSequence
@@ -25,11 +26,15 @@ if TYPE_CHECKING:
 
 @dataclass
 class CocoImage:
-    """One annotated image: its path and its animals (canonical keypoint order)."""
+    """One annotated image: its path and its animals (keypoints in the skeleton's order)."""
 
     path: Path
     boxes: np.ndarray  # (N, 4) x1, y1, x2, y2 pixels
     keypoints: np.ndarray  # (N, K, 3) x, y, v (COCO visibility)
+
+    def read(self) -> np.ndarray:
+        """The image, BGR (``ValueError`` naming the file where it cannot be read)."""
+        return read_image(self.path)
 
 
 def find_annotation_file(data: str | Path) -> Path:
@@ -51,12 +56,9 @@ def find_annotation_file(data: str | Path) -> Path:
     return candidates[0]
 
 
-def load_coco(data: str | Path) -> list[CocoImage]:
-    """All images of a COCO-keypoints data set, with boxes and canonical-order keypoints.
-
-    Image paths are resolved relative to the JSON's folder, then its ``images/``.
-    Raises ``ValueError`` with the file and field when the JSON does not fit.
-    """
+def _read_coco(data: str | Path) -> tuple[Path, dict, dict]:
+    """The annotation file, its JSON and its keypoint category; ``ValueError`` where it
+    is not a COCO keypoints file."""
     path = find_annotation_file(data)
     with open(path, encoding="utf-8") as f:
         coco = json.load(f)
@@ -66,8 +68,44 @@ def load_coco(data: str | Path) -> list[CocoImage]:
     cats = [c for c in coco["categories"] if c.get("keypoints")]
     if len(cats) != 1:
         raise ValueError(f"{path}: expected one category with a 'keypoints' list, got {len(cats)}")
-    order = reorder_index(cats[0]["keypoints"])
-    cat_id = cats[0]["id"]
+    return path, coco, cats[0]
+
+
+def coco_skeleton(data: str | Path) -> Skeleton:
+    """The skeleton a COCO file declares: its category's name, keypoints and edges.
+
+    Left/right pairs, parts and sizes are not part of COCO; the result has no
+    ``flip_pairs`` (give a skeleton file for a flip-augmented training).
+    """
+    path, _, cat = _read_coco(data)
+    names = [str(n) for n in cat["keypoints"]]
+    try:
+        edges = [[names[a - 1], names[b - 1]] for a, b in cat.get("skeleton") or ()]
+    except (IndexError, TypeError, ValueError) as exc:
+        raise ValueError(
+            f"{path}: category 'skeleton' {cat.get('skeleton')!r} is not a list of 1-based "
+            f"pairs of its {len(names)} keypoints"
+        ) from exc
+    name = str(cat.get("name") or path.stem)
+    return skeleton_from_dict({"name": name, "keypoints": names, "edges": edges}, str(path))
+
+
+def load_coco(data: str | Path, skeleton: Skeleton = PIGEON) -> list[CocoImage]:
+    """All images of a COCO-keypoints data set, with boxes and keypoints in ``skeleton``'s
+    order.
+
+    Image paths are resolved relative to the JSON's folder, then its ``images/``.
+    Raises ``ValueError`` with the file and field when the JSON does not fit, and
+    :class:`~muppet3d_ros.core.keypoints.SkeletonError` when its keypoint names are
+    not the skeleton's.
+    """
+    path, coco, cat = _read_coco(data)
+    try:
+        order = skeleton.reorder_index(cat["keypoints"])
+    except SkeletonError as exc:
+        raise SkeletonError(f"{path}: {exc}") from exc
+    k = len(cat["keypoints"])
+    cat_id = cat["id"]
     per_image: dict[int, list[dict]] = {im["id"]: [] for im in coco["images"]}
     for ann in coco["annotations"]:
         if ann.get("category_id", cat_id) == cat_id and ann["image_id"] in per_image:
@@ -80,7 +118,7 @@ def load_coco(data: str | Path) -> list[CocoImage]:
         anns = per_image[im["id"]]
         boxes = np.array([a["bbox"] for a in anns], np.float64).reshape(-1, 4)
         boxes[:, 2:] += boxes[:, :2]
-        kps = np.array([a["keypoints"] for a in anns], np.float64).reshape(-1, NUM_KEYPOINTS, 3)
+        kps = np.array([a["keypoints"] for a in anns], np.float64).reshape(-1, k, 3)
         out.append(CocoImage(p, boxes, kps[:, order, :]))
     return out
 
@@ -88,13 +126,19 @@ def load_coco(data: str | Path) -> list[CocoImage]:
 Record = tuple[str, int, int, np.ndarray, np.ndarray]
 
 
-def write_coco(images: list[Record], path: str | Path) -> None:
+def write_coco(images: list[Record], path: str | Path, skeleton: Skeleton = PIGEON) -> None:
     """Write ``(file_name, width, height, boxes (N,4) x1y1x2y2, keypoints (N,K,3) x,y,v)``
-    records as a COCO-keypoints JSON in canonical keypoint order."""
+    records, keypoints in ``skeleton``'s order, as a COCO-keypoints JSON whose one category
+    is the skeleton (its name, keypoint names and edges)."""
     coco_images, anns = [], []
     for image_id, (name, w, h, boxes, kps) in enumerate(images, start=1):
         coco_images.append({"id": image_id, "file_name": name, "width": int(w), "height": int(h)})
         for box, kp in zip(boxes, kps, strict=True):
+            if len(kp) != skeleton.num_keypoints:
+                raise SkeletonError(
+                    f"{name}: an animal with {len(kp)} keypoints, but skeleton "
+                    f"{skeleton.name!r} has {skeleton.num_keypoints}"
+                )
             kp = np.where(np.isfinite(kp), kp, 0.0)
             kp[kp[:, 2] == 0, :2] = 0.0
             anns.append(
@@ -120,10 +164,10 @@ def write_coco(images: list[Record], path: str | Path) -> None:
         "categories": [
             {
                 "id": 1,
-                "name": "pigeon",
+                "name": skeleton.name,
                 "supercategory": "animal",
-                "keypoints": list(KEYPOINT_NAMES),
-                "skeleton": [[a + 1, b + 1] for a, b in SKELETON],
+                "keypoints": list(skeleton.keypoints),
+                "skeleton": [[a + 1, b + 1] for a, b in skeleton.edges],
             }
         ],
     }

@@ -5,8 +5,8 @@ assignment, IoU >= ``min_iou``). PCK@a counts a visible ground-truth keypoint
 as correct when its matched prediction lies within ``a`` times the larger side
 of the ground-truth box; keypoints of unmatched animals count as wrong.
 Pixel errors (median, mean) are over the matched visible keypoints. PCK10 is
-also given per keypoint (``pck10/<name>``, canonical order), to show where the
-misses are.
+also given per keypoint (``pck10/<name>``, in the order the predictions name
+their keypoints, which the ground truth must follow), to show where the misses are.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from ..core.detections import Detections
-from ..core.keypoints import KEYPOINT_NAMES
+from ..core.keypoints import SkeletonError
 
 
 def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -39,11 +39,13 @@ def pose_accuracy(
     """PCK05, PCK10 (overall and per keypoint), median/mean pixel error, detection
     recall and precision.
 
-    ``gt_keypoints[i]`` is ``(N, K, 3)`` with visibility (>= 2 visible, COCO) or
-    confidence (1 visible, simulator) in the last column: > 0.5 means visible.
+    ``gt_keypoints[i]`` is ``(N, K, 3)`` in the predictions' keypoint order, with
+    visibility (>= 2 visible, COCO) or confidence (1 visible, simulator) in the last
+    column: > 0.5 means visible.
     """
+    names = _keypoint_names(predictions, gt_keypoints)
     errors, thresholds, kp_index, n_missed_kp = [], [], [], 0
-    missed_per_kp = np.zeros(len(KEYPOINT_NAMES), int)
+    missed_per_kp = np.zeros(len(names), int)
     n_gt = n_pred = n_match = 0
     for det, boxes, kps in zip(predictions, gt_boxes, gt_keypoints, strict=True):
         boxes = np.asarray(boxes, np.float64).reshape(-1, 4)
@@ -77,7 +79,7 @@ def pose_accuracy(
     hit = err <= 0.1 * thr
     per_kp = {
         f"pck10/{name}": float(hit[kp == k].sum() / max((kp == k).sum() + missed_per_kp[k], 1))
-        for k, name in enumerate(KEYPOINT_NAMES)
+        for k, name in enumerate(names)
     }
     return {
         "pck05": float((err <= 0.05 * thr).sum() / max(total, 1)),
@@ -90,3 +92,23 @@ def pose_accuracy(
         "animals": int(n_gt),
         **per_kp,
     }
+
+
+def _keypoint_names(
+    predictions: Sequence[Detections], gt_keypoints: Sequence[np.ndarray]
+) -> tuple[str, ...]:
+    """The one keypoint order of all predictions, checked against the ground truth's size."""
+    orders = {tuple(det.keypoint_names) for det in predictions}
+    if len(orders) > 1:
+        raise SkeletonError(
+            f"predictions come in {len(orders)} keypoint orders; score one skeleton at a time"
+        )
+    names = orders.pop() if orders else ()
+    for i, kps in enumerate(gt_keypoints):
+        k = np.shape(kps)[1] if np.ndim(kps) == 3 else None
+        if k is not None and k != len(names):
+            raise SkeletonError(
+                f"ground truth of image {i} has {k} keypoints, the predictions "
+                f"{len(names)} ({list(names)}); give both in one skeleton's order"
+            )
+    return names

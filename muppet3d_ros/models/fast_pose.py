@@ -17,11 +17,13 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ..core.keypoints import KEYPOINT_NAMES, NUM_KEYPOINTS
-from .base import PoseEstimator, WeightsError, load_checkpoint, resolve_device
+from ..core.keypoints import PIGEON, Skeleton, SkeletonError, skeleton_from_dict
+from .base import PoseEstimator, WeightsError, as_skeleton, load_checkpoint, resolve_device
 from .fast_pose_net import STRIDE, FastPoseNet, for_inference
 
 CHECKPOINT_FORMAT = "muppet3d_fast_pose"
+# Version 2 stores the skeleton; version 1 checkpoints are the pigeon's.
+CHECKPOINT_VERSION = 2
 DEFAULT_INPUT_SIZE = (512, 288)  # (width, height): 640x360 scaled by 0.8
 PIXEL_MEAN = 0.45
 PIXEL_STD = 0.25
@@ -65,7 +67,7 @@ def encode_targets(
     ``kp_sub (2K,H,W)``, ``kp_sub_mask (2K,H,W)``.
     """
     H, W = out_hw
-    K = keypoints.shape[1] if len(keypoints) else NUM_KEYPOINTS
+    K = keypoints.shape[1]
     center = np.zeros((1, H, W), np.float32)
     reg = np.zeros((4 + 2 * K, H, W), np.float32)
     reg_mask = np.zeros_like(reg)
@@ -248,18 +250,29 @@ def decode(
 
 
 def save_fast_pose(
-    path: str | Path, net: FastPoseNet, input_size: tuple[int, int], meta: dict | None = None
+    path: str | Path,
+    net: FastPoseNet,
+    input_size: tuple[int, int],
+    meta: dict | None = None,
+    skeleton: Skeleton = PIGEON,
 ) -> None:
-    """Save ``net`` (float16 weights, to keep shipped files small) with its configuration."""
+    """Save ``net`` (float16 weights, to keep shipped files small) with its configuration
+    and ``skeleton`` (its file form and keypoint names: the network's output order)."""
+    if net.num_keypoints != skeleton.num_keypoints:
+        raise SkeletonError(
+            f"FastPoseNet has {net.num_keypoints} keypoints but skeleton {skeleton.name!r} "
+            f"has {skeleton.num_keypoints}; save it with the skeleton it was built for"
+        )
     state = {k: (v.half() if v.is_floating_point() else v) for k, v in net.state_dict().items()}
     torch.save(
         {
             "format": CHECKPOINT_FORMAT,
-            "version": 1,
+            "version": CHECKPOINT_VERSION,
             "width": net.width,
             "num_keypoints": net.num_keypoints,
             "input_size": list(input_size),
-            "keypoint_names": list(KEYPOINT_NAMES),
+            "keypoint_names": list(skeleton.keypoints),
+            "skeleton": skeleton.to_dict(),
             "state_dict": state,
             "meta": meta or {},
         },
@@ -267,14 +280,43 @@ def save_fast_pose(
     )
 
 
+def checkpoint_skeleton(ckpt: dict, path: str | Path) -> Skeleton:
+    """The skeleton a fast pose checkpoint was trained for (version 1: the pigeon)."""
+    if "skeleton" not in ckpt:
+        return PIGEON
+    try:
+        skeleton = skeleton_from_dict(ckpt["skeleton"], f"{path} (stored skeleton)")
+    except (SkeletonError, KeyError, TypeError) as exc:
+        raise WeightsError(
+            f"weights file {str(path)!r}: its stored skeleton is broken ({exc}); re-train or "
+            "re-save it with save_fast_pose"
+        ) from exc
+    if list(skeleton.keypoints) != list(ckpt["keypoint_names"]):
+        raise WeightsError(
+            f"weights file {str(path)!r}: stored skeleton {list(skeleton.keypoints)} and "
+            f"keypoint names {ckpt['keypoint_names']} differ; re-save it with save_fast_pose"
+        )
+    return skeleton
+
+
 def load_fast_pose(path: str | Path) -> tuple[FastPoseNet, dict]:
-    """Load a checkpoint written by :func:`save_fast_pose`; returns ``(net, checkpoint)``."""
+    """Load a checkpoint written by :func:`save_fast_pose`; returns ``(net, checkpoint)``.
+
+    ``checkpoint["skeleton"]`` is the :class:`Skeleton` it was trained for (the
+    pigeon for version 1 checkpoints, which store only the keypoint names).
+    """
     ckpt = load_checkpoint(path)
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         raise WeightsError(
             f"weights file {str(path)!r} is not a fast pose checkpoint (format "
             f"{CHECKPOINT_FORMAT!r}); train one with `muppet3d train`, or use model "
             "'keypoint_rcnn' for KeypointRCNN checkpoints"
+        )
+    ckpt = {**ckpt, "skeleton": checkpoint_skeleton(ckpt, path)}
+    if int(ckpt["num_keypoints"]) != len(ckpt["keypoint_names"]):
+        raise WeightsError(
+            f"weights file {str(path)!r}: {ckpt['num_keypoints']} keypoints but "
+            f"{len(ckpt['keypoint_names'])} keypoint names; re-save it with save_fast_pose"
         )
     net = FastPoseNet(int(ckpt["num_keypoints"]), int(ckpt["width"]))
     state = {k: v.float() if v.is_floating_point() else v for k, v in ckpt["state_dict"].items()}
@@ -289,7 +331,12 @@ def load_fast_pose(path: str | Path) -> tuple[FastPoseNet, dict]:
 
 
 class FastPoseEstimator(PoseEstimator):
-    """:class:`FastPoseNet` behind the :class:`PoseEstimator` interface; batches all images."""
+    """:class:`FastPoseNet` behind the :class:`PoseEstimator` interface; batches all images.
+
+    Detections come in the checkpoint's skeleton, or in ``skeleton`` (a
+    :class:`Skeleton`, a shipped skeleton's name or a skeleton file) where one
+    is given: it must name the checkpoint's keypoints, in any order.
+    """
 
     def __init__(
         self,
@@ -298,13 +345,16 @@ class FastPoseEstimator(PoseEstimator):
         score_threshold: float = 0.3,
         max_animals: int = 10,
         flip_test: bool = False,
+        skeleton: Skeleton | str | Path | None = None,
     ) -> None:
         super().__init__(score_threshold, max_animals, flip_test)
         self.device = resolve_device(device)
         net, ckpt = load_fast_pose(weights)
+        self.keypoint_names = tuple(ckpt["keypoint_names"])
+        self.skeleton = as_skeleton(skeleton, ckpt["skeleton"])
+        self.check_keypoint_order(f"weights file {str(weights)!r}")
         self.net = for_inference(net).to(self.device)
         self.input_size = tuple(int(v) for v in ckpt["input_size"])
-        self.keypoint_names = tuple(ckpt["keypoint_names"])
         self.meta = ckpt.get("meta", {})
 
     def _predict_raw(

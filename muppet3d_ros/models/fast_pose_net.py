@@ -24,6 +24,8 @@ import torch.nn.functional as F
 from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
+from ..core.keypoints import PIGEON
+
 STRIDE = 4
 
 
@@ -49,9 +51,12 @@ class _Residual(nn.Module):
 
 
 class FastPoseNet(nn.Module):
-    """Strided residual encoder, FPN-style top-down decoder to stride 4, one shared head."""
+    """Strided residual encoder, FPN-style top-down decoder to stride 4, one shared head.
 
-    def __init__(self, num_keypoints: int = 9, width: int = 32) -> None:
+    Built for ``num_keypoints`` (a skeleton's ``num_keypoints``; the pigeon's by default).
+    """
+
+    def __init__(self, num_keypoints: int = PIGEON.num_keypoints, width: int = 32) -> None:
         super().__init__()
         w = width
         self.num_keypoints = num_keypoints

@@ -1,4 +1,5 @@
-"""KeypointRCNN (torchvision ResNet-50-FPN, 2 classes, 9 keypoints): the paper's 2D pose module.
+"""KeypointRCNN (torchvision ResNet-50-FPN, 2 classes, a skeleton's keypoints): the paper's
+2D pose module (9 pigeon keypoints there).
 
 Built, fed and read as upstream 3D-MuPPET does it (``Utils/Network_utils.py``
 ``load_network`` and ``ProcessImage`` of ``Inference/KPRCNN_3DInference.py``,
@@ -16,7 +17,10 @@ Built, fed and read as upstream 3D-MuPPET does it (``Utils/Network_utils.py``
   normalisation on top, as in upstream training (``Training/KPRCNN_train.py``);
 - keypoints come out in upstream's order
   (:data:`~muppet3d_ros.core.keypoints.UPSTREAM_KEYPOINTRCNN_ORDER`) and are mapped to
-  the canonical one by :class:`~muppet3d_ros.models.base.PoseEstimator`.
+  the skeleton's by :class:`~muppet3d_ros.models.base.PoseEstimator`.
+
+Another skeleton (``skeleton``) builds the same network with its number of keypoints;
+such a checkpoint's output order is ``keypoint_order``, the skeleton's own by default.
 
 Presets (detection selection and speed):
 
@@ -47,8 +51,15 @@ from torch import nn
 from torchvision.models.detection import keypointrcnn_resnet50_fpn
 from torchvision.ops.misc import FrozenBatchNorm2d
 
-from ..core.keypoints import NUM_KEYPOINTS, UPSTREAM_KEYPOINTRCNN_ORDER
-from .base import PoseEstimator, WeightsError, load_checkpoint, resolve_device, to_tensor_rgb
+from ..core.keypoints import PIGEON, UPSTREAM_KEYPOINTRCNN_ORDER, Skeleton
+from .base import (
+    PoseEstimator,
+    WeightsError,
+    as_skeleton,
+    load_checkpoint,
+    resolve_device,
+    to_tensor_rgb,
+)
 
 PRESETS = ("upstream", "default", "tuned")
 # Upstream's Normalize((0.5, 0.5, 0.5), (0.5, 0.5, 0.5)) after ToTensor: [0, 1] -> [-1, 1].
@@ -77,14 +88,15 @@ def _freeze_batch_norm(module: nn.Module) -> nn.Module:
     return module
 
 
-def build_keypoint_rcnn(**settings: object) -> nn.Module:
-    """The upstream architecture with frozen batch norm; ``settings`` go to torchvision's
-    ``KeypointRCNN`` (``min_size``, ``rpn_post_nms_top_n_test``, ``box_score_thresh`` ...)."""
+def build_keypoint_rcnn(num_keypoints: int = PIGEON.num_keypoints, **settings: object) -> nn.Module:
+    """The upstream architecture with frozen batch norm for ``num_keypoints`` keypoints;
+    ``settings`` go to torchvision's ``KeypointRCNN`` (``min_size``,
+    ``rpn_post_nms_top_n_test``, ``box_score_thresh`` ...)."""
     model = keypointrcnn_resnet50_fpn(
         weights=None,
         weights_backbone=None,
         num_classes=2,
-        num_keypoints=NUM_KEYPOINTS,
+        num_keypoints=num_keypoints,
         **settings,
     )
     with torch.no_grad():
@@ -145,9 +157,12 @@ class KeypointRCNNEstimator(PoseEstimator):
     cameras of a rig), while upstream passes one image per call. With
     ``preset='upstream'`` the score threshold is torchvision's 0.05, whatever
     ``score_threshold`` says, so the selection is upstream's top ``max_animals``.
-    """
 
-    keypoint_names = UPSTREAM_KEYPOINTRCNN_ORDER
+    ``skeleton`` (a :class:`Skeleton`, a shipped name or a file; the pigeon by
+    default) sets the number of keypoints and the order detections come in;
+    ``keypoint_order`` is the checkpoint's own output order: upstream's for the
+    pigeon, the skeleton's for any other, unless given.
+    """
 
     def __init__(
         self,
@@ -159,21 +174,31 @@ class KeypointRCNNEstimator(PoseEstimator):
         preset: str = "tuned",
         min_size: int = 800,
         max_size: int = 1333,
+        skeleton: Skeleton | str | Path | None = None,
+        keypoint_order: Sequence[str] | None = None,
     ) -> None:
         if preset == "upstream":
             score_threshold = TORCHVISION_SCORE_THRESHOLD
         super().__init__(score_threshold, max_animals, flip_test)
         self.device = resolve_device(device)
         self.preset = preset
+        self.skeleton = as_skeleton(skeleton)
+        if keypoint_order is None:
+            pigeon = self.skeleton == PIGEON
+            keypoint_order = UPSTREAM_KEYPOINTRCNN_ORDER if pigeon else self.skeleton.keypoints
+        self.keypoint_names = tuple(keypoint_order)
+        self.check_keypoint_order(f"KeypointRCNN weights {str(weights)!r}")
+        k = self.skeleton.num_keypoints
         settings = preset_settings(preset, self.score_threshold, self.max_animals)
-        self.model = build_keypoint_rcnn(min_size=min_size, max_size=max_size, **settings)
+        self.model = build_keypoint_rcnn(k, min_size=min_size, max_size=max_size, **settings)
         state = upstream_state_dict(load_checkpoint(weights), weights)
         try:
             self.model.load_state_dict(state, strict=True)
         except RuntimeError as exc:
             raise WeightsError(
                 f"weights file {str(weights)!r} does not fit KeypointRCNN (2 classes, "
-                f"{NUM_KEYPOINTS} keypoints, ResNet-50-FPN): {str(exc)[:400]}"
+                f"{k} keypoints of skeleton {self.skeleton.name!r}, ResNet-50-FPN): "
+                f"{str(exc)[:400]}"
             ) from exc
         self.model.eval().to(self.device)
 

@@ -1,29 +1,33 @@
-"""Training FastPoseNet from COCO-keypoints data: augmentation, validation, best-checkpoint keeping.
+"""Training FastPoseNet for any skeleton from labelled images: augmentation, validation,
+best-checkpoint keeping.
 
 Images are letterboxed once into the network input and kept in memory; each
-step augments them (random scale and shift, horizontal flip with left/right
-keypoints swapped, brightness and contrast) and encodes dense targets. The
-checkpoint with the lowest validation loss is kept (as the paper selects its
-models), and written again on every improvement, so an interrupted run still
-leaves its best model behind.
+step augments them (random scale and shift, horizontal flip with the skeleton's
+left/right keypoints swapped, brightness and contrast) and encodes dense
+targets. With ``crop_size`` each step sees a crop around a random animal
+instead of the whole input: the network is fully convolutional, so it learns
+at the input's resolution for a fraction of the cost, where animals are small
+in a large frame. The checkpoint with the lowest validation loss is kept (as
+the paper selects its models), and written again on every improvement, so an
+interrupted run still leaves its best model behind.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 import torch
 
 from ..core.flip_test import mirror_labels
-from ..core.keypoints import NUM_KEYPOINTS
+from ..core.keypoints import PIGEON, Skeleton
 from .base import WeightsError
-from .coco import CocoImage, read_image
 from .fast_pose import (
     DEFAULT_INPUT_SIZE,
     encode_targets,
@@ -35,6 +39,9 @@ from .fast_pose import (
 )
 from .fast_pose_net import STRIDE, FastPoseNet
 
+if TYPE_CHECKING:
+    from .labels import LabeledImage
+
 
 @dataclass
 class Sample:
@@ -45,33 +52,55 @@ class Sample:
     keypoints: np.ndarray
 
 
-def prepare(images: list[CocoImage], input_size: tuple[int, int]) -> list[Sample]:
+def prepare(images: Sequence[LabeledImage], input_size: tuple[int, int]) -> list[Sample]:
     """Read and letterbox every image; annotations scaled alike."""
     out = []
     for item in images:
-        boxed, s = letterbox(read_image(item.path), input_size)
+        boxed, s = letterbox(item.read(), input_size)
         kp = item.keypoints.copy()
         kp[..., :2] *= s
         out.append(Sample(boxed, item.boxes * s, kp))
     return out
 
 
-def augment(sample: Sample, rng: np.random.Generator) -> Sample:
-    """Random scale/shift, flip and photometric change of one sample (a new copy)."""
+def augment(
+    sample: Sample,
+    rng: np.random.Generator,
+    skeleton: Skeleton = PIGEON,
+    crop_size: tuple[int, int] | None = None,
+) -> Sample:
+    """Random scale/shift, flip and photometric change of one sample (a new copy).
+
+    With ``crop_size`` (w, h) the result is that big, centred near a random animal
+    (anywhere in an image without one); else it is the sample's size.
+    """
     h, w = sample.image.shape[:2]
     s = rng.uniform(0.7, 1.3)
-    cx, cy = w / 2, h / 2
-    tx = cx - s * cx + rng.uniform(-0.15, 0.15) * w
-    ty = cy - s * cy + rng.uniform(-0.15, 0.15) * h
+    if crop_size is None:
+        out_w, out_h = w, h
+        cx, cy = w / 2, h / 2
+        tx = cx - s * cx + rng.uniform(-0.15, 0.15) * w
+        ty = cy - s * cy + rng.uniform(-0.15, 0.15) * h
+    else:
+        out_w, out_h = crop_size
+        if len(sample.boxes):
+            box = sample.boxes[rng.integers(len(sample.boxes))]
+            px, py = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
+        else:
+            px, py = rng.uniform(0, w), rng.uniform(0, h)
+        # The animal lands anywhere in the middle two thirds of the crop.
+        tx = out_w / 2 - s * px + rng.uniform(-1 / 3, 1 / 3) * out_w
+        ty = out_h / 2 - s * py + rng.uniform(-1 / 3, 1 / 3) * out_h
+        w, h = out_w, out_h
     M = np.array([[s, 0, tx], [0, s, ty]], np.float64)
-    image = cv2.warpAffine(sample.image, M, (w, h), flags=cv2.INTER_LINEAR, borderValue=0)
+    image = cv2.warpAffine(sample.image, M, (out_w, out_h), flags=cv2.INTER_LINEAR, borderValue=0)
     boxes = sample.boxes * s + np.array([tx, ty, tx, ty])
     kp = sample.keypoints.copy()
     kp[..., 0] = kp[..., 0] * s + tx
     kp[..., 1] = kp[..., 1] * s + ty
     if rng.random() < 0.5:
         image = image[:, ::-1]
-        boxes, kp = mirror_labels(boxes, kp, w)
+        boxes, kp = mirror_labels(boxes, kp, w, skeleton)
     out_of_image = (kp[..., 0] < 0) | (kp[..., 0] >= w) | (kp[..., 1] < 0) | (kp[..., 1] >= h)
     kp[out_of_image, 2] = 0
     centre = (boxes[:, :2] + boxes[:, 2:]) / 2
@@ -100,7 +129,7 @@ def _fmt(seconds: float) -> str:
 
 
 def train(
-    images: list[CocoImage],
+    images: Sequence[LabeledImage],
     out_dir: str | Path,
     epochs: int = 30,
     batch_size: int = 16,
@@ -113,16 +142,21 @@ def train(
     device: torch.device | None = None,
     log: Callable[[str], None] = print,
     init: str | Path | None = None,
+    skeleton: Skeleton = PIGEON,
+    crop_size: tuple[int, int] | None = None,
 ) -> dict[str, object]:
-    """Train, keeping ``out_dir/best.pt`` (lowest validation loss) and ``out_dir/last.pt``.
+    """Train a network for ``skeleton`` (the images' keypoints are in its order), keeping
+    ``out_dir/best.pt`` (lowest validation loss) and ``out_dir/last.pt``, both with the
+    skeleton stored.
 
     The validation split is the last ``val_fraction`` of the images in their
     given order (consecutive frames are near copies, so a random split would
     leak). Ctrl-C (``KeyboardInterrupt``) ends training early; the best
     checkpoint so far stays. ``init`` starts from that checkpoint's weights instead
-    of random ones (it must have this run's width; :class:`WeightsError` otherwise);
-    the optimiser and learning-rate schedule start afresh. Returns a summary (best
-    epoch and losses, timing).
+    of random ones (it must have this run's width and skeleton; :class:`WeightsError`
+    otherwise); the optimiser and learning-rate schedule start afresh. ``crop_size``
+    trains on crops of the letterboxed images (see the module docstring); validation
+    stays on whole images. Returns a summary (best epoch and losses, timing).
     """
     device = device or torch.device("cpu")
     out_dir = Path(out_dir)
@@ -130,7 +164,12 @@ def train(
     rng = np.random.default_rng(seed)
     torch.manual_seed(seed)
     # The initial weights are checked before the (slow) data loading.
-    net = (_initial_weights(init, width) if init else FastPoseNet(NUM_KEYPOINTS, width)).to(device)
+    net = (
+        _initial_weights(init, width, skeleton)
+        if init
+        else FastPoseNet(skeleton.num_keypoints, width)
+    )
+    net = net.to(device)
     if init:
         log(f"init: weights from {init}")
     n_val = max(1, round(len(images) * val_fraction)) if len(images) > 1 else 0
@@ -158,6 +197,7 @@ def train(
         "train_images": len(train_set),
         "val_images": len(val_set),
         "init": str(init) if init else None,
+        "crop_size": list(crop_size) if crop_size else None,
     }
     best = {"val_loss": math.inf, "epoch": -1}
     start = time.monotonic()
@@ -170,7 +210,8 @@ def train(
             running = []
             for b in range(steps_per_epoch):
                 idx = order[b * batch_size : (b + 1) * batch_size]
-                x, tgt = make_batch([augment(train_set[i], rng) for i in idx], device)
+                batch = [augment(train_set[i], rng, skeleton, crop_size) for i in idx]
+                x, tgt = make_batch(batch, device)
                 terms = pose_loss(net(x), tgt)
                 opt.zero_grad(set_to_none=True)
                 terms["total"].backward()
@@ -202,8 +243,8 @@ def train(
             }
             if improved:
                 best = {"val_loss": val_loss, "epoch": epoch}
-                save_fast_pose(out_dir / "best.pt", net, input_size, meta)
-            save_fast_pose(out_dir / "last.pt", net, input_size, meta)
+                save_fast_pose(out_dir / "best.pt", net, input_size, meta, skeleton)
+            save_fast_pose(out_dir / "last.pt", net, input_size, meta, skeleton)
             log(
                 f"epoch {epoch}: train loss {np.mean(running):.4f} val loss {val_loss:.4f}"
                 + (" (best, saved)" if improved else "")
@@ -223,14 +264,20 @@ def train(
     }
 
 
-def _initial_weights(path: str | Path, width: int) -> FastPoseNet:
-    """The network of checkpoint ``path``, checked to be the architecture this run trains."""
-    net, _ = load_fast_pose(path)
-    if net.width != width or net.num_keypoints != NUM_KEYPOINTS:
+def _initial_weights(path: str | Path, width: int, skeleton: Skeleton) -> FastPoseNet:
+    """The network of checkpoint ``path``, checked to be the architecture and keypoint
+    layout this run trains."""
+    net, ckpt = load_fast_pose(path)
+    if net.width != width:
         raise WeightsError(
-            f"initial weights {str(path)!r} are FastPoseNet width {net.width} with "
-            f"{net.num_keypoints} keypoints, but this run trains width {width} with "
-            f"{NUM_KEYPOINTS} keypoints; pass --width {net.width} or leave out --init"
+            f"initial weights {str(path)!r} are FastPoseNet width {net.width}, but this run "
+            f"trains width {width}; pass --width {net.width} or leave out --init"
+        )
+    if tuple(ckpt["keypoint_names"]) != skeleton.keypoints:
+        raise WeightsError(
+            f"initial weights {str(path)!r} predict keypoints {ckpt['keypoint_names']}, but "
+            f"this run trains skeleton {skeleton.name!r} {list(skeleton.keypoints)}; start "
+            "from a checkpoint of the same skeleton or leave out --init"
         )
     return net
 
