@@ -4,6 +4,9 @@
 cameras: [cam0, cam1, cam2, cam3]
 # One pose node batching all cameras (true) or one pose node per camera (false).
 batch_pose: true
+# Keypoint layout of every node the launch file, graph_node and the demo start: a
+# shipped skeleton (pigeon, mouse, fly, human) or the path of a skeleton YAML.
+skeleton: pigeon
 # Rig calibration (our YAML or an Anipose calibration.toml); empty: the fusion
 # node takes it from the latched /muppet3d/calibration topic (bags carry it).
 calibration: ""

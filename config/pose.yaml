@@ -1,6 +1,11 @@
-# Pose node (pose_node): camera images -> detections (boxes, scores, 9 keypoints).
+# Pose node (pose_node): camera images -> detections (boxes, scores, keypoints).
 /**:
   ros__parameters:
+    # Keypoint layout: a shipped skeleton (pigeon, mouse, fly, human; muppet3d_ros/skeletons/)
+    # or the path of a skeleton YAML. The model must detect these keypoints (checked at
+    # start-up); detections carry them in the skeleton's order. Nodes started by the
+    # launch file, graph_node or the demo take config/graph.yaml's skeleton instead.
+    skeleton: pigeon
     # 'fast' (our compact network, CPU-friendly) or 'keypoint_rcnn' (the paper's model).
     model: fast
     # Checkpoint path; empty = the fast model's shipped weights. keypoint_rcnn needs a path

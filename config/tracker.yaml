@@ -2,6 +2,11 @@
 # 3D-MuPPET's settings: SORT with max_age=10 and SORT's defaults otherwise.
 /**:
   ros__parameters:
+    # Keypoint layout: a shipped skeleton (pigeon, mouse, fly, human; muppet3d_ros/skeletons/)
+    # or the path of a skeleton YAML. Detections are reordered to it by the names they
+    # carry; messages of other names are rejected (rejected/keypoint_names). Nodes started
+    # by the launch file, graph_node or the demo take config/graph.yaml's skeleton instead.
+    skeleton: pigeon
     # Frames a track survives without a matching detection (run-time changeable).
     max_age: 10
     # Consecutive matches after a track's birth before it is confirmed (run-time changeable).

@@ -2,6 +2,7 @@
 
     ros2 launch muppet3d_ros muppet3d.launch.py
     ros2 launch muppet3d_ros muppet3d.launch.py cameras:=cam0,cam1 calibration:=/path/rig.toml
+    ros2 launch muppet3d_ros muppet3d.launch.py skeleton:=mouse calibration:=/path/calibration.toml
     ros2 launch muppet3d_ros muppet3d.launch.py bag:=/path/to/bag record:=/tmp/out_bag
     ros2 launch muppet3d_ros muppet3d.launch.py bag:=/path/to/bag use_sim_time:=true rviz:=true
 
@@ -13,7 +14,9 @@ player publish /clock from the recording and every node follow it.
 
 Camera drivers publish /<cam>/image_raw/compressed (or image_raw with
 compressed:=false); the outputs are /muppet3d/poses, /muppet3d/identities and
-/muppet3d/markers. The node list comes from muppet3d_ros.live.graph.node_specs, the
+/muppet3d/markers. skeleton:= (a shipped skeleton's name, e.g. mouse, or a
+skeleton YAML path; default config/graph.yaml's) goes to every node that reads
+keypoints. The node list comes from muppet3d_ros.live.graph.node_specs, the
 same list `muppet3d demo` starts without a launch system; with
 one_process:=true (or config/graph.yaml's one_process) those nodes run inside
 one graph_node.
@@ -51,11 +54,14 @@ def _graph(context):
         return LaunchConfiguration(name).perform(context)
 
     cameras = [c for c in arg("cameras").split(",") if c] or None
+    skeleton = {"skeleton": arg("skeleton") or load_graph_config().get("skeleton", "pigeon")}
     specs = node_specs(
         cameras=cameras,
         calibration=arg("calibration") or None,
         compressed=arg("compressed").lower() == "true",
     )
+    for spec in specs:  # pose, tracker and fusion nodes: each reads keypoints
+        spec.params.update(skeleton)
     sim_time = arg("use_sim_time").lower() == "true"
     detections = arg("play_detections").lower() == "true"
     if detections:
@@ -74,6 +80,7 @@ def _graph(context):
             "calibration": fusion.params["calibration"],
             "compressed": arg("compressed").lower() == "true",
             "pose": not detections,
+            **skeleton,
         }
         specs = [NodeSpec("graph_node", "graph_node", params=params)]
     nodes = [_node(spec, sim_time) for spec in specs]
@@ -102,6 +109,12 @@ def generate_launch_description():
         [
             DeclareLaunchArgument("cameras", default_value="", description="comma-separated"),
             DeclareLaunchArgument("calibration", default_value=""),
+            DeclareLaunchArgument(
+                "skeleton",
+                default_value="",
+                description="shipped skeleton name (pigeon, mouse, fly, human) or skeleton YAML "
+                "path, for every node (default: config/graph.yaml's)",
+            ),
             DeclareLaunchArgument("compressed", default_value="true"),
             DeclareLaunchArgument("bag", default_value="", description="replay this bag"),
             DeclareLaunchArgument("record", default_value="", description="record to this bag"),

@@ -26,6 +26,8 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 
+from ..core.keypoints import Skeleton, SkeletonError, load_skeleton, shipped_skeletons
+
 EXIT_STARTUP_ERROR = 2
 # Longer than a healthy teardown takes here (well under 1 s), shorter than a
 # launch system's wait before it escalates to SIGTERM/SIGKILL (5 s each).
@@ -318,6 +320,29 @@ def served_cameras(node: Node) -> list[str]:
     )
     cameras = node.declare_parameter("cameras", [""], descriptor).value
     return [c.strip("/") for c in cameras if c.strip("/")] or [""]
+
+
+def skeleton_param(node: Node) -> Skeleton:
+    """The read-only ``skeleton`` parameter: a shipped skeleton's name or a skeleton YAML path.
+
+    Every keypoint array the node handles is in this skeleton's order; the
+    default is the 3D-POP pigeon.
+    """
+    descriptor = ParameterDescriptor(
+        read_only=True,
+        description=f"keypoint layout: one of {shipped_skeletons()} or a skeleton YAML file",
+    )
+    value = node.declare_parameter("skeleton", "pigeon", descriptor).value
+    try:
+        skeleton = load_skeleton(value)
+    except SkeletonError as exc:
+        raise StartupError(
+            f"parameter skeleton of node {node.get_fully_qualified_name()}: {exc}"
+        ) from exc
+    node.get_logger().info(
+        f"skeleton {skeleton.name!r} ({skeleton.num_keypoints} keypoints, from {value!r})"
+    )
+    return skeleton
 
 
 def latched_qos(depth: int = 1) -> QoSProfile:

@@ -21,10 +21,14 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from muppet3d_ros.msg import AnimalPose3D, AnimalPose3DArray, IdentityBinding, IdentityTable
 
-from ..core.keypoints import KEYPOINT_NAMES, SKELETON
+from ..core.keypoints import PIGEON, Skeleton
 from .common import ns_to_stamp
 
 TRACK_UNBOUND = -1
+# Marker sizes for a pigeon (m); other animals' scale with their body length.
+SPHERE_M = 0.02
+LINE_M = 0.006
+LABEL_M = 0.05
 
 
 def make_header(stamp_ns: int, frame_id: str) -> Header:
@@ -36,7 +40,7 @@ def poses_to_msg(
     output: Any,
     frame_id: str,
     cameras: Sequence[str],
-    keypoint_names: Sequence[str] = KEYPOINT_NAMES,
+    keypoint_names: Sequence[str] = PIGEON.keypoints,
 ) -> AnimalPose3DArray:
     """The fused animals of one frame set as an ``AnimalPose3DArray``.
 
@@ -45,7 +49,7 @@ def poses_to_msg(
             ``confidence``, ``num_views``, ``reproj_error``, ``state``).
         frame_id: the world frame.
         cameras: cameras whose views were in the frame set.
-        keypoint_names: order of the keypoints.
+        keypoint_names: order of the keypoints (the fusion's skeleton's).
     """
     msg = AnimalPose3DArray()
     msg.header = make_header(output.stamp_ns, frame_id)
@@ -118,20 +122,21 @@ def markers_to_msg(
     output: Any,
     frame_id: str,
     lifetime_s: float = 0.5,
-    sphere_m: float = 0.02,
-    line_m: float = 0.006,
+    skeleton: Skeleton = PIGEON,
     coasting_state: int = AnimalPose3D.STATE_COASTING,
 ) -> MarkerArray:
-    """Keypoint spheres, skeleton lines and an id label per animal.
+    """Keypoint spheres, lines along the skeleton's edges and an id label per animal.
 
     The array starts with a DELETEALL, so animals that are gone vanish at once;
     each marker also has a ``lifetime`` so a display that stops receiving clears
-    itself. Coasting animals are drawn translucent.
+    itself. Coasting animals are drawn translucent. Sizes follow the animal's
+    (:attr:`Skeleton.scale`): a pigeon's spheres are 2 cm, a fly's a quarter millimetre.
     """
     header = make_header(output.stamp_ns, frame_id)
     life = Duration(sec=int(lifetime_s), nanosec=int((lifetime_s % 1.0) * 1e9))
     markers = [Marker(header=header, action=Marker.DELETEALL)]
-    edges = np.asarray(SKELETON, dtype=np.intp)
+    edges = np.asarray(skeleton.edges, dtype=np.intp).reshape(-1, 2)
+    sphere_m, line_m, label_m = (v * skeleton.scale for v in (SPHERE_M, LINE_M, LABEL_M))
     for ident, state, kp in zip(
         np.asarray(output.ids).tolist(),
         np.asarray(output.state).tolist(),
@@ -159,9 +164,9 @@ def markers_to_msg(
         top = kp[finite]
         label.pose.position.x = float(top[:, 0].mean())
         label.pose.position.y = float(top[:, 1].mean())
-        label.pose.position.z = float(top[:, 2].max() + 0.05)
+        label.pose.position.z = float(top[:, 2].max() + label_m)
         label.pose.orientation.w = 1.0
-        label.scale.z = 0.05
+        label.scale.z = label_m
         label.text = str(ident)
         markers.append(label)
     return MarkerArray(markers=markers)

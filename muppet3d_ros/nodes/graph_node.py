@@ -17,7 +17,8 @@ Parameters (its own; the nodes inside read theirs from their files, and from
 ``params_file``, a parameters YAML with keys ``/fusion_node``,
 ``/cam0/tracker_node``, ...: the process's own ``--ros-args`` are not passed
 on, as a ``-p cameras:=...`` meant for this node would reach every tracker):
-``cameras``, ``calibration``, ``compressed``, ``params_file``, ``pose``
+``cameras``, ``calibration``, ``skeleton`` (given to every node it starts; default
+``config/graph.yaml``'s), ``compressed``, ``params_file``, ``pose``
 (false: no pose node, the trackers take ``/<cam>/detections`` from DDS, and a
 replayed bag plays its recorded detections); replay
 ``bag``, ``rate``, ``paced``, ``max_in_flight``, ``exit_after_bag``,
@@ -64,6 +65,7 @@ class GraphNode(Node):
         declare = self.declare_parameter
         self.cameras = [c for c in declare("cameras", list(graph["cameras"])).value if c]
         self.calibration = declare("calibration", graph.get("calibration", "")).value
+        self.skeleton = declare("skeleton", graph.get("skeleton", "pigeon")).value
         self.compressed = bool(declare("compressed", True).value)
         self.bag = declare("bag", "").value
         self.rate = float(declare("rate", 1.0).value)
@@ -85,6 +87,7 @@ class GraphNode(Node):
 
     def build(self) -> list[Node]:
         """Every node of the graph, wired; this node first, player last."""
+        skeleton = {"skeleton": self.skeleton}
         specs = node_specs(
             cameras=self.cameras,
             calibration=self.calibration,
@@ -92,10 +95,12 @@ class GraphNode(Node):
             batch_pose=True,
             paced=bool(self.bag) and self.paced,
         )
+        for spec in specs:  # pose, tracker and fusion nodes: each reads keypoints
+            spec.params.update(skeleton)
         if not self.pose:
             specs = [s for s in specs if s.executable != "pose_node"]
         if self.follower:
-            specs.append(NodeSpec("pose_follower", "pose_follower"))
+            specs.append(NodeSpec("pose_follower", "pose_follower", params=skeleton))
         if self.record:
             params: dict[str, object] = {"output": self.record}
             if self.record_topics:

@@ -1,11 +1,16 @@
 """Example downstream consumer: follow one identity's head, as a VR stimulus node would.
 
 Subscribes ``/muppet3d/poses`` and the latched ``/muppet3d/identities``;
-publishes the followed bird's head pose on ``~/head_pose``
+publishes the followed animal's head pose on ``~/head_pose``
 (``geometry_msgs/PoseStamped``, world frame, stamp of the source images) and
 logs the end-to-end latency from image stamp to reception.
 
-    ros2 run muppet3d_ros pose_follower --ros-args -p follow_id:=3
+    ros2 run muppet3d_ros pose_follower --ros-args -p follow_id:=3 -p skeleton:=mouse
+
+The ``skeleton`` parameter (default ``pigeon``) says which keypoints make the
+head (its file's ``head:`` section); the poses' keypoints are taken by the names
+they carry. A skeleton without a head is refused at start-up: there is no head
+pose to follow.
 """
 
 from __future__ import annotations
@@ -22,8 +27,20 @@ from rclpy.parameter import Parameter
 from muppet3d_ros.msg import AnimalPose3D, AnimalPose3DArray, IdentityTable
 
 from ..core.head import head_pose
-from ..core.keypoints import reorder_index
-from .common import Diagnostics, latched_qos, qos_from_params, run, stamp_to_ns, subscribe
+from ..core.keypoints import SkeletonError
+from .common import (
+    Diagnostics,
+    StartupError,
+    latched_qos,
+    qos_from_params,
+    run,
+    skeleton_param,
+    stamp_to_ns,
+    subscribe,
+)
+from .convert import KEYPOINT_NAMES_MISMATCH
+
+LOG_THROTTLE_S = 5.0
 
 
 class PoseFollower(Node):
@@ -36,6 +53,13 @@ class PoseFollower(Node):
             integer_range=[IntegerRange(from_value=-1, to_value=2**31 - 1, step=1)],
         )
         self.follow_id = int(self.declare_parameter("follow_id", -1, follow).value)
+        self.skeleton = skeleton_param(self)
+        if self.skeleton.head is None:
+            raise StartupError(
+                f"skeleton {self.skeleton.name!r} defines no head (no 'head:' section with "
+                "front and back keypoints), so pose_follower has no head pose to follow; give "
+                "it a skeleton file with a head section, or do not start it"
+            )
         # rclpy has checked type and range by the time this runs.
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.diagnostics = Diagnostics(self)
@@ -88,9 +112,16 @@ class PoseFollower(Node):
         if animal is None:
             self.diagnostics.count("not_seen")
             return
-        order = reorder_index(msg.keypoint_names)
+        try:
+            order = self.skeleton.reorder_index(msg.keypoint_names)
+        except SkeletonError as exc:
+            self.diagnostics.count(f"rejected/{KEYPOINT_NAMES_MISMATCH}")
+            self.get_logger().error(
+                f"poses on /muppet3d/poses: {exc}", throttle_duration_sec=LOG_THROTTLE_S
+            )
+            return
         kp = np.array([(p.x, p.y, p.z) for p in animal.keypoints], dtype=np.float64)[order]
-        head = head_pose(kp)
+        head = head_pose(kp, self.skeleton)
         if head is None:
             self.diagnostics.count("head_not_triangulated")
             return

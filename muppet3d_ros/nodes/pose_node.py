@@ -1,4 +1,4 @@
-"""Pose node: camera images in, 2D detections (boxes, scores, 9 keypoints) out, header copied.
+"""Pose node: camera images in, 2D detections (boxes, scores, keypoints) out, header copied.
 
 One node per camera namespace::
 
@@ -20,6 +20,10 @@ is complete and the latency stays bounded; each shed capture is counted
 (``shed/frame_sets``) and announced on ``muppet3d/frames_shed``
 (``std_msgs/Header``, the capture's stamp), so downstream can tell a capture
 that was never processed from an animal that was not seen.
+
+The ``skeleton`` parameter (a shipped skeleton's name or a skeleton YAML path,
+default ``pigeon``) names the keypoints the detections carry, in its order; the
+model's keypoints must be the same set (checked at start-up).
 """
 
 from __future__ import annotations
@@ -40,6 +44,7 @@ from muppet3d_ros.msg import Detection2DArray
 from ..core.detections import Detections
 from ..core.frame_queue import CaptureSet, FrameSetQueue
 from ..core.images import ImageError, compressed_to_bgr, image_to_bgr
+from ..core.keypoints import SkeletonError
 from ..models.base import KINDS, WeightsError, load_estimator
 from .common import (
     Diagnostics,
@@ -47,9 +52,11 @@ from .common import (
     qos_from_params,
     run,
     served_cameras,
+    skeleton_param,
     stamp_to_ns,
     subscribe,
 )
+from .convert import in_skeleton_order
 from .local_link import deliver
 
 LOG_THROTTLE_S = 5.0
@@ -98,6 +105,14 @@ class PoseNode(Node):
             )
         except (WeightsError, RuntimeError, ValueError) as exc:
             raise StartupError(f"pose model {p['model']!r}: {exc}") from exc
+        self.skeleton = skeleton_param(self)
+        try:
+            self.skeleton.reorder_index(self.estimator.keypoint_names)
+        except SkeletonError as exc:
+            raise StartupError(
+                f"pose model {p['model']!r} (weights {p['weights'] or 'shipped'!r}) does not "
+                f"detect the keypoints of parameter skeleton: {exc}"
+            ) from exc
         self.diagnostics = Diagnostics(self)
         # Deep enough that frames of one capture (one per camera) are never
         # overwritten before the callback sees them; the queue below sheds.
@@ -231,10 +246,14 @@ class PoseNode(Node):
             return
         diag.latency("inference", time.perf_counter() - start)
         diag.count("batches")
-        for cam, header, det in zip(cams, headers, results, strict=True):
-            det.camera = cam
-            det.frame_id = header.frame_id
-            det.stamp_ns = stamp_to_ns(header.stamp)
+        for cam, header, found in zip(cams, headers, results, strict=True):
+            found.camera = cam
+            found.frame_id = header.frame_id
+            found.stamp_ns = stamp_to_ns(header.stamp)
+            det, mismatch = in_skeleton_order(found, self.skeleton)
+            if mismatch is not None:
+                diag.count(f"rejected/{mismatch.reason}", mismatch.detections)
+                self.get_logger().error(str(mismatch), throttle_duration_sec=LOG_THROTTLE_S)
             deliver(self._outputs[cam], det, header, self._sinks.get(cam))
             diag.count("detections", len(det))
         diag.count("frames_published", len(results))

@@ -13,8 +13,10 @@ or one node for several cameras (``-p "cameras:=[cam0, cam1]"``: topics
 ``/<cam>/detections`` -> ``/<cam>/tracks``, one SORT per camera).
 
 Parameters: ``cameras``, ``max_age``, ``min_hits``, ``iou_threshold``, ``emit_tentative``
-(changeable at run time; live tracks are kept), ``input_reliability``,
-``output_reliability`` and ``queue_depth`` (start-up only).
+(changeable at run time; live tracks are kept), ``skeleton`` (a shipped skeleton's
+name or a skeleton YAML path; detections are reordered from the names they carry
+to it, and a message whose names are not its keypoints is rejected and counted),
+``input_reliability``, ``output_reliability`` and ``queue_depth`` (start-up only).
 """
 
 from __future__ import annotations
@@ -33,8 +35,17 @@ from muppet3d_ros.msg import Detection2DArray
 
 from ..core.detections import Detections
 from ..core.sort import CameraTracker, SortConfig
-from .common import Diagnostics, StartupError, qos_from_params, run, served_cameras, subscribe
-from .convert import detections_from_msg
+from .common import (
+    Diagnostics,
+    StartupError,
+    qos_from_params,
+    run,
+    served_cameras,
+    skeleton_param,
+    subscribe,
+)
+from .convert import detections_from_msg, in_skeleton_order
+from .keypoint_order import KeypointOrderCheck
 from .local_link import LocalLink, deliver
 
 LOG_THROTTLE_S = 5.0
@@ -67,8 +78,10 @@ class TrackerNode(Node):
         except ValueError as exc:
             raise StartupError(f"tracker parameters: {exc}") from exc
         own = served_cameras(self)
+        self.skeleton = skeleton_param(self)
         self.trackers = {cam: CameraTracker(config) for cam in own}
         self.diagnostics = Diagnostics(self)
+        self.keypoint_check = KeypointOrderCheck(self, self.diagnostics, self.skeleton)
         in_qos = qos_from_params(self, "input", "reliable", depth)
         out_qos = qos_from_params(self, "output", "reliable", depth)
         self.publishers_by_camera = {}
@@ -110,8 +123,13 @@ class TrackerNode(Node):
         the callable may be called from any thread (the work runs on this node's executor).
         """
         sub = self.subscriptions_by_camera.pop(camera)
-        link = LocalLink(self, sub, lambda item: self._track(camera, *item), self.diagnostics)
+        link = LocalLink(self, sub, lambda item: self._on_local(camera, *item), self.diagnostics)
         return lambda det, header: link.send((det, header))
+
+    def _on_local(self, camera: str, det: Detections, header: Header) -> None:
+        det, mismatch = in_skeleton_order(det, self.skeleton)
+        self.keypoint_check.check(camera, [mismatch] if mismatch else [])
+        self._track(camera, det, header)
 
     def hand_over(self, camera: str, sink: Callable[[Detections, Header], None]) -> None:
         """Give ``camera``'s tracks to ``sink`` in this process (and DDS while others listen)."""
@@ -146,7 +164,7 @@ class TrackerNode(Node):
 
     def _on_detections(self, camera: str, msg: Detection2DArray) -> None:
         try:
-            det, problems = detections_from_msg(msg)
+            det, rejections = detections_from_msg(msg, self.skeleton)
         except Exception as exc:  # a message must never take the node down
             self.diagnostics.count("rejected/message")
             self.get_logger().error(
@@ -155,9 +173,12 @@ class TrackerNode(Node):
                 throttle_duration_sec=LOG_THROTTLE_S,
             )
             return
+        problems = self.keypoint_check.check(camera, rejections)
         if problems:
             self.diagnostics.count("rejected/structure", len(problems))
-            self.get_logger().error("; ".join(problems), throttle_duration_sec=LOG_THROTTLE_S)
+            self.get_logger().error(
+                "; ".join(map(str, problems)), throttle_duration_sec=LOG_THROTTLE_S
+            )
         self._track(camera, det, msg.header)
 
     def _track(self, camera: str, det: Detections, header: Header) -> None:
