@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 
 from .core.detections import Detections
-from .core.keypoints import SKELETON
+from .core.keypoints import PIGEON, Skeleton
 
 _COLORS = np.array(
     [[60, 180, 255], [255, 120, 40], [90, 220, 90], [230, 80, 230], [40, 40, 230],
@@ -14,15 +14,18 @@ _COLORS = np.array(
 )  # fmt: skip
 
 
-def draw_detections(image: np.ndarray, det: Detections) -> np.ndarray:
-    """``image`` with the detections drawn on it (a copy)."""
+def draw_detections(image: np.ndarray, det: Detections, skeleton: Skeleton = PIGEON) -> np.ndarray:
+    """``image`` with the detections drawn on it (a copy): keypoints, ``skeleton``'s edges, boxes.
+
+    ``det``'s keypoints must be in ``skeleton``'s order.
+    """
     out = image.copy()
     scale = max(1, round(out.shape[1] / 640))
     for k in range(len(det)):
         tid = int(det.track_ids[k])
         color = tuple(int(v) for v in _COLORS[tid % len(_COLORS)]) if tid >= 0 else (255, 255, 255)
         kp = det.keypoints[k]
-        for a, b in SKELETON:
+        for a, b in skeleton.edges:
             if np.isfinite(kp[[a, b], :2]).all():
                 pa = tuple(np.round(kp[a, :2]).astype(int))
                 pb = tuple(np.round(kp[b, :2]).astype(int))

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..bag.reader import BagReader
 from ..core.detections import Detections
-from ..core.keypoints import NUM_KEYPOINTS, reorder_index
+from ..core.keypoints import PIGEON, Skeleton
 from .report import Tracks3D, View2D
 
 GT_POSES_TOPIC = "/ground_truth/poses"
@@ -69,8 +69,11 @@ class BagTruth:
         return np.where(ok, nearest, -1)
 
 
-def read_bag_truth(path: Path, cameras: Sequence[str] = ()) -> BagTruth:
-    """The bag's ground truth; ``ValueError`` when it has no ``/ground_truth/poses``."""
+def read_bag_truth(
+    path: Path, cameras: Sequence[str] = (), skeleton: Skeleton = PIGEON
+) -> BagTruth:
+    """The bag's ground truth in ``skeleton``'s keypoint order, taken by the names the
+    messages carry; ``ValueError`` when it has no ``/ground_truth/poses`` or other names."""
     with BagReader(path) as reader:
         if GT_POSES_TOPIC not in reader.topics:
             raise ValueError(
@@ -83,9 +86,10 @@ def read_bag_truth(path: Path, cameras: Sequence[str] = ()) -> BagTruth:
         frames, stamps = [frames[i] for i in order], stamps[order]
         ids = np.unique([int(a.id) for m in frames for a in m.animals]).astype(np.int64)
         slot = {int(i): s for s, i in enumerate(ids)}
-        poses = np.full((len(frames), len(ids), NUM_KEYPOINTS, 3), np.nan)
+        K = skeleton.num_keypoints
+        poses = np.full((len(frames), len(ids), K, 3), np.nan)
         for f, msg in enumerate(frames):
-            index = reorder_index(list(msg.keypoint_names))
+            index = skeleton.reorder_index(list(msg.keypoint_names))
             for a in msg.animals:
                 kp = np.array([(p.x, p.y, p.z) for p in a.keypoints], dtype=np.float64)
                 poses[f, slot[int(a.id)]] = kp[index]
@@ -94,14 +98,14 @@ def read_bag_truth(path: Path, cameras: Sequence[str] = ()) -> BagTruth:
             topic = gt_detections_topic(cam)
             if topic not in reader.topics:
                 continue
-            kps = np.full((len(frames), len(ids), NUM_KEYPOINTS, 2), np.nan)
+            kps = np.full((len(frames), len(ids), K, 2), np.nan)
             boxes = np.full((len(frames), len(ids), 4), np.nan)
             for message in reader.messages(topics=[topic]):
                 msg = reader.decode(message)
                 f = int(truth.frame_of(np.array([_stamp(msg)]))[0])
                 if f < 0:
                     continue
-                index = reorder_index(list(msg.keypoint_names))
+                index = skeleton.reorder_index(list(msg.keypoint_names))
                 for d in msg.detections:
                     s = slot.get(int(d.track_id))
                     if s is None:
@@ -119,7 +123,7 @@ def place_tracks3d(truth: BagTruth, tracks: Tracks3D) -> tuple[np.ndarray, np.nd
     Returns also how many predicted frames fell on no ground-truth frame.
     """
     F, M = len(truth.stamps_ns), tracks.ids.shape[1]
-    kp = np.full((F, M, NUM_KEYPOINTS, 3), np.nan)
+    kp = np.full((F, M, *tracks.keypoints.shape[2:]), np.nan)
     ids = np.full((F, M), -1, dtype=np.int64)
     frame = truth.frame_of(tracks.stamps_ns)
     ok = frame >= 0
@@ -133,7 +137,7 @@ def view2d(truth: BagTruth, camera: str, tracks: Sequence[Detections]) -> View2D
     gt = truth.cameras[camera]
     F = len(truth.stamps_ns)
     M = max((len(d) for d in tracks), default=0)
-    kp = np.full((F, M, NUM_KEYPOINTS, 2), np.nan)
+    kp = np.full((F, M, gt.keypoints.shape[2], 2), np.nan)
     boxes = np.full((F, M, 4), np.nan)
     track_ids = np.full((F, M), -1, dtype=np.int64)
     frames = truth.frame_of(np.array([d.stamp_ns for d in tracks], dtype=np.int64))

@@ -2,8 +2,9 @@
 
 Both entry points run :mod:`muppet3d_ros.eval.pipeline`, write what it produced
 (``tracks3d.csv``, MOTChallenge files: ``mot/<cam>.txt`` 2D tracks and
-``mot/3d.txt`` bottom keel) and then :func:`~muppet3d_ros.eval.report.evaluate`
-(``metrics.json``, ``report.md``, plots) into one directory.
+``mot/3d.txt`` the skeleton's anchor keypoint, the pigeon's bottom keel) and then
+:func:`~muppet3d_ros.eval.report.evaluate` (``metrics.json``, ``report.md``, plots)
+into one directory.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core.keypoints import BOTTOM_KEEL
+from ..core.keypoints import PIGEON, Skeleton
 from .bag_truth import place_tracks3d, read_bag_truth, view2d
 from .mot import boxes_xyxy_to_xywh, tracks_from_slots, write_mot2d, write_mot3d
 from .pipeline import Pipeline, PipelineConfig, PipelineResult, run_on_bag
@@ -71,6 +72,7 @@ def write_outputs(
     result: PipelineResult,
     tracks: Tracks3D,
     frame_of: Callable[[np.ndarray], np.ndarray],
+    skeleton: Skeleton = PIGEON,
 ) -> np.ndarray:
     """``tracks3d.csv`` and the MOT files of one run; ``frame_of(stamps_ns)`` numbers frames.
 
@@ -87,11 +89,12 @@ def write_outputs(
         tracks.keypoints[on],
         tracks.confidence[on],
         tracks.views[on],
+        skeleton.keypoints,
     )
     mot = out / "mot"
     mot.mkdir(exist_ok=True)
-    keel = tracks.keypoints[on][:, :, BOTTOM_KEEL]
-    write_mot3d(mot / "3d.txt", tracks_from_slots(keel, tracks.ids[on], frames[on]))
+    anchor = tracks.keypoints[on][:, :, skeleton.anchor]
+    write_mot3d(mot / "3d.txt", tracks_from_slots(anchor, tracks.ids[on], frames[on]))
     for cam, dets in result.tracks.items():
         det_frames = frame_of(np.array([d.stamp_ns for d in dets], dtype=np.int64))
         rows = [
@@ -120,13 +123,15 @@ def evaluate_bag(
     The ``paper`` identity mode needs the number of animals; unless ``config``
     gives it, it is the number of animals in the bag's ground truth.
     """
-    config = with_num_animals(config or PipelineConfig(), lambda: len(read_bag_truth(bag).ids))
+    config = config or PipelineConfig()
+    skeleton = config.skeleton
+    config = with_num_animals(config, lambda: len(read_bag_truth(bag, (), skeleton).ids))
     result = run_bag_printing_progress(bag, source, config, estimator)
     cameras = list(result.tracks)
-    truth = read_bag_truth(bag, cameras)
+    truth = read_bag_truth(bag, cameras, skeleton)
     tracks = tracks3d_from_outputs(result.outputs)
     pred3d, pred_ids, off_frames = place_tracks3d(truth, tracks)
-    write_outputs(out, result, tracks, truth.frame_of)
+    write_outputs(out, result, tracks, truth.frame_of, skeleton)
     views: dict[str, View2D] = {
         cam: view2d(truth, cam, result.tracks[cam]) for cam in cameras if cam in truth.cameras
     }
@@ -138,10 +143,12 @@ def evaluate_bag(
         pred_ids=pred_ids,
         views=views,
         match=match,
+        skeleton=skeleton,
         meta={
             "input": str(bag),
             "source": source,
-            "mode": (config or PipelineConfig()).fusion().identity.mode,
+            "skeleton": skeleton.name,
+            "mode": config.fusion().identity.mode,
             "frames": len(truth.stamps_ns),
             "frame_sets_fused": len(result.outputs),
             "outputs_off_frames": off_frames,
@@ -164,8 +171,14 @@ def evaluate_pop3d(
     Video frame ``i`` is taken as annotation frame ``seq.frames[0] + i`` (the
     videos of a 3D-POP sequence start at its first annotated frame).
     """
+    config = config or PipelineConfig()
+    if config.skeleton.keypoints != PIGEON.keypoints:
+        raise ValueError(
+            f"3D-POP sequences are pigeons; skeleton {config.skeleton.name!r} does not fit "
+            "(leave --skeleton at pigeon)"
+        )
     seq = load_sequence(sequence)
-    config = with_num_animals(config or PipelineConfig(), lambda: seq.num_individuals)
+    config = with_num_animals(config, lambda: seq.num_individuals)
     pipeline = Pipeline(seq.rig, seq.cameras, config)
     videos = [seq.iter_video(cam) for cam in seq.cameras]
     period_ns = 1_000_000_000 // 30

@@ -24,13 +24,17 @@ import yaml
 from ..core.calibration import load_calibration, rig_from_camera_infos
 from ..core.camera import Rig
 from ..core.detections import Detections
-from ..core.fusion import Fusion, FusionConfig, FusionOutput
+from ..core.fusion import Fusion, FusionConfig, FusionOutput, flat_fields
 from ..core.images import ImageError, compressed_to_bgr, image_to_bgr
+from ..core.keypoints import PIGEON, Skeleton
 from ..core.sort import CameraTracker, SortConfig
 from ..core.sync import synchronizer
 from ..live.graph import share_dir
 
 CALIBRATION_TOPIC = "/muppet3d/calibration"
+#: The simulator's world frame (z up, floor at z = 0), as fusion algorithm settings:
+#: what every tool running a simulated bag passes, rather than leaving it to be estimated.
+SIMULATOR_WORLD: dict[str, Any] = {"world.up": [0.0, 0.0, 1.0], "world.floor_m": 0.0}
 
 
 def _node_params(path: Path, node: str) -> dict[str, Any]:
@@ -49,17 +53,7 @@ def as_transmitted(det: Detections) -> Detections:
     def f32(a: np.ndarray) -> np.ndarray:
         return a.astype(np.float32).astype(np.float64)
 
-    return Detections(
-        f32(det.boxes),
-        f32(det.scores),
-        f32(det.keypoints),
-        det.track_ids,
-        det.confirmed,
-        stamp_ns=det.stamp_ns,
-        camera=det.camera,
-        frame_id=det.frame_id,
-        image_size=det.image_size,
-    )
+    return replace(det, boxes=f32(det.boxes), scores=f32(det.scores), keypoints=f32(det.keypoints))
 
 
 @dataclass
@@ -70,9 +64,14 @@ class PipelineConfig:
     tracker_yaml: Path = field(default_factory=lambda: share_dir() / "config" / "tracker.yaml")
     mode: str = ""  # identity mode override: reassociate | cluster_once | paper
     num_animals: int = 0  # animals in the recording (the paper mode needs it); 0: the YAML's
+    skeleton: Skeleton = PIGEON  # keypoint layout of every stage
+    # Dotted FusionConfig settings over the YAML's, e.g. SIMULATOR_WORLD.
+    algorithm: dict[str, Any] = field(default_factory=dict)
 
     def fusion(self) -> FusionConfig:
         config = FusionConfig.from_yaml(self.fusion_yaml)
+        if self.algorithm:
+            config = FusionConfig.from_dict({**flat_fields(config), **self.algorithm})
         if self.mode or self.num_animals:
             config.identity = replace(
                 config.identity,
@@ -110,7 +109,8 @@ class Pipeline:
         self.rig = rig.subset(self.cameras)
         self.trackers = {c: CameraTracker(config.sort()) for c in self.cameras}
         self.sync = synchronizer(self.cameras, config.sync())
-        self.fusion = Fusion(self.rig, config.fusion())
+        self.skeleton = config.skeleton
+        self.fusion = Fusion(self.rig, config.fusion(), skeleton=config.skeleton)
         self.result = PipelineResult([], {c: [] for c in self.cameras}, {}, [])
         self._clock_ns = 0
 
@@ -206,13 +206,27 @@ def run_on_bag(
     ``estimator`` (a :class:`~muppet3d_ros.models.base.PoseEstimator`) is needed
     for images; the views of one instant go through it as one batch, as the
     batching pose node does. ``progress(done, total)`` is called per instant.
+    Keypoints are taken by the names they carry into ``config.skeleton``'s order;
+    names that are not its keypoints are a ``ValueError`` naming the topic.
     """
     from ..bag.reader import BagReader
-    from ..nodes.convert import detections_from_msg
+    from ..nodes.convert import KEYPOINT_NAMES_MISMATCH, detections_from_msg, in_skeleton_order
 
     rig = bag_rig(bag, calibration)
     cameras = list(cameras or rig.names)
     pipeline = Pipeline(rig, cameras, config)
+    skeleton = pipeline.skeleton
+
+    def keep(det: Detections, problems: Sequence[Any], topic: str) -> Detections:
+        for problem in problems:
+            if problem.reason == KEYPOINT_NAMES_MISMATCH:
+                raise ValueError(
+                    f"bag {bag}, {topic}: {problem}. Pass the skeleton the detections were "
+                    "made with (muppet3d eval --skeleton NAME_OR_FILE)"
+                )
+            pipeline.result.problems.append(str(problem))
+        return det
+
     if source == "images":
         if estimator is None:
             raise ValueError("source='images' needs a pose estimator")
@@ -247,11 +261,12 @@ def run_on_bag(
                             cam,
                             meta["frame_id"],
                         )
-                        pipeline.push(det)
+                        det, mismatch = in_skeleton_order(det, skeleton)
+                        pipeline.push(keep(det, [mismatch] if mismatch else [], "pose model"))
                 else:
                     for cam, msg in group:
-                        det, problems = detections_from_msg(msg)
-                        pipeline.result.problems += problems
+                        det, problems = detections_from_msg(msg, skeleton)
+                        det = keep(det, problems, f"/{cam}/detections")
                         det.camera = cam
                         pipeline.push(det)
                 if progress:

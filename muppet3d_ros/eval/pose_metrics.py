@@ -14,7 +14,7 @@ Conventions, chosen so that a method cannot look better by predicting less:
   over the keypoints that have both, and the number of misses is reported
   beside them.
 
-Arrays are ``(F, N, K, D)``: frames, animals, keypoints (canonical order),
+Arrays are ``(F, N, K, D)``: frames, animals, keypoints (the skeleton's order),
 ``D`` = 2 (pixels) or 3 (metres). Predictions are first aligned to the ground
 truth, either by an identity table (:func:`align_by_identity`) or by optimal
 assignment on mean keypoint distance (:func:`align_by_assignment`).
@@ -133,7 +133,7 @@ class PoseErrors:
     Attributes:
         error: distance to the prediction; NaN for a miss.
         scale: the PCK scale of the animal in that frame.
-        keypoint: canonical keypoint index.
+        keypoint: keypoint index (the skeleton's order).
         num_animals: number of animals the row is grouped under.
     """
 
@@ -244,6 +244,7 @@ def evaluate_poses(
     gt_ids: np.ndarray | None = None,
     max_distance: float = np.inf,
     num_animals: int | np.ndarray | None = None,
+    keypoint_names: Sequence[str] = KEYPOINT_NAMES,
 ) -> tuple[dict, PoseErrors]:
     """Match, score and summarise one sequence (or one camera view) of poses.
 
@@ -255,6 +256,7 @@ def evaluate_poses(
         pred_ids, gt_ids: identities for ``match="identity"``: ``(F, M)`` and ``(N,)``.
         max_distance: gate for ``match="assignment"``, in input units.
         num_animals: grouping, see :func:`pose_errors`.
+        keypoint_names: names of the K keypoints, for the per-keypoint summary.
 
     Returns:
         (:func:`summarize` output, the :class:`PoseErrors` rows for pooling sequences).
@@ -278,4 +280,4 @@ def evaluate_poses(
     else:
         raise ValueError(f"keypoints must be 2D or 3D, got D = {dim}")
     errors = pose_errors(gt, aligned, scale, num_animals)
-    return summarize(errors), errors
+    return summarize(errors, keypoint_names=keypoint_names), errors

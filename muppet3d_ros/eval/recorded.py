@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..bag.reader import BagReader
-from ..core.keypoints import NUM_KEYPOINTS, reorder_index
+from ..core.keypoints import PIGEON, Skeleton
 
 POSES_TOPIC = "/muppet3d/poses"
 
@@ -28,24 +28,32 @@ class RecordedPoses:
     frame_sets_shed: int = 0  # shed upstream since the previous message
 
 
-def read_recorded_poses(bag: Path, topic: str = POSES_TOPIC) -> list[RecordedPoses]:
-    """Every pose message of ``topic`` in ``bag``, in header-stamp order."""
+def read_recorded_poses(
+    bag: Path, topic: str = POSES_TOPIC, skeleton: Skeleton = PIGEON
+) -> list[RecordedPoses]:
+    """Every pose message of ``topic`` in ``bag``, in header-stamp order.
+
+    Keypoints are taken by the names each message carries into ``skeleton``'s
+    order (``ValueError``, from :class:`~muppet3d_ros.core.keypoints.SkeletonError`,
+    where they are not its keypoints).
+    """
+    K = skeleton.num_keypoints
     out: list[RecordedPoses] = []
     with BagReader(bag) as reader:
         if topic not in reader.topics:
             raise ValueError(f"bag {bag} has no {topic} topic (was the fusion node running?)")
         for message in reader.messages(topics=[topic]):
             msg = reader.decode(message)
-            index = reorder_index(list(msg.keypoint_names))
+            index = skeleton.reorder_index(list(msg.keypoint_names))
             animals = msg.animals
             kp = np.array(
                 [[(p.x, p.y, p.z) for p in a.keypoints] for a in animals], dtype=np.float64
-            ).reshape(len(animals), NUM_KEYPOINTS, 3)
+            ).reshape(len(animals), K, 3)
             conf = np.array([a.confidence for a in animals], dtype=np.float64).reshape(
-                len(animals), NUM_KEYPOINTS
+                len(animals), K
             )
             views = np.array([a.num_views for a in animals], dtype=np.int64).reshape(
-                len(animals), NUM_KEYPOINTS
+                len(animals), K
             )
             stamp = msg.header.stamp
             out.append(

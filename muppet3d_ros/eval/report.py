@@ -25,7 +25,7 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import linear_sum_assignment
 
-from muppet3d_ros.core.keypoints import BOTTOM_KEEL, KEYPOINT_NAMES
+from muppet3d_ros.core.keypoints import KEYPOINT_NAMES, PIGEON, Skeleton
 from muppet3d_ros.eval.mot import (
     GATE_3D_M,
     boxes_xyxy_to_xywh,
@@ -101,6 +101,7 @@ def evaluate(
     num_animals: int | None = None,
     gate: float = GATE_3D_M,
     meta: Mapping[str, Any] | None = None,
+    skeleton: Skeleton = PIGEON,
 ) -> dict:
     """Compute every metric of one sequence and write the report into ``out_dir``.
 
@@ -114,8 +115,10 @@ def evaluate(
             ``"assignment"`` (optimal per frame) or ``"identity"`` (each global ID
             is taken as the GT animal it was most often matched to in 3D tracking).
         num_animals: group label for the per-number-of-animals table (default: per frame).
-        gate: 3D tracking gate (metres) on the bottom keel.
+        gate: 3D tracking gate (metres) on the skeleton's anchor keypoint (the
+            pigeon's bottom keel, as the paper).
         meta: free-form facts recorded with the metrics (sequence, model, ...).
+        skeleton: the keypoints' layout: their names and the tracked anchor.
 
     Returns:
         The metrics dict that was written to ``metrics.json`` (matches removed).
@@ -127,11 +130,14 @@ def evaluate(
     gt_ids = np.asarray(gt_ids, dtype=np.int64)
     pred_ids = np.asarray(pred_ids, dtype=np.int64)
 
+    anchor = skeleton.anchor
     track3d = evaluate_mot3d(
-        tracks_from_slots(gt3d[:, :, BOTTOM_KEEL], gt_ids, frames),
-        tracks_from_slots(pred3d[:, :, BOTTOM_KEEL], pred_ids, frames),
+        tracks_from_slots(gt3d[:, :, anchor], gt_ids, frames),
+        tracks_from_slots(pred3d[:, :, anchor], pred_ids, frames),
         gate=gate,
     )
+    track3d["anchor"] = skeleton.keypoints[anchor]
+    names = skeleton.keypoints
     matches3d = track3d.pop("matches")
     if match == "identity":
         to_gt = identity_map(matches3d)
@@ -143,9 +149,12 @@ def evaluate(
             pred_ids=mapped,
             gt_ids=gt_ids,
             num_animals=num_animals,
+            keypoint_names=names,
         )
     else:
-        pose3d, _ = evaluate_poses(gt3d, pred3d, match=match, num_animals=num_animals)
+        pose3d, _ = evaluate_poses(
+            gt3d, pred3d, match=match, num_animals=num_animals, keypoint_names=names
+        )
 
     metrics: dict[str, Any] = {
         "meta": {"frames": F, "gt_animals": int(gt_ids.size), "match": match, **(meta or {})},
@@ -158,7 +167,11 @@ def evaluate(
         metrics["pose2d"], metrics["track2d"] = {}, {}
         for cam, v in views.items():
             metrics["pose2d"][cam], _ = evaluate_poses(
-                v.gt_keypoints, v.pred_keypoints, gt_boxes=v.gt_boxes, num_animals=num_animals
+                v.gt_keypoints,
+                v.pred_keypoints,
+                gt_boxes=v.gt_boxes,
+                num_animals=num_animals,
+                keypoint_names=names,
             )
             t2 = evaluate_mot2d(
                 tracks_from_slots(boxes_xyxy_to_xywh(v.gt_boxes), v.gt_ids, frames),
@@ -288,7 +301,7 @@ def tracks3d_from_outputs(outputs: Sequence[Any], frames: np.ndarray | None = No
     """
     F = len(outputs)
     all_ids = np.unique(np.concatenate([np.asarray(o.ids, dtype=np.int64) for o in outputs]))
-    K = outputs[0].keypoints.shape[1] if F and len(all_ids) else len(KEYPOINT_NAMES)
+    K = np.asarray(outputs[0].keypoints).shape[1]
     M = len(all_ids)
     kp = np.full((F, M, K, 3), np.nan)
     conf = np.zeros((F, M, K))
@@ -423,7 +436,7 @@ def markdown_report(metrics: Mapping[str, Any], timelines: list[str]) -> str:
         "",
         _pose_rows(metrics["pose3d"]["per_num_animals"], "animals"),
         "",
-        f"## 3D tracking (bottom keel, {1000 * t3['gate']['distance_m']:.0f} mm gate)",
+        f"## 3D tracking ({t3['anchor']}, {1000 * t3['gate']['distance_m']:.0f} mm gate)",
         "",
         _table(
             ["metric", "ours", f"paper ({PAPER_METHOD['track3d']})"],

@@ -1,12 +1,12 @@
 """Draw one frame of every camera side by side, with keypoints, skeleton, boxes and ids.
 
-``muppet3d contact-sheet BAG_OR_DIR --out sheet.png [--frame N]`` reads a
-rosbag2 bag (or a ``muppet3d sim`` output directory holding ``bag/``), takes
-frame ``N`` of the first camera's image stream and, for every camera, its image
-at that stamp with ``/<cam>/ground_truth/detections`` drawn on it (else
+``muppet3d contact-sheet BAG_OR_DIR --out sheet.png [--frame N] [--skeleton NAME]``
+reads a rosbag2 bag (or a ``muppet3d sim`` output directory holding ``bag/``),
+takes frame ``N`` of the first camera's image stream and, for every camera, its
+image at that stamp with ``/<cam>/ground_truth/detections`` drawn on it (else
 ``/<cam>/detections``): filled dots for visible keypoints, rings for occluded
-ones, the skeleton of :data:`muppet3d_ros.core.keypoints.SKELETON`, the box and
-the track id.
+ones, the edges of the skeleton (``--skeleton``, default pigeon; the detections'
+keypoints are taken by the names they carry), the box and the track id.
 """
 
 from __future__ import annotations
@@ -20,21 +20,27 @@ import numpy as np
 
 from muppet3d_ros.bag.reader import BagError, BagReader
 from muppet3d_ros.core.images import decode_image
+from muppet3d_ros.core.keypoints import PIGEON, Skeleton, SkeletonError, load_skeleton
 from muppet3d_ros.draw import draw_detections
-from muppet3d_ros.nodes.convert import detections_from_msg
+from muppet3d_ros.nodes.convert import KEYPOINT_NAMES_MISMATCH, detections_from_msg
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("bag", type=Path, help="bag directory, .mcap file or sim output directory")
     parser.add_argument("--out", type=Path, required=True, help="PNG to write")
     parser.add_argument("--frame", type=int, default=0, help="frame index (default 0)")
+    parser.add_argument(
+        "--skeleton",
+        default="pigeon",
+        help="shipped skeleton name or skeleton YAML (default pigeon)",
+    )
 
 
 def _bag_path(path: Path) -> Path:
     return path / "bag" if (path / "bag").is_dir() else path
 
 
-def contact_sheet(bag: Path, frame: int) -> np.ndarray:
+def contact_sheet(bag: Path, frame: int, skeleton: Skeleton = PIGEON) -> np.ndarray:
     """The tiled, annotated views of frame ``frame`` (BGR image)."""
     with BagReader(_bag_path(bag)) as reader:
         image_topics = sorted(
@@ -64,13 +70,17 @@ def contact_sheet(bag: Path, frame: int) -> np.ndarray:
             if m.topic in image_topics:
                 images.setdefault(cam, (abs(m.stamp_ns - stamp), decode_image(msg, m.msgtype)))
             elif m.topic == ann_topics.get(cam):
-                dets.setdefault(cam, detections_from_msg(msg)[0])
+                det, problems = detections_from_msg(msg, skeleton)
+                for problem in problems:
+                    if problem.reason == KEYPOINT_NAMES_MISMATCH:
+                        raise BagError(f"{bag}, {m.topic}: {problem}; pass --skeleton")
+                dets.setdefault(cam, det)
     tiles = []
     size = next(iter(images.values()))[1].shape if images else (360, 640, 3)
     for cam in cams:
         img = images[cam][1] if cam in images else np.zeros(size, np.uint8)
         if cam in dets:
-            img = draw_detections(img, dets[cam])
+            img = draw_detections(img, dets[cam], skeleton)
         label = cam if cam in images else f"{cam} (no image)"
         cv2.putText(img, label, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 2)
         tiles.append(cv2.resize(img, (size[1], size[0])))
@@ -83,8 +93,8 @@ def contact_sheet(bag: Path, frame: int) -> np.ndarray:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        sheet = contact_sheet(args.bag, args.frame)
-    except BagError as exc:
+        sheet = contact_sheet(args.bag, args.frame, load_skeleton(args.skeleton))
+    except (BagError, SkeletonError) as exc:
         print(f"muppet3d contact-sheet: {exc}", file=sys.stderr)
         return 2
     args.out.parent.mkdir(parents=True, exist_ok=True)

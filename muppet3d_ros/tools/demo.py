@@ -10,6 +10,10 @@ shedding whole frame sets when it cannot keep up); read the recorded 3D poses
 back, score them against the bag's ground truth (when it has one) and draw
 what happened. The headline gives the share of frame sets fused, the sets
 shed, the rate the graph sustained and the clock warnings, beside the scores.
+
+Every node gets ``--skeleton`` (default pigeon). A bag with ground truth is
+the simulator's: the fusion is given its world frame (z up, floor at 0) rather
+than estimating it.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ import random
 import shutil
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -36,11 +40,11 @@ from ..core.camera import Rig
 from ..core.detections import Detections
 from ..core.identity import MODES
 from ..core.images import decode_image
-from ..core.keypoints import BOTTOM_KEEL, KEYPOINT_NAMES, NUM_KEYPOINTS
+from ..core.keypoints import PIGEON, Skeleton, SkeletonError, load_skeleton
 from ..draw import draw_detections
 from ..eval.bag_truth import GT_POSES_TOPIC, place_tracks3d, read_bag_truth
 from ..eval.offline import write_outputs
-from ..eval.pipeline import PipelineResult, bag_rig
+from ..eval.pipeline import SIMULATOR_WORLD, PipelineResult, bag_rig
 from ..eval.recorded import POSES_TOPIC, RecordedPoses, read_recorded_poses
 from ..eval.report import evaluate, tracks3d_from_outputs
 from ..live.graph import (
@@ -81,12 +85,18 @@ class DemoOptions:
     # Paced replay (every frame set fused, whatever the machine's speed) or real
     # time (the pose node sheds whole frame sets when it cannot keep up).
     paced: bool = True
+    # Keypoint layout of every node: a shipped skeleton's name or a skeleton YAML path.
+    skeleton: str = "pigeon"
+    # The fusion's world frame where the bag's is known (the simulator's), as
+    # dotted algorithm settings (SIMULATOR_WORLD); empty: from the calibration or estimated.
+    world: dict[str, object] = field(default_factory=dict)
 
 
 def _overrides(opts: DemoOptions) -> dict[str, dict[str, object]]:
-    overrides: dict[str, dict[str, object]] = (
-        {"fusion_node": {"mode": opts.mode}} if opts.mode else {}
-    )
+    fusion: dict[str, object] = {f"algorithm.{k}": v for k, v in opts.world.items()}
+    if opts.mode:
+        fusion["mode"] = opts.mode
+    overrides = {"fusion_node": fusion} if fusion else {}
     if opts.weights:
         overrides["pose_node"] = {"weights": opts.weights}
     return overrides
@@ -140,6 +150,7 @@ def run_graph(bag: Path, out: Path, opts: DemoOptions) -> Path:
                 "record": str(recorded),
                 "record_topics": topics,
                 "follower": True,
+                "skeleton": opts.skeleton,
                 "params_file": str(overrides),
             },
         )
@@ -157,8 +168,10 @@ def run_graph(bag: Path, out: Path, opts: DemoOptions) -> Path:
         overrides=_overrides(opts),
         paced=opts.paced,
     )
+    specs += [NodeSpec("pose_follower", "pose_follower")]
+    for spec in specs:  # pose, tracker, fusion nodes and follower: each reads keypoints
+        spec.params["skeleton"] = opts.skeleton
     specs += [
-        NodeSpec("pose_follower", "pose_follower"),
         NodeSpec(
             "bag_recorder",
             "bag_recorder",
@@ -204,24 +217,27 @@ def clock_warnings(log_dir: Path) -> int:
     )
 
 
-def plot_trajectories(poses: list[RecordedPoses], path: Path, truth=None) -> None:
-    """Top and side views of every identity's bottom keel, one colour per identity."""
+def plot_trajectories(
+    poses: list[RecordedPoses], path: Path, truth=None, skeleton: Skeleton = PIGEON
+) -> None:
+    """Top and side views of every identity's anchor keypoint, one colour per identity."""
+    anchor = skeleton.anchor
     fig, (top, side) = plt.subplots(1, 2, figsize=(12, 5))
     ids = sorted({int(i) for p in poses for i in p.ids})
     cmap = plt.get_cmap("tab20")
     for n, gid in enumerate(ids):
         pts = np.array(
-            [p.keypoints[p.ids == gid][0, BOTTOM_KEEL] for p in poses if (p.ids == gid).any()]
+            [p.keypoints[p.ids == gid][0, anchor] for p in poses if (p.ids == gid).any()]
         )
         color = cmap(n % 20)
         top.plot(pts[:, 0], pts[:, 1], "-", color=color, lw=1.2, label=f"id {gid}")
         side.plot(pts[:, 0], pts[:, 2], "-", color=color, lw=1.2)
     if truth is not None:
-        keel = truth.poses3d[:, :, BOTTOM_KEEL]
-        for a in range(keel.shape[1]):
-            top.plot(keel[:, a, 0], keel[:, a, 1], ":", color="0.5", lw=0.8)
+        gt = truth.poses3d[:, :, anchor]
+        for a in range(gt.shape[1]):
+            top.plot(gt[:, a, 0], gt[:, a, 1], ":", color="0.5", lw=0.8)
     top.set(
-        title="top view (x, y), bottom keel; dotted: ground truth",
+        title=f"top view (x, y), {skeleton.keypoints[anchor]}; dotted: ground truth",
         xlabel="x (m)",
         ylabel="y (m)",
         aspect="equal",
@@ -233,7 +249,9 @@ def plot_trajectories(poses: list[RecordedPoses], path: Path, truth=None) -> Non
     plt.close(fig)
 
 
-def reprojection_sheet(bag: Path, rig: Rig, poses: list[RecordedPoses], path: Path) -> int:
+def reprojection_sheet(
+    bag: Path, rig: Rig, poses: list[RecordedPoses], path: Path, skeleton: Skeleton = PIGEON
+) -> int:
     """The views of the middle frame with the fused 3D poses reprojected; returns its stamp."""
     frame = poses[len(poses) // 2]
     images: dict[str, np.ndarray] = {}
@@ -253,8 +271,10 @@ def reprojection_sheet(bag: Path, rig: Rig, poses: list[RecordedPoses], path: Pa
         kp = np.concatenate([uv, np.ones((*uv.shape[:2], 1))], axis=-1)
         boxes = np.stack([np.nanmin(uv, axis=1), np.nanmax(uv, axis=1)], axis=1).reshape(-1, 4)
         ok = np.isfinite(boxes).all(axis=1)
-        det = Detections(boxes[ok], np.ones(ok.sum()), kp[ok], frame.ids[ok])
-        img = draw_detections(img, det)
+        det = Detections(
+            boxes[ok], np.ones(ok.sum()), kp[ok], frame.ids[ok], keypoint_names=skeleton.keypoints
+        )
+        img = draw_detections(img, det, skeleton)
         cv2.putText(
             img,
             f"{cam.name}: fused 3D reprojected",
@@ -285,9 +305,9 @@ def live_figures(poses: list[RecordedPoses], frame_sets: int) -> dict:
     }
 
 
-def report(bag: Path, out: Path, recorded: Path) -> dict:
+def report(bag: Path, out: Path, recorded: Path, skeleton: Skeleton = PIGEON) -> dict:
     """tracks3d.csv, metrics (if the bag has ground truth), pictures and report.md."""
-    poses = read_recorded_poses(recorded)
+    poses = read_recorded_poses(recorded, skeleton=skeleton)
     if not poses:
         raise RuntimeError(f"{recorded} holds no {POSES_TOPIC} messages: nothing was fused")
     rig = bag_rig(bag)
@@ -298,9 +318,9 @@ def report(bag: Path, out: Path, recorded: Path) -> dict:
         counts = [reader.topics[t].message_count for t in images]
         # One capture per frame of the camera that recorded the most.
         n_images, frame_sets = sum(counts), max(counts, default=0)
-    truth = read_bag_truth(bag) if has_truth else None
+    truth = read_bag_truth(bag, skeleton=skeleton) if has_truth else None
     frame_of = truth.frame_of if truth else (lambda s: np.arange(len(s)))
-    write_outputs(out, PipelineResult([], {}, {}, []), tracks, frame_of)
+    write_outputs(out, PipelineResult([], {}, {}, []), tracks, frame_of, skeleton)
     metrics: dict = {"live": live_figures(poses, frame_sets)}
     if truth is not None:
         pred3d, pred_ids, _ = place_tracks3d(truth, tracks)
@@ -310,10 +330,11 @@ def report(bag: Path, out: Path, recorded: Path) -> dict:
             gt_ids=truth.ids,
             pred3d=pred3d,
             pred_ids=pred_ids,
-            meta={"input": str(bag), "live_graph": True},
+            meta={"input": str(bag), "live_graph": True, "skeleton": skeleton.name},
+            skeleton=skeleton,
         )
-    plot_trajectories(poses, out / "trajectories.png", truth)
-    stamp = reprojection_sheet(bag, rig, poses, out / "reprojection.png")
+    plot_trajectories(poses, out / "trajectories.png", truth, skeleton)
+    stamp = reprojection_sheet(bag, rig, poses, out / "reprojection.png", skeleton)
     with BagReader(recorded) as reader:
         counts = {t: i.message_count for t, i in sorted(reader.topics.items())}
     lines = [
@@ -359,7 +380,11 @@ def report(bag: Path, out: Path, recorded: Path) -> dict:
             f"{100 * o['pck10']:.1f} %. Full report: [eval/report.md](eval/report.md).",
             "",
         ]
-    lines += [f"Keypoints ({NUM_KEYPOINTS}, canonical order): {', '.join(KEYPOINT_NAMES)}.", ""]
+    lines += [
+        f"Keypoints ({skeleton.num_keypoints}, skeleton {skeleton.name}): "
+        f"{', '.join(skeleton.keypoints)}.",
+        "",
+    ]
     (out / "report.md").write_text("\n".join(lines))
     return metrics
 
@@ -369,7 +394,7 @@ def run_demo(bag: Path, out: Path, opts: DemoOptions) -> int:
     start = time.monotonic()
     recorded = run_graph(bag, out, opts)
     say(f"graph finished in {time.monotonic() - start:.0f} s; writing the report")
-    metrics = report(bag, out, recorded)
+    metrics = report(bag, out, recorded, load_skeleton(opts.skeleton))
     say(f"report:      {out / 'report.md'}")
     say(f"output bag:  {recorded}")
     say(f"3D tracks:   {out / 'tracks3d.csv'}")
@@ -423,6 +448,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--raw-images", action="store_true", help="play image_raw, not compressed")
     parser.add_argument("--weights", default="", help="pose model weights (default: shipped)")
+    parser.add_argument(
+        "--skeleton",
+        default="pigeon",
+        help="keypoint layout of every node: a shipped skeleton or a skeleton YAML (default: "
+        "pigeon); the pose model must detect its keypoints",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -432,6 +463,9 @@ def run(args: argparse.Namespace) -> int:
         )
         return 2
     try:
+        load_skeleton(args.skeleton)  # a wrong name or file stops here, not in every node
+        with BagReader(args.bag) as reader:
+            simulated = GT_POSES_TOPIC in reader.topics
         opts = DemoOptions(
             rate=args.rate,
             mode=args.mode,
@@ -439,8 +473,13 @@ def run(args: argparse.Namespace) -> int:
             weights=args.weights,
             one_process=args.processes == "one",
             paced=not args.realtime,
+            # Nodes may run elsewhere than here: a file is given by its absolute path.
+            skeleton=str(Path(args.skeleton).resolve())
+            if Path(args.skeleton).is_file()
+            else args.skeleton,
+            world=dict(SIMULATOR_WORLD) if simulated else {},
         )
         return run_demo(args.bag, args.out, opts)
-    except RuntimeError as exc:
+    except (RuntimeError, SkeletonError) as exc:
         print(f"muppet3d demo: {exc}", file=sys.stderr)
         return 1

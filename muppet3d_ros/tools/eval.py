@@ -7,9 +7,20 @@ Inputs:
   a 3D-POP sequence directory    pose model on its videos, or --pred tracks3d.csv to
                                  score tracks made elsewhere
 Writes tracks3d.csv, mot/, metrics.json, report.md and plots into --out. A bag
-without /ground_truth/poses (a lab's own recording) gets tracks3d.csv, mot/ and a
-report of what is known without truth (identities, track lengths, views per
-keypoint, reprojection errors); the scores are left out and the report says so.
+without /ground_truth/poses (a lab's own recording, e.g. made by `muppet3d import`)
+gets tracks3d.csv, mot/ and a report of what is known without truth (identities
+and their frames, views per keypoint, reprojection errors per camera, bone-length
+spread per skeleton edge, the fusion's camera consistency check, and with
+--reference the distance to another tool's 3D of the same recording); the scores
+are left out and the report says so.
+
+--skeleton names the animals' keypoint layout (a shipped skeleton or a skeleton
+YAML); the detections' keypoints are taken by the names they carry. A bag with
+ground truth is the simulator's: its world frame (z up, floor at 0) is passed to
+the fusion, not estimated.
+
+    muppet3d eval mouse_bag --source detections --skeleton mouse --out out/mouse \
+        --reference ../shared/realdata/mouse-4cam/points3d.h5
 """
 
 from __future__ import annotations
@@ -23,8 +34,10 @@ import numpy as np
 from muppet3d_ros.bag.reader import BagError
 from muppet3d_ros.core.calibration import CalibrationError
 from muppet3d_ros.core.identity import DEPRECATED_MODES, MODES
+from muppet3d_ros.core.keypoints import SkeletonError, load_skeleton, shipped_skeletons
 from muppet3d_ros.eval.mot import GATE_3D_M
 from muppet3d_ros.eval.pop3d import Pop3DError, load_sequence
+from muppet3d_ros.eval.reference3d import DEFAULT_UNIT_SCALE, ReferenceFileError, load_reference
 from muppet3d_ros.eval.report import evaluate, read_tracks3d_csv
 from muppet3d_ros.models.base import KINDS, WeightsError
 
@@ -50,6 +63,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=0,
         help="number of animals, for --mode paper (default: the ground truth's)",
+    )
+    parser.add_argument(
+        "--skeleton",
+        default="pigeon",
+        help=f"keypoint layout: one of {shipped_skeletons()} or a skeleton YAML (default pigeon)",
+    )
+    parser.add_argument(
+        "--reference",
+        type=Path,
+        help="bag without ground truth: another tool's 3D of the recording to compare with "
+        "(Anipose points3d.h5, DeepFly3D df3d_result.pkl), keypoints in the skeleton's order",
+    )
+    parser.add_argument(
+        "--reference-unit-scale",
+        type=float,
+        default=DEFAULT_UNIT_SCALE,
+        help="metres per unit of --reference (default 0.001: millimetres, the unit of both "
+        "tools unless the calibration's [metadata] unit_scale says otherwise)",
     )
     parser.add_argument("--model", choices=KINDS, default="fast", help="pose model")
     parser.add_argument("--weights", default="", help="pose weights (default: shipped)")
@@ -84,14 +115,29 @@ def _has_truth(bag: Path) -> bool:
         return "/ground_truth/poses" in reader.topics
 
 
+def _fmt(value: float | None, scale: float = 1.0) -> str:
+    return "-" if value is None else f"{scale * value:.2f}"
+
+
 def _print_no_truth(summary: dict, out: Path) -> None:
     ids, reproj = summary["identities"], summary["reprojection_error_px"]
-    median = reproj["median"]
+    per_camera = summary["reprojection_error_px_per_camera"]
+    cams = ", ".join(f"{cam} {_fmt(v['median'])}" for cam, v in per_camera.items())
     print(
         f"{summary['frame_sets']} frame sets, {ids['count']} identities, reprojection error "
-        f"median {'-' if median is None else f'{median:.2f}'} px; {summary['scores']} "
-        f"-> {out}/report.md"
+        f"median {_fmt(reproj['median'])} px (per camera: {cams})"
     )
+    consistency = summary["camera_consistency"]
+    if consistency is not None:
+        flagged = [c for c, h in consistency["cameras"].items() if h.get("flagged")]
+        print(f"cameras flagged as inconsistent: {', '.join(flagged) or 'none'}")
+    if "reference" in summary:
+        o = summary["reference"]["overall_m"]
+        print(
+            f"distance to the reference: median {_fmt(o['median'], 1000)} mm, "
+            f"p90 {_fmt(o['p90'], 1000)} mm over {o['n']} keypoints"
+        )
+    print(f"{summary['scores']} -> {out}/report.md")
 
 
 def _score_csv(args: argparse.Namespace) -> dict:
@@ -130,11 +176,12 @@ def _score_csv(args: argparse.Namespace) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     from muppet3d_ros.eval.offline import evaluate_bag, evaluate_pop3d
-    from muppet3d_ros.eval.pipeline import PipelineConfig
+    from muppet3d_ros.eval.pipeline import SIMULATOR_WORLD, PipelineConfig
 
     mode = DEPRECATED_MODES.get(args.mode, args.mode or "")
-    config = PipelineConfig(mode=mode, num_animals=args.animals)
     try:
+        skeleton = load_skeleton(args.skeleton)
+        config = PipelineConfig(mode=mode, num_animals=args.animals, skeleton=skeleton)
         needs_model = not (args.pred or (_is_bag(args.input) and args.source == "detections"))
         estimator = None
         if needs_model:
@@ -146,10 +193,21 @@ def run(args: argparse.Namespace) -> int:
         if _is_bag(args.input) and not _has_truth(args.input):
             from muppet3d_ros.eval.no_truth import describe_bag
 
-            summary = describe_bag(args.input, args.out, args.source, config, estimator)
+            reference = (
+                load_reference(args.reference, skeleton, args.reference_unit_scale)
+                if args.reference
+                else None
+            )
+            summary = describe_bag(args.input, args.out, args.source, config, estimator, reference)
             _print_no_truth(summary, args.out)
             return 0
+        if args.reference:
+            raise ValueError(
+                "--reference is for bags without ground truth; this input is scored against "
+                "its own ground truth"
+            )
         if _is_bag(args.input):
+            config.algorithm = dict(SIMULATOR_WORLD)
             metrics = evaluate_bag(args.input, args.out, args.source, config, estimator, args.match)
         elif args.pred:
             metrics = _score_csv(args)
@@ -161,6 +219,8 @@ def run(args: argparse.Namespace) -> int:
         Pop3DError,
         CalibrationError,
         BagError,
+        SkeletonError,
+        ReferenceFileError,
         WeightsError,
         ValueError,
         FileNotFoundError,
