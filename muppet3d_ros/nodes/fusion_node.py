@@ -566,7 +566,8 @@ class FusionNode(Node):
                     self.get_logger().info(f"identity: {event}")
             self.diagnostics.tick("frame_sets")
             self._report_identities(out)
-            self._report_cameras(out.camera_health)
+            # A fusion that checks the views against each other reports each camera.
+            self._report_cameras(getattr(out, "camera_health", None) or {})
 
     def _check_unknown_tracks(self) -> None:
         """Warn (once per topic) and count tracks published under a namespace not in ``cameras``."""
