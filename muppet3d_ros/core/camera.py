@@ -1,7 +1,8 @@
 """Pinhole camera with OpenCV lens distortion, and a rig of such cameras.
 
-Conventions: world frame in metres (REP-103, z up); camera optical frame z
-forward, x right, y down; ``x_cam = R @ x_world + t``; pixels with the origin
+Conventions: world frame in metres (its up axis and floor, where known, in
+:class:`~muppet3d_ros.core.world.WorldFrame`); camera optical frame z forward,
+x right, y down; ``x_cam = R @ x_world + t``; pixels with the origin
 at the top-left corner of the top-left pixel, as OpenCV.
 """
 
@@ -84,6 +85,28 @@ def _undistort_points(pixels: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np
     return out
 
 
+def closest_approach(
+    ca: np.ndarray, da: np.ndarray, cb: np.ndarray, db: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Closest points of rays ``ca + s da`` and ``cb + t db`` (shapes ``(..., 3)``, broadcast).
+
+    Returns ``p = ca + s da``, ``q = cb + t db`` ``(..., 3)`` and ``s``, ``t``
+    ``(...)``; their midpoint is the two-ray triangulation. Parallel rays give
+    NaN or inf; a negative ``s`` or ``t`` means the rays meet behind that origin.
+    """
+    w0 = ca - cb
+    aa = np.einsum("...i,...i->...", da, da)
+    ab = np.einsum("...i,...i->...", da, db)
+    bb = np.einsum("...i,...i->...", db, db)
+    dw = np.einsum("...i,...i->...", da, w0)
+    ew = np.einsum("...i,...i->...", db, w0)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        denom = aa * bb - ab * ab
+        s = (ab * ew - bb * dw) / denom
+        t = (aa * ew - ab * dw) / denom
+        return ca + s[..., None] * da, cb + t[..., None] * db, s, t
+
+
 @dataclass
 class Camera:
     """One calibrated camera (OpenCV model).
@@ -158,6 +181,15 @@ class Camera:
         NaN pixels stay NaN. Uses OpenCV's iterative inversion.
         """
         return _undistort_points(np.asarray(pixels)[None], self.K[None], self.dist[None])[0]
+
+    def rays(self, pixels: np.ndarray) -> np.ndarray:
+        """Unit world directions ``(..., 3)`` of the rays through distorted ``pixels (..., 2)``.
+
+        The rays start at :attr:`center`; NaN pixels give NaN directions.
+        """
+        norm = self.undistort(pixels)
+        d = np.concatenate([norm, np.ones((*norm.shape[:-1], 1))], axis=-1) @ self.R
+        return d / np.linalg.norm(d, axis=-1, keepdims=True)
 
     def in_image(self, pixels: np.ndarray) -> np.ndarray:
         """Whether pixels ``(..., 2)`` lie inside the image (False for NaN)."""
@@ -274,6 +306,20 @@ class Rig:
         pts = np.asarray(points, dtype=np.float64)
         uv = _project(a.R, a.t, a.K, a.dist, pts.reshape(-1, 3))
         return uv.reshape(len(self), *pts.shape[:-1], 2)
+
+    def reprojection_errors(self, points: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+        """``(C, ...)`` pixel distances between projected ``points (..., 3)`` and ``pixels``.
+
+        ``pixels`` broadcasts against the projections ``(C, ..., 2)``. Non-finite
+        distances (NaN points or pixels, points behind a camera) are inf.
+        """
+        # Far-off points from degenerate input overflow in the lens model; they end up inf.
+        with np.errstate(over="ignore", invalid="ignore"):
+            d = self.project(points) - pixels
+            # Written out over the two coordinates: numpy's reductions over a last axis
+            # this short cost more than the arithmetic.
+            err = np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1])
+        return np.where(np.isfinite(err), err, np.inf)
 
     def undistort(self, pixels: np.ndarray) -> np.ndarray:
         """Distorted pixels ``(C, ..., 2)``, one slice per camera, to normalised coordinates.

@@ -63,7 +63,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from .camera import Rig
+from .camera import Rig, closest_approach
 from .detections import Detections, box_size
 from .keypoints import PIGEON, Skeleton
 from .paper import MATCH_KEYPOINTS, PaperMatcher
@@ -257,10 +257,7 @@ def _keypoint_rays(rig: Rig, name: str, keypoints: np.ndarray, min_conf: float):
     ``keypoints`` ``(N, K, 3)``: the view's keypoints (x, y, confidence).
     """
     cam = rig[name]
-    xy = keypoints[..., :2]
-    norm = cam.undistort(xy)
-    d = np.concatenate([norm, np.ones((*norm.shape[:-1], 1))], axis=-1) @ cam.R
-    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    d = cam.rays(keypoints[..., :2])
     valid = np.isfinite(d).all(axis=-1) & (keypoints[..., 2] >= min_conf)
     return cam.center, d, valid
 
@@ -276,18 +273,12 @@ def _pair_candidates(ray_a, ray_b, cfg: IdentityConfig, gates: AnimalGates):
     cb, db, vb = ray_b
     u = da[:, None]  # (Na, 1, K, 3)
     v = db[None, :]  # (1, Nb, K, 3)
-    w0 = ca - cb
-    b = np.einsum("...i,...i->...", u, v)
-    d = u @ w0
-    e = v @ w0
-    denom = 1.0 - b * b  # unit directions: |u| = |v| = 1
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = (b * e - d) / denom
-        t = (e - b * d) / denom
-    p = ca + s[..., None] * u
-    q = cb + t[..., None] * v
-    gap = np.linalg.norm(p - q, axis=-1)
-    ok = va[:, None] & vb[None, :] & (s > 0) & (t > 0) & (denom > 1e-9)
+    p, q, s, t = closest_approach(ca, u, cb, v)
+    with np.errstate(invalid="ignore"):
+        gap = np.linalg.norm(p - q, axis=-1)
+        # Unit directions: 1 - (u.v)^2 is the squared sine of the rays' angle.
+        parallel = 1.0 - np.einsum("...i,...i->...", u, v) ** 2 <= 1e-9
+        ok = va[:, None] & vb[None, :] & (s > 0) & (t > 0) & ~parallel
     points = np.where(ok[..., None], 0.5 * (p + q), np.nan)
     count = ok.sum(axis=-1)
     mean_gap = np.where(ok, gap, 0.0).sum(axis=-1) / np.maximum(count, 1)

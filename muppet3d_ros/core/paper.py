@@ -127,13 +127,6 @@ def linear_two_view(P_a: np.ndarray, P_b: np.ndarray, uv_a: np.ndarray, uv_b: np
     return out
 
 
-def _pixel_errors(rig: Rig, points: np.ndarray, pixels: np.ndarray) -> np.ndarray:
-    """``(C, ...)`` distance between every camera's projection of ``points (..., 3)``
-    and ``pixels (C, ..., 2)``."""
-    d = rig.project(points) - pixels
-    return np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1])
-
-
 def top_detections(det: Detections, num_animals: int) -> np.ndarray:
     """Indices of the ``num_animals`` best-scored detections, in their original order.
 
@@ -156,7 +149,7 @@ def _pair_candidates(rig: Rig, a: int, b: int, kp_a: np.ndarray, kp_b: np.ndarra
     uv_a, uv_b = np.broadcast_arrays(uv_a, uv_b)
     X = linear_two_view(P[a], P[b], uv_a, uv_b)  # (n, n, K, 3)
     cams = rig.subset([rig.names[a], rig.names[b]])
-    err = _pixel_errors(cams, X, np.stack([uv_a, uv_b]))  # (2, n, n, K)
+    err = cams.reprojection_errors(X, np.stack([uv_a, uv_b]))  # (2, n, n, K)
     valid = np.isfinite(X).all(axis=-1) & np.isfinite(err).all(axis=0)
     count = 2 * valid.sum(axis=-1)
     total = np.where(valid, err, 0.0).sum(axis=(0, -1))
@@ -439,7 +432,7 @@ def triangulate_paper(rig: Rig, pixels: np.ndarray) -> TriangulationResult:
     # run: least squares from the linear points over every observation.
     points = _gauss_newton(rig, start, px, obs)
     with np.errstate(invalid="ignore", over="ignore"):
-        err = _pixel_errors(rig, points, px)
+        err = rig.reprojection_errors(points, px)
     errors = err[obs]
     if errors.size:
         # OptimizeAndFilter: mean + 2 SD (numpy's std, ddof 0) over the whole frame.
@@ -449,6 +442,6 @@ def triangulate_paper(rig: Rig, pixels: np.ndarray) -> TriangulationResult:
             obs &= ~outlier
             points = _gauss_newton(rig, start, px, obs)  # again from the linear points
             with np.errstate(invalid="ignore", over="ignore"):
-                err = _pixel_errors(rig, points, px)
+                err = rig.reprojection_errors(points, px)
     points[~enough] = np.nan
     return TriangulationResult.from_views(points, obs, err, (N, K))

@@ -22,7 +22,7 @@ from functools import cache
 
 import numpy as np
 
-from muppet3d_ros.core.camera import Rig
+from muppet3d_ros.core.camera import Rig, closest_approach
 from muppet3d_ros.core.jit import kernel
 
 #: Default reprojection gate in pixels (distorted image), for outlier views, for
@@ -206,23 +206,6 @@ def triangulate_pointwise_loop(
     return out
 
 
-def _reprojection_errors(rig: Rig, points: np.ndarray, pixels: np.ndarray) -> np.ndarray:
-    """``(C, ...)`` pixel distances between projected ``points (..., 3)`` and ``pixels``.
-
-    ``pixels`` broadcasts against the projections ``(C, ..., 2)``.
-
-    Non-finite distances (NaN points, points behind a camera) become inf.
-    """
-    # Far-off points from degenerate input overflow in the lens model; they end up inf.
-    with np.errstate(over="ignore", invalid="ignore"):
-        proj = rig.project(points)
-        d = proj - pixels
-        # Written out over the two coordinates: numpy's reductions over a last axis
-        # this short cost more than the arithmetic.
-        err = np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1])
-    return np.where(np.isfinite(err), err, np.inf)
-
-
 def _refine(
     rig: Rig, points: np.ndarray, xy: np.ndarray, w: np.ndarray, iterations: int
 ) -> np.ndarray:
@@ -346,28 +329,6 @@ def _gauss_newton(
     return out
 
 
-def _ray_midpoints(
-    centers: np.ndarray, rays: np.ndarray, a: np.ndarray, b: np.ndarray
-) -> np.ndarray:
-    """Midpoints of closest approach of the rays of view pairs ``(a[p], b[p])``: ``(Pairs, M, 3)``.
-
-    ``centers`` ``(C, 3)``, ``rays`` ``(C, M, 3)`` world directions. Parallel rays give NaN.
-    """
-    ca, cb = centers[a][:, None, :], centers[b][:, None, :]
-    da, db = rays[a], rays[b]
-    w0 = ca - cb
-    aa = np.einsum("pmi,pmi->pm", da, da)
-    ab = np.einsum("pmi,pmi->pm", da, db)
-    bb = np.einsum("pmi,pmi->pm", db, db)
-    dw = np.einsum("pmi,pmi->pm", da, w0)
-    ew = np.einsum("pmi,pmi->pm", db, w0)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        denom = aa * bb - ab * ab
-        s = (ab * ew - bb * dw) / denom
-        t = (aa * ew - ab * dw) / denom
-        return 0.5 * (ca + s[..., None] * da + cb + t[..., None] * db)
-
-
 @cache
 def _view_pairs(num_cameras: int) -> tuple[np.ndarray, np.ndarray]:
     """Both views of every pair of ``num_cameras`` cameras, read-only.
@@ -455,10 +416,12 @@ def _consensus_views(
     with np.errstate(invalid="ignore", over="ignore"):
         # World directions R^T [x, y, 1] of every view's ray.
         rays = xy @ arrays.R[:, :2, :] + arrays.R[:, None, 2, :]
-    X = _ray_midpoints(arrays.centers, rays, a, b)  # (Pairs, M, 3)
+    centers = arrays.centers[:, None, :]
+    p, q, _, _ = closest_approach(centers[a], rays[a], centers[b], rays[b])
+    X = 0.5 * (p + q)  # (Pairs, M, 3) two-view hypotheses
     X[~(used[a] & used[b])] = np.nan
     # (Pairs, C, M) errors in units of each view's gate (inf where not finite).
-    err = _reprojection_errors(rig, X, px[:, None]).transpose(1, 0, 2) / gate[:, None]
+    err = rig.reprojection_errors(X, px[:, None]).transpose(1, 0, 2) / gate[:, None]
     points = np.arange(M)
     out_of_pair = _out_of_pair(C)
     bound = 1.0
@@ -615,7 +578,7 @@ def triangulate(
     idx = np.flatnonzero(enough & ~settled)
     err = np.full((C, M), np.inf)
     if idx.size:
-        err[:, idx] = _reprojection_errors(rig, points[idx], px[:, idx])
+        err[:, idx] = rig.reprojection_errors(points[idx], px[:, idx])
     for _ in range(C - min_views):
         if not idx.size:
             break
@@ -631,13 +594,13 @@ def triangulate(
         used[worst[redo], idx] = False
         w_redo = np.where(used[:, idx], w[:, idx], 0.0)
         points[idx] = triangulate_dlt(P, xy[:, idx], w_redo)
-        err[:, idx] = _reprojection_errors(rig, points[idx], px[:, idx])
+        err[:, idx] = rig.reprojection_errors(points[idx], px[:, idx])
     ok = np.isfinite(points).all(axis=1)
     if refine and ok.any():
         w_ok = np.where(used[:, ok], w[:, ok], 0.0)
         points[ok] = _refine(rig, points[ok], xy[:, ok], w_ok, REFINE_ITERATIONS)
     if ok.any():
-        err[:, ok] = _reprojection_errors(rig, points[ok], px[:, ok])
+        err[:, ok] = rig.reprojection_errors(points[ok], px[:, ok])
     solved = np.isfinite(points).all(axis=1)
     points[~solved] = np.nan
     used &= solved
