@@ -16,7 +16,7 @@ header and as its log time, the same in every camera.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 from muppet3d_ros.bag.messages import (
@@ -38,13 +38,11 @@ def write_session_bag(
     path: str | Path,
     images: bool = True,
     max_frames: int | None = None,
-    progress: Callable[[int, int], None] | None = None,
     jpeg_quality: int = JPEG_QUALITY,
 ) -> dict[str, int]:
     """Write ``session`` (its first ``max_frames`` frames) to a new bag at ``path``.
 
-    ``images=False`` leaves the image topics out. ``progress(done, total)`` is
-    called per frame. Returns the message count per topic.
+    ``images=False`` leaves the image topics out. Returns the message count per topic.
     """
     msgs = MessageBuilder(jpeg_quality)
     total = session.frame_count if max_frames is None else min(max_frames, session.frame_count)
@@ -87,6 +85,4 @@ def write_session_bag(
                 if src.predictions is not None and f < src.frame_count:
                     det = src.predictions.detections(f, cam, stamp)
                     bag.write(detections_topic(cam.name), stamp, msgs.detections(det))
-            if progress is not None:
-                progress(f + 1, total)
         return dict(bag.counts)
