@@ -7,9 +7,10 @@ the cameras and says how to fix it:
 - ``duplicate``: two cameras at the same place looking the same way, most often
   one camera's section copied over another's (identical extrinsics are an error,
   near-identical ones a warning).
-- ``facing_away``: a camera whose optical axis points away from the volume the
-  other cameras look at (an error when that volume is behind it, a warning when
-  it is in front but outside its image).
+- ``facing_away``: a camera that does not look at the volume the other cameras
+  look at (:func:`common_volume`, where their optical axes pass closest
+  together): an error when that volume is behind it, a warning when it is in
+  front but outside its field of view.
 - ``unit``: the rig's span is no room's (a unit read as the wrong one), or one
   camera stands tens of times farther from the common volume than the others
   (its translation in another unit).
@@ -50,6 +51,8 @@ DISTANCE_RATIO_LIMIT = 30.0
 #: Axes this close to parallel (smallest over largest eigenvalue of the
 #: closest-point system) meet at infinity: the common volume is a direction.
 PARALLEL_AXES_CONDITION = 1e-6
+#: Most reweighting rounds of :func:`common_volume` (it settles in a handful).
+ROBUST_ITERATIONS = 30
 
 Severity = Literal["warn", "error"]
 
@@ -112,7 +115,7 @@ def _duplicates(rig: Rig, span: float) -> list[Problem]:
                 Problem(
                     "duplicate",
                     (a.name, b.name),
-                    f"cameras {a.name!r} and {b.name!r} stand {apart:.3g} units apart "
+                    f"cameras {a.name!r} and {b.name!r} stand {apart:.3g} m apart "
                     f"({apart / span:.1%} of the rig's span) and look within {angle:.2f} deg "
                     "of the same way: two cameras cannot share a place, so one of them most "
                     "likely carries the other's extrinsics; check both against the "
@@ -128,49 +131,92 @@ def _axis(cam: Camera) -> np.ndarray:
     return cam.R[2]
 
 
-def common_point(cameras: Sequence[Camera]) -> tuple[np.ndarray, bool]:
-    """Where the cameras' optical axes pass closest together, least squares.
+@dataclass(frozen=True)
+class CommonVolume:
+    """Where a rig's cameras look together (see :func:`common_volume`).
 
-    Returns ``(x, finite)``: the point, or, for near-parallel axes (they meet at
-    infinity), the unit direction the cameras look along on average with
-    ``finite`` False. An axis is a whole line here, so a camera turned to face
-    the other way leaves the point where it was.
+    Attributes:
+        centre: the point where the optical axes pass closest together, or, where
+            they are near-parallel (they meet at infinity), the unit direction
+            the cameras look along on average.
+        finite: whether ``centre`` is a point (else a direction).
+        radius: median distance of the axes from ``centre`` (0 for a direction):
+            how far apart the cameras aim within the volume.
+    """
+
+    centre: np.ndarray
+    finite: bool
+    radius: float
+
+
+def common_volume(cameras: Sequence[Camera]) -> CommonVolume:
+    """Where the cameras' optical axes pass closest together, robustly.
+
+    Least squares over the axes' distances, reweighted (Cauchy, scale the
+    median distance) so that one camera placed or aimed far off does not drag
+    the point away from where the others meet. An axis is a whole line here,
+    so a camera turned to face the other way leaves the point where it was.
     """
     axes = np.array([_axis(c) for c in cameras])
     centres = np.array([c.center for c in cameras])
     proj = np.eye(3)[None] - axes[:, :, None] * axes[:, None, :]  # (C, 3, 3) off-axis parts
-    A = proj.sum(axis=0)
-    b = np.einsum("cij,cj->i", proj, centres)
-    evals = np.linalg.eigvalsh(A)
-    if evals[0] <= PARALLEL_AXES_CONDITION * evals[-1]:
+    largest = np.linalg.eigvalsh(proj.sum(axis=0))
+    if largest[0] <= PARALLEL_AXES_CONDITION * largest[-1]:
         mean = axes.mean(axis=0)
         norm = float(np.linalg.norm(mean))
-        return (mean / norm if norm > 0 else axes[0]), False
-    return np.linalg.solve(A, b), True
+        return CommonVolume(mean / norm if norm > 0 else axes[0], False, 0.0)
+    span = float(np.ptp(centres, axis=0).max()) or 1.0
+
+    def off_axes(x: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(np.einsum("cij,cj->ci", proj, x - centres), axis=1)
+
+    w = np.ones(len(axes))
+    point = centres.mean(axis=0)
+    for _ in range(ROBUST_ITERATIONS):
+        A = np.einsum("c,cij->ij", w, proj)
+        if np.linalg.eigvalsh(A)[0] <= PARALLEL_AXES_CONDITION * largest[-1]:
+            break  # the axes kept would be parallel: stay with the last point
+        new = np.linalg.solve(A, np.einsum("c,cij,cj->i", w, proj, centres))
+        moved = float(np.linalg.norm(new - point))
+        point = new
+        if moved <= 1e-12 * span:
+            break
+        off = off_axes(point)
+        scale = max(float(np.median(off)), 1e-9 * span)
+        w = 1.0 / (1.0 + (off / scale) ** 2)
+    return CommonVolume(point, True, float(np.median(off_axes(point))))
 
 
-def _others_volumes(rig: Rig) -> list[tuple[np.ndarray, bool]]:
-    """Per camera, :func:`common_point` of the other cameras (of both, in a two-camera rig).
+def _others_volumes(rig: Rig) -> list[CommonVolume]:
+    """Per camera, :func:`common_volume` of the other cameras (of both, in a two-camera rig).
 
     The others' volume, so that a camera aimed or placed wrongly does not move
     what it is judged by.
     """
     if len(rig) < 3:
-        return [common_point(list(rig))] * len(rig)
-    return [common_point([c for c in rig if c is not cam]) for cam in rig]
+        return [common_volume(list(rig))] * len(rig)
+    return [common_volume([c for c in rig if c is not cam]) for cam in rig]
 
 
-def _facing(rig: Rig, volumes: list[tuple[np.ndarray, bool]]) -> list[Problem]:
+def _facing(rig: Rig, volumes: list[CommonVolume]) -> list[Problem]:
     problems = []
-    for cam, (target, finite) in zip(rig, volumes, strict=True):
-        direction = cam.R @ (target - cam.center) if finite else cam.R @ target
-        if not np.linalg.norm(direction) > 0:
+    for cam, volume in zip(rig, volumes, strict=True):
+        if volume.finite:
+            offset = volume.centre - cam.center
+            distance = float(np.linalg.norm(offset))
+            # The angle the volume spans as seen from the camera: where the others
+            # aim at different parts of it, a camera may see one part only.
+            slack = np.degrees(np.arctan2(volume.radius, distance))
+        else:
+            offset, slack = volume.centre, 0.0
+        x, y, z = cam.R @ offset
+        if not np.linalg.norm([x, y, z]) > 0:
             continue
-        angle = float(
-            np.degrees(np.arccos(np.clip(direction[2] / np.linalg.norm(direction), -1, 1)))
+        angle = float(np.degrees(np.arctan2(np.hypot(x, y), z)))
+        where = (
+            "where the others' optical axes meet" if volume.finite else "the way the others look"
         )
-        where = "where the others' optical axes meet" if finite else "the way the others look"
-        if direction[2] <= 0:
+        if angle - slack > 90:
             problems.append(
                 Problem(
                     "facing_away",
@@ -186,18 +232,17 @@ def _facing(rig: Rig, volumes: list[tuple[np.ndarray, bool]]) -> list[Problem]:
         # The field of view of a pinhole without distortion, centred: far outside the
         # calibrated field the lens polynomial means nothing, and a principal point
         # that is off is the intrinsics check's to report, not a sign of aim.
-        half_x = cam.width / 2 / cam.K[0, 0]
-        half_y = cam.height / 2 / cam.K[1, 1]
-        x, y = direction[:2] / direction[2]
-        if abs(x) > half_x or abs(y) > half_y:
+        half_x = np.degrees(np.arctan2(cam.width / 2, cam.K[0, 0]))
+        half_y = np.degrees(np.arctan2(cam.height / 2, cam.K[1, 1]))
+        across = np.degrees(np.abs(np.arctan2([x, y], z)))
+        if across[0] > half_x + slack or across[1] > half_y + slack:
             problems.append(
                 Problem(
                     "facing_away",
                     (cam.name,),
                     f"camera {cam.name!r} does not see the volume the other cameras see: "
                     f"{where} lies {angle:.0f} deg off its optical axis, outside its field of "
-                    f"view ({np.degrees(2 * np.arctan(half_x)):.0f} x "
-                    f"{np.degrees(2 * np.arctan(half_y)):.0f} deg); check its rotation, or "
+                    f"view ({2 * half_x:.0f} x {2 * half_y:.0f} deg); check its rotation, or "
                     "leave it out if it looks at something else on purpose",
                     "warn",
                 )
@@ -206,7 +251,7 @@ def _facing(rig: Rig, volumes: list[tuple[np.ndarray, bool]]) -> list[Problem]:
 
 
 def _units(
-    rig: Rig, centres: np.ndarray, span: float, volumes: list[tuple[np.ndarray, bool]]
+    rig: Rig, centres: np.ndarray, span: float, volumes: list[CommonVolume]
 ) -> list[Problem]:
     problems = []
     lo, hi = PLAUSIBLE_RIG_SPAN_M
@@ -234,10 +279,10 @@ def _units(
         )
     if len(rig) < 3:
         return problems
-    for i, (cam, (target, finite)) in enumerate(zip(rig, volumes, strict=True)):
-        if not finite:
+    for i, (cam, volume) in enumerate(zip(rig, volumes, strict=True)):
+        if not volume.finite:
             continue
-        distance = np.linalg.norm(centres - target, axis=1)
+        distance = np.linalg.norm(centres - volume.centre, axis=1)
         others = float(np.median(np.delete(distance, i)))
         ratio = distance[i] / others if others > 0 else np.inf
         if not 1 / DISTANCE_RATIO_LIMIT <= ratio <= DISTANCE_RATIO_LIMIT:
