@@ -48,6 +48,7 @@ from filterpy.kalman import KalmanFilter
 from scipy.optimize import linear_sum_assignment
 
 from .detections import Detections
+from .keypoints import PIGEON, Skeleton
 from .validate import Rejection, validate_detections
 
 
@@ -246,10 +247,14 @@ class TrackStep:
 
 
 class CameraTracker:
-    """SORT behind input validation and stamp checks: the whole per-camera tracking stage."""
+    """SORT behind input validation and stamp checks: the whole per-camera tracking stage.
 
-    def __init__(self, config: SortConfig | None = None) -> None:
+    Detections are validated against ``skeleton``'s keypoint order.
+    """
+
+    def __init__(self, config: SortConfig | None = None, skeleton: Skeleton = PIGEON) -> None:
         self.sort = Sort(config)
+        self.skeleton = skeleton
         self.last_stamp_ns: int | None = None
 
     @property
@@ -276,5 +281,5 @@ class CameraTracker:
                 self.sort.reset()
                 was_reset = True
         self.last_stamp_ns = det.stamp_ns
-        valid, rejected = validate_detections(det)
+        valid, rejected = validate_detections(det, self.skeleton.keypoints)
         return TrackStep(self.sort.update(valid), rejected, reset=was_reset)

@@ -107,7 +107,7 @@ class Pipeline:
         config = config or PipelineConfig()
         self.cameras = list(cameras)
         self.rig = rig.subset(self.cameras)
-        self.trackers = {c: CameraTracker(config.sort()) for c in self.cameras}
+        self.trackers = {c: CameraTracker(config.sort(), config.skeleton) for c in self.cameras}
         self.sync = synchronizer(self.cameras, config.sync())
         self.skeleton = config.skeleton
         self.fusion = Fusion(self.rig, config.fusion(), skeleton=config.skeleton)

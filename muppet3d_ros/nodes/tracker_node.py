@@ -79,7 +79,7 @@ class TrackerNode(Node):
             raise StartupError(f"tracker parameters: {exc}") from exc
         own = served_cameras(self)
         self.skeleton = skeleton_param(self)
-        self.trackers = {cam: CameraTracker(config) for cam in own}
+        self.trackers = {cam: CameraTracker(config, self.skeleton) for cam in own}
         self.diagnostics = Diagnostics(self)
         self.keypoint_check = KeypointOrderCheck(self, self.diagnostics, self.skeleton)
         in_qos = qos_from_params(self, "input", "reliable", depth)
