@@ -133,11 +133,12 @@ def _pairs(num_cameras: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _box_sizes(pixels: np.ndarray, seen: np.ndarray) -> np.ndarray:
-    """``(C, M)`` diagonal of the box around each animal's seen keypoints; NaN with under two."""
-    lo = np.where(seen[..., None], pixels, np.inf).min(axis=2)
-    hi = np.where(seen[..., None], pixels, -np.inf).max(axis=2)
-    with np.errstate(invalid="ignore"):
-        size = np.hypot(*(hi - lo).transpose(2, 0, 1))
+    """``(C, M)`` diagonal of the box around each animal's keypoints; NaN with under two seen.
+
+    ``pixels (C, M, K, 2)`` are NaN where not ``seen``; fmin and fmax skip them.
+    """
+    extent = np.fmax.reduce(pixels, axis=2) - np.fmin.reduce(pixels, axis=2)
+    size = np.hypot(extent[..., 0], extent[..., 1])
     return np.where((seen.sum(axis=2) >= 2) & (size > 0), size, np.nan)
 
 
@@ -261,11 +262,12 @@ class ViewConsistency:
         seen = vis & np.isfinite(px).all(axis=-1)
         if C < 3 or not seen.any():
             return frame
+        px[~seen] = np.nan
         box = np.broadcast_to(_box_sizes(px, seen)[..., None], seen.shape).reshape(C, -1)
         px = px.reshape(C, -1, 2)
         seen = seen.reshape(C, -1)
         cfg = self.config
-        xy = rig.undistort(np.where(seen[..., None], px, np.nan))
+        xy = rig.undistort(px)
         arrays = rig.arrays
         # World directions R^T [x, y, 1] of every view's ray, and every pair's midpoints.
         rays = xy @ arrays.R[:, :2, :] + arrays.R[:, None, 2, :]
