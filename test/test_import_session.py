@@ -17,7 +17,7 @@ from mcap_ros2.reader import read_ros2_messages
 from muppet3d_ros.cli import main
 from muppet3d_ros.core.calibration import load_calibration, save_calibration
 from muppet3d_ros.core.keypoints import load_skeleton
-from muppet3d_ros.eval.pipeline import bag_rig, run_on_bag
+from muppet3d_ros.eval.pipeline import PipelineConfig, bag_rig, run_on_bag
 from muppet3d_ros.io.deepfly3d import deepfly3d_session, read_deepfly3d
 from muppet3d_ros.io.dlc import read_dlc
 from muppet3d_ros.io.errors import InputError
@@ -99,6 +99,22 @@ def test_mouse_rig_reads_back_through_the_pipeline(mouse_bag) -> None:
         np.testing.assert_allclose(cam.K, ref.K)
     frames = {tf.child_frame_id for tf in topics["/tf_static"][0].ros_msg.transforms}
     assert frames == {f"{c}_optical_frame" for c in MOUSE_CAMERAS}
+
+
+def test_mouse_bag_is_fused_near_anipose_points(mouse_bag) -> None:
+    """The imported labels through the offline pipeline land where Anipose triangulated them."""
+    bag, _ = mouse_bag
+    result = run_on_bag(
+        bag, source="detections", config=PipelineConfig(skeleton=load_skeleton("mouse"))
+    )
+    assert len(result.outputs) == 120 and not result.problems
+    assert {tuple(o.ids.tolist()) for o in result.outputs} == {(1,)}  # one mouse, one identity
+    fused = np.array([o.keypoints[0] for o in result.outputs])
+    with h5py.File(MOUSE / "points3d.h5") as f:
+        anipose = f["tracks"][:, 0] / 1000.0  # (frames, nodes, xyz), millimetres
+    error = np.linalg.norm(fused - anipose, axis=-1)
+    assert np.isfinite(error).all()
+    assert np.median(error) < 0.008  # measured 4.2 mm
 
 
 def test_mouse_import_with_images_of_a_few_frames(tmp_path: Path, capsys) -> None:
