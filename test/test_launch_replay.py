@@ -113,3 +113,17 @@ def test_one_process_runs_the_graph_in_graph_node(launch_file):
     assert detections["graph_node"].kwargs["parameters"][-2]["pose"] is False
     # config/graph.yaml's default: a process per node.
     assert "graph_node" not in _by_executable(launch_file(bag=SAMPLE, one_process=""))
+
+
+def test_skeleton_reaches_every_node_that_reads_keypoints(launch_file):
+    def skeletons(nodes):
+        # parameters: the node's files, its own parameters, use_sim_time
+        own = {n.kwargs["executable"]: n.kwargs["parameters"][-2] for n in nodes}
+        return {exe: p["skeleton"] for exe, p in own.items() if "skeleton" in p}
+
+    default = skeletons(launch_file())
+    assert set(default) == {"pose_node", "tracker_node", "fusion_node"}
+    assert set(default.values()) == {"pigeon"}  # config/graph.yaml's
+    mouse = skeletons(launch_file(skeleton="mouse", play_detections="true", bag=SAMPLE))
+    assert mouse == {"tracker_node": "mouse", "fusion_node": "mouse"}
+    assert skeletons(launch_file(skeleton="fly", one_process="true")) == {"graph_node": "fly"}
