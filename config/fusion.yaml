@@ -175,6 +175,26 @@
         prior_std_m: 0.02
         # Factor on the confidence of a placed keypoint.
         placed_confidence: 0.3
+      # Check each camera's views against what the other cameras agree on
+      # (core/view_consistency.py); a camera that keeps disagreeing is named in the
+      # diagnostics, down-weighted, then left out of the triangulation.
+      check_consistency: true
+      consistency:
+        # Frame sets each camera's running figures cover.
+        window: 100
+        # Frame sets with a figure a camera needs before it is judged.
+        min_frames: 20
+        # Largest median landing error (box sizes) of a camera agreeing with a frame
+        # set's best camera pair.
+        agree_box: 0.15
+        # A camera is flagged (left out) at this many times the other cameras' figure...
+        flag_ratio: 3.0
+        # ... and cleared at this many; between the two its weight falls linearly.
+        clear_ratio: 2.0
+        # Least reference figure (box sizes) a camera is compared with.
+        floor_box: 0.02
+        # Keypoints a camera must share with a camera pair's points for a figure.
+        min_points: 3
       world:
         # The world frame's up axis and floor (core/world.py WorldConfig): the
         # height gates need both. [] / .nan: from the calibration where it declares

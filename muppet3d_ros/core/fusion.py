@@ -37,6 +37,7 @@ from .triangulation import (
     DEFAULT_WEIGHT_FLOOR,
     triangulate,
 )
+from .view_consistency import ViewConsistency, ViewConsistencyConfig
 from .world import FloorEstimator, WorldConfig, WorldFrame, resolve_world
 
 STATE_TENTATIVE = 0
@@ -83,6 +84,11 @@ class FusionConfig:
             filtered velocity before triangulating (see :meth:`Fusion.step`).
         world: the world frame's up axis and floor
             (:class:`~muppet3d_ros.core.world.WorldConfig`).
+        consistency: how far each camera's views land from what the others
+            agree on (:class:`~muppet3d_ros.core.view_consistency.ViewConsistencyConfig`);
+            a camera that keeps disagreeing is down-weighted, then left out.
+        check_consistency: run that check (not in ``paper`` mode, which
+            triangulates as upstream does).
     """
 
     identity: IdentityConfig = field(default_factory=IdentityConfig)
@@ -90,6 +96,8 @@ class FusionConfig:
     smoothing: SmoothingConfig = field(default_factory=SmoothingConfig)
     skeleton: SkeletonConfig = field(default_factory=SkeletonConfig)
     world: WorldConfig = field(default_factory=WorldConfig)
+    consistency: ViewConsistencyConfig = field(default_factory=ViewConsistencyConfig)
+    check_consistency: bool = True
     confirm_frames: int = 3
     confidence_window: int = 30
     motion_compensation: bool = True
@@ -100,6 +108,7 @@ class FusionConfig:
         "smoothing": SmoothingConfig,
         "skeleton": SkeletonConfig,
         "world": WorldConfig,
+        "consistency": ViewConsistencyConfig,
     }
 
     @classmethod
@@ -178,6 +187,10 @@ class FusionOutput:
         events: the table's changes, human readable.
         problems: bad input met in this step (and skipped), human readable.
         world: the world frame's up axis and floor as known after this step.
+        camera_health: per camera, how far its views land from what the other
+            cameras agree on, and whether it is flagged
+            (:meth:`~muppet3d_ros.core.view_consistency.ViewConsistency.summary`);
+            empty where the check is off.
     """
 
     stamp_ns: int
@@ -192,6 +205,7 @@ class FusionOutput:
     events: list[str]
     problems: list[str] = field(default_factory=list)
     world: WorldFrame = field(default_factory=WorldFrame)
+    camera_health: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 #: Dotted parameters (prefixes) a running :class:`Fusion` keeps from its start: the
@@ -205,6 +219,7 @@ FIXED_ONCE_RUNNING = (
     "confidence_window",
     "skeleton.min_samples",
     "world.",
+    "consistency.",
 )
 
 
@@ -263,6 +278,7 @@ class Fusion:
             [np.full((1, k, 2), np.nan), np.zeros((1, k, 1))], axis=-1
         )
         self._set_world()
+        self._consistency = ViewConsistency(rig.names, self.config.consistency)
 
     def _set_world(self) -> None:
         """The world frame from the parameters and the calibration; an estimator for the rest."""
@@ -326,6 +342,7 @@ class Fusion:
         self.rig = rig
         self.identity.rig = rig
         self._set_world()
+        self._consistency = ViewConsistency(rig.names, self.config.consistency)
         self.reset()
 
     def _clean_views(
@@ -373,6 +390,12 @@ class Fusion:
             )
 
         pixels, conf, sizes = self._gather(assoc, views)
+        checked = cfg.check_consistency and cfg.identity.mode != "paper"
+        if checked:
+            self._consistency.update(self.rig, pixels, np.isfinite(pixels).all(-1) & (conf > 0))
+            weights = self._consistency.weights
+            if (weights < 1).any():  # a camera whose views keep landing off the others'
+                conf = conf * weights[:, None, None]
         # Each identity's prediction in the rows of the association (NaN for new ones).
         prior = _rows_of(assoc.ids, predicted_ids, predicted)
         if cfg.motion_compensation and cfg.identity.mode != "paper":
@@ -425,6 +448,7 @@ class Fusion:
             events=events,
             problems=problems,
             world=self.world,
+            camera_health=self._consistency.summary() if checked else {},
         )
 
     def _to_set_instant(
