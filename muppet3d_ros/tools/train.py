@@ -1,5 +1,5 @@
-"""Train the fast pose model from COCO-keypoints data, simulator or 3D-POP ground truth;
-or score a pose model's 2D accuracy on such data.
+"""Train the fast pose model from SLEAP or COCO-keypoints labels, simulator or 3D-POP ground
+truth; or score a pose model's 2D accuracy on such data.
 
 Examples::
 
@@ -9,6 +9,14 @@ Examples::
     muppet3d train --data SEQ/TrainingSplit/Train --out runs/pop3d        # 3D-POP split
     muppet3d train --evaluate KPRCNN_3DPOP_Best.pt --model keypoint_rcnn \
         --data SEQ/TrainingSplit/Test                          # the paper's model, its split
+    muppet3d train --data clip.slp --skeleton fly13 --test-fraction 0.2 \
+        --input-size 512x512 --crop 256x256 --out runs/flies   # SLEAP labels, held-out test
+
+The keypoint layout is ``--skeleton`` (a shipped name or a skeleton YAML), else the
+labels' own: the shipped skeleton of that name where the keypoints agree (the
+simulator's and 3D-POP's ``pigeon``), else the .slp's nodes, edges and symmetries
+or the COCO category's keypoints and edges. ``--test-fraction`` holds the last part
+of the labelled images out of training and scores the best checkpoint on it.
 
 A 3D-POP split (or sequence) folder is read with its videos; for training its frames
 are written as JPEGs with a COCO file into ``--out``/``data_<trial>_<split>``, for
@@ -29,7 +37,10 @@ import numpy as np
 import torch
 
 if TYPE_CHECKING:
+    from collections.abc import Iterable
+
     from ..eval.pop3d import Pop3DSequence
+    from ..models.base import PoseEstimator
 
 
 def _range(text: str) -> range:
@@ -50,8 +61,28 @@ def _size(text: str) -> tuple[int, int]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--data",
-        help="COCO keypoints JSON, a folder with one and its images, or a 3D-POP "
-        "TrainingSplit/{Train,Val,Test} (or sequence) folder",
+        help="SLEAP labels (.slp, with the video it names), COCO keypoints JSON, a folder "
+        "with one and its images, or a 3D-POP TrainingSplit/{Train,Val,Test} (or sequence) "
+        "folder",
+    )
+    parser.add_argument(
+        "--skeleton",
+        help="skeleton name (pigeon, mouse, fly, fly13, human) or YAML file; default: the "
+        "labels' own",
+    )
+    parser.add_argument(
+        "--test-fraction",
+        type=float,
+        default=0.0,
+        help="hold out the last FRACTION of the labelled images: not trained on, scored "
+        "after training (with --evaluate: score only them)",
+    )
+    parser.add_argument(
+        "--crop",
+        type=_size,
+        default=None,
+        help="train on WxH crops around the animals of the letterboxed input (small "
+        "animals in large frames)",
     )
     parser.add_argument("--out", help="output folder for best.pt, last.pt and train.log")
     parser.add_argument("--epochs", type=int, default=30)
@@ -84,7 +115,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "selection (N: the 3D-POP sequence's birds, else 10)",
     )
     parser.add_argument(
-        "--flip-test", action="store_true", help="--evaluate: average each image with its mirror"
+        "--flip-test",
+        action="store_true",
+        help="scoring (--evaluate, --test-fraction): average each image with its mirror",
     )
     parser.add_argument(
         "--init", metavar="CKPT", help="start from this fast pose checkpoint's weights"
@@ -117,37 +150,52 @@ def _visible(keypoints: np.ndarray) -> np.ndarray:
     return out
 
 
-def _evaluate(args: argparse.Namespace, seq: Pop3DSequence | None) -> int:
-    """Score checkpoint ``args.evaluate`` on ``args.data``; prints the metrics as JSON."""
-    from ..models.base import load_estimator
-    from ..models.coco import load_coco, read_image
+def _score(
+    est: PoseEstimator, samples: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray]]
+) -> dict[str, float]:
+    """:func:`~muppet3d_ros.models.evaluate.pose_accuracy` of ``est`` on ``(image, boxes,
+    keypoints)`` samples, read as they are scored (a 3D-POP split holds thousands of 4K
+    frames), with the number of images and figures rounded for printing."""
     from ..models.evaluate import pose_accuracy
 
-    params: dict[str, object] = {"device": args.device, "flip_test": args.flip_test}
-    if args.model == "keypoint_rcnn":
-        birds = seq.num_individuals if seq is not None else 10
-        params.update(preset="upstream", max_animals=birds)
-    est = load_estimator(args.model, args.evaluate, **params)
-    # Images are read as they are scored: a 3D-POP split holds thousands of 4K frames.
-    if seq is not None:
-        samples = ((image, b, k) for _, _, image, b, k in seq.iter_annotated(args.every or 1))
-    else:
-        samples = (
-            (read_image(im.path), im.boxes, _visible(im.keypoints)) for im in load_coco(args.data)
-        )
+    samples = iter(samples)
     preds, gt_boxes, gt_keypoints = [], [], []
     while batch := list(itertools.islice(samples, 8)):
         preds += est.predict([image for image, _, _ in batch])
         gt_boxes += [boxes for _, boxes, _ in batch]
         gt_keypoints += [kp for _, _, kp in batch]
     acc = pose_accuracy(preds, gt_boxes, gt_keypoints)
-    print(json.dumps({"images": len(preds), **{k: round(v, 4) for k, v in acc.items()}}))
+    return {"images": len(preds), **{k: round(v, 4) for k, v in acc.items()}}
+
+
+def _labelled_samples(images: Iterable) -> Iterable[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    return ((im.read(), im.boxes, _visible(im.keypoints)) for im in images)
+
+
+def _evaluate(args: argparse.Namespace, seq: Pop3DSequence | None) -> int:
+    """Score checkpoint ``args.evaluate`` on ``args.data``; prints the metrics as JSON."""
+    from ..models.base import load_estimator
+    from ..models.labels import load_labels, split_held_out
+
+    params: dict[str, object] = {"device": args.device, "flip_test": args.flip_test}
+    if args.skeleton:
+        params["skeleton"] = args.skeleton
+    if args.model == "keypoint_rcnn":
+        birds = seq.num_individuals if seq is not None else 10
+        params.update(preset="upstream", max_animals=birds)
+    est = load_estimator(args.model, args.evaluate, **params)
+    if seq is not None:
+        samples = ((image, b, k) for _, _, image, b, k in seq.iter_annotated(args.every or 1))
+    else:
+        images, _ = load_labels(args.data, est.skeleton)
+        samples = _labelled_samples(split_held_out(images, args.test_fraction)[1])
+    print(json.dumps(_score(est, samples)))
     return 0
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..models.base import WeightsError, resolve_device
-    from ..models.coco import load_coco
+    from ..models.base import WeightsError, as_skeleton, resolve_device
+    from ..models.labels import load_labels, split_held_out
 
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -174,7 +222,9 @@ def run(args: argparse.Namespace) -> int:
         out = Path(args.out)
         if seq is not None:
             args.data = _export_pop3d(seq, out, args.every or 1)
-        images = load_coco(args.data)
+        skeleton = as_skeleton(args.skeleton) if args.skeleton else None
+        images, skeleton = load_labels(args.data, skeleton)
+        train_images, test_images = split_held_out(images, args.test_fraction)
     except (OSError, ValueError, WeightsError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -190,9 +240,14 @@ def run(args: argparse.Namespace) -> int:
         log_file.flush()
 
     log(f"command: muppet3d train {' '.join(sys.argv[2:])}")
+    log(
+        f"skeleton {skeleton.name!r}: {skeleton.num_keypoints} keypoints, "
+        f"{len(skeleton.flip_pairs)} left/right pairs; {len(train_images)} images to train "
+        f"on, the last {len(test_images)} held out for testing"
+    )
     try:
         summary = train(
-            images,
+            train_images,
             out,
             epochs=args.epochs,
             batch_size=args.batch_size,
@@ -205,12 +260,23 @@ def run(args: argparse.Namespace) -> int:
             device=resolve_device(args.device),
             log=log,
             init=args.init,
+            skeleton=skeleton,
+            crop_size=args.crop,
         )
     except WeightsError as exc:
         log_file.close()
         print(f"error: {exc}", file=sys.stderr)
         return 2
     log(f"done: {json.dumps(summary)}")
+    if test_images and Path(summary["best_path"]).exists():
+        from ..models.base import load_estimator
+
+        est = load_estimator(
+            "fast", summary["best_path"], device=args.device, flip_test=args.flip_test
+        )
+        scores = _score(est, _labelled_samples(test_images))
+        (out / "test.json").write_text(json.dumps(scores, indent=1), encoding="utf-8")
+        log(f"held-out test: {json.dumps(scores)}")
     log_file.close()
     if args.ship and Path(summary["best_path"]).exists():
         shutil.copyfile(summary["best_path"], args.ship)
