@@ -4,7 +4,8 @@
 # source images); frame_id = the world frame (REP-103: x forward, y left, z up, metres).
 std_msgs/Header header
 
-# Keypoint order of every animal below.
+# Keypoint order of every animal below: the fusion node's skeleton's keypoints
+# (parameter skeleton; the 3D-POP pigeon by default).
 string[] keypoint_names
 
 # Cameras whose images contributed to this frame set.

@@ -11,9 +11,10 @@ string camera_name
 uint32 image_width
 uint32 image_height
 
-# Keypoint order used by every detection below (canonical 3D-POP order:
-# hd_beak, hd_nose, hd_leftEye, hd_rightEye, bp_leftShoulder,
-# bp_rightShoulder, bp_topKeel, bp_bottomKeel, bp_tail).
+# Keypoint order used by every detection below: the order of keypoint_names
+# (the node's skeleton, parameter skeleton; the 3D-POP pigeon by default). A
+# receiver takes the keypoints by these names into its own skeleton's order and
+# rejects a message whose names are not its skeleton's keypoints.
 string[] keypoint_names
 
 Detection2D[] detections

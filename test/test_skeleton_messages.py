@@ -3,6 +3,8 @@ mismatches rejected, poses and markers with the skeleton's names, edges and size
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from std_msgs.msg import Header
@@ -143,3 +145,11 @@ def test_pictures_draw_the_skeletons_edges() -> None:
     drawn = draw_detections(image, det, MOUSE)
     assert drawn[100, 60:140].any(axis=1).all()  # the Head-Nose edge, between the two dots
     assert not draw_detections(image, det, PIGEON)[100, 60:140].any()  # no pigeon edge there
+
+
+def test_contact_sheet_of_another_skeleton_says_to_pass_it() -> None:
+    from muppet3d_ros.bag.reader import BagError
+    from muppet3d_ros.tools.contact_sheet import contact_sheet
+
+    with pytest.raises(BagError, match=r"not a permutation of skeleton 'mouse'.*pass --skeleton"):
+        contact_sheet(Path("bags/sample/bag"), 0, MOUSE)

@@ -137,7 +137,7 @@ def test_fusion_node_fuses_mouse_tracks_in_any_order_and_rejects_pigeon_names(in
     assert spin(lambda: fusion.diagnostics.counters["rejected/keypoint_names"] == len(bad))
 
 
-def test_fusion_node_takes_the_world_frame_from_its_parameters(in_process):
+def test_fusion_node_takes_the_world_frame_from_its_parameters_and_reports_it(in_process):
     fusion, _, _ = in_process(
         FusionNode,
         "--params-file",
@@ -157,6 +157,9 @@ def test_fusion_node_takes_the_world_frame_from_its_parameters(in_process):
     world = fusion.fusion.world
     assert world.known and world.source == "parameters"
     np.testing.assert_allclose(world.up, [0.0, -1.0, 0.0])
+    assert fusion.diagnostics.values["world"] == (
+        "up [0.000, -1.000, 0.000], floor 0.0500 m (parameters)"
+    )
 
 
 def test_fusion_node_leaves_an_unset_world_unknown(in_process):

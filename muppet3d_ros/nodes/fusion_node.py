@@ -178,6 +178,7 @@ class FusionNode(Node):
         self.diagnostics.task("calibration", DiagnosticStatus.ERROR, "no rig calibration yet")
         self.keypoint_check = KeypointOrderCheck(self, self.diagnostics, self.skeleton)
         self._flagged: set[str] = set()
+        self._world: Any = None
         self.fusion: Fusion | None = None
         self._calibration_msg: RigCalibration | None = None
         self._last_log: dict[str, float] = {}
@@ -311,6 +312,7 @@ class FusionNode(Node):
         self.rig = self._own_cameras(rig, source)
         self.fusion = Fusion(self.rig, self.config, skeleton=self.skeleton)
         self.get_logger().info(f"rig calibration from {source}: {self.rig.names}")
+        self._report_world(self.fusion.world)
         self.diagnostics.task("calibration", DiagnosticStatus.OK, f"from {source}")
         self._check_plausible(source)
         self._publish_tf()
@@ -566,6 +568,7 @@ class FusionNode(Node):
                     self.get_logger().info(f"identity: {event}")
             self.diagnostics.tick("frame_sets")
             self._report_identities(out)
+            self._report_world(out.world)
             # A fusion that checks the views against each other reports each camera.
             self._report_cameras(getattr(out, "camera_health", None) or {})
 
@@ -596,6 +599,14 @@ class FusionNode(Node):
         for ident, state in zip(out.ids.tolist(), out.state.tolist(), strict=True):
             self.diagnostics.set(f"identity/{ident}", STATE_NAMES.get(state, str(state)))
         self._identity_keys = keys
+
+    def _report_world(self, world: Any) -> None:
+        """The world frame's up axis and floor, logged and reported whenever they change."""
+        if world is self._world:  # the fusion replaces it when it learns or is told more
+            return
+        self._world = world
+        self.diagnostics.set("world", world.describe())
+        self.get_logger().info(f"world frame: {world.describe()}")
 
     def _report_cameras(self, health: dict[str, dict[str, Any]]) -> None:
         """The fusion's per-camera consistency: a WARN naming each flagged camera, and its error."""
