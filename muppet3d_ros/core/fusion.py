@@ -14,7 +14,7 @@ identities.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields, is_dataclass
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
 from typing import Any, ClassVar, Protocol
 
@@ -254,7 +254,8 @@ class Fusion:
     ``skeleton`` is the animals' keypoint layout: every view's keypoints are
     taken in its order (reordered by name where a view declares another
     order), and the distance gates, filter noise and bone tolerances, tuned on
-    pigeons, are scaled by its size.
+    pigeons, are scaled by its size (the filter's acceleration noise is the
+    skeleton's ``motion.accel_std`` where it gives one).
     """
 
     def __init__(self, rig: Rig, config: FusionConfig | None = None, skeleton: Skeleton = PIGEON):
@@ -269,9 +270,10 @@ class Fusion:
             skeleton,
         )
         self.counters: dict[str, int] = {"frame_sets": 0, "unknown_camera": 0, "bad_keypoints": 0}
-        self._filters = PoseFilterBank(
-            self.config.smoothing.scaled(skeleton.scale), skeleton.num_keypoints
-        )
+        smoothing = self.config.smoothing.scaled(skeleton.scale)
+        if skeleton.accel_std is not None:  # the animal's own motion prior
+            smoothing = replace(smoothing, accel_std=skeleton.accel_std)
+        self._filters = PoseFilterBank(smoothing, skeleton.num_keypoints)
         self._skeleton = SkeletonBank(self.config.skeleton, skeleton)
         k = skeleton.num_keypoints
         self._no_detection = np.concatenate(

@@ -424,6 +424,46 @@ def cluster_detections(
         with np.errstate(invalid="ignore"):
             pose = np.where(n[:, None] > 0, np.nansum(sel, axis=0) / n[:, None], np.nan)
         clusters.append(Cluster(members=keep, pose=pose))
+    return _join_complementary(clusters, gates, config.min_shared_keypoints)
+
+
+def _join_complementary(
+    clusters: list[Cluster], gates: AnimalGates, min_shared: int
+) -> list[Cluster]:
+    """Join clusters that are two sides of one animal, seen by two groups of cameras.
+
+    A rig whose cameras each see one side (DeepFly3D's: three cameras a side of
+    a tethered fly) gives one cluster per side: no camera pair across the
+    sides shares the keypoints that would join them. Two clusters are such
+    halves when no camera and fewer than ``min_shared`` keypoints are in both,
+    their centres lie within half the largest animal size and the joined pose
+    is no larger than that size. The closest halves are joined first.
+    """
+    while len(clusters) > 1:
+        best: tuple[float, int, int] | None = None
+        for i, a in enumerate(clusters):
+            for j in range(i + 1, len(clusters)):
+                b = clusters[j]
+                if a.members.keys() & b.members.keys():
+                    continue
+                fa, fb = np.isfinite(a.pose).all(-1), np.isfinite(b.pose).all(-1)
+                if (fa & fb).sum() >= min_shared or not fa.any() or not fb.any():
+                    continue
+                gap = float(np.linalg.norm(a.pose[fa].mean(0) - b.pose[fb].mean(0)))
+                both = np.concatenate([a.pose[fa], b.pose[fb]])
+                size = float(np.linalg.norm(both[:, None] - both[None], axis=-1).max())
+                near = gap <= 0.5 * gates.max_body_m and size <= gates.max_body_m
+                if near and (best is None or gap < best[0]):
+                    best = (gap, i, j)
+        if best is None:
+            return clusters
+        _, i, j = best
+        a, b = clusters[i], clusters.pop(j)
+        with np.errstate(invalid="ignore"):
+            both_seen = np.isfinite(a.pose) & np.isfinite(b.pose)
+            pose = np.where(np.isfinite(a.pose), a.pose, b.pose)
+            pose = np.where(both_seen, 0.5 * (a.pose + b.pose), pose)
+        clusters[i] = Cluster(members={**a.members, **b.members}, pose=pose)
     return clusters
 
 

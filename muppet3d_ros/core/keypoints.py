@@ -21,6 +21,9 @@ are found by name; any other path is read as it is. The schema::
       body_length_m: 0.1                   # typical largest distance between keypoints
       min_body_m: 0.03                     # an animal is never smaller than this ...
       max_body_m: 0.25                     # ... nor larger (wrong cross-view pairings are)
+    motion:                                # optional
+      accel_std: 10.0                      # keypoints' typical acceleration (m/s^2) for the
+                                           # 3D filter; default: a pigeon's 30 times the scale
 
 :data:`PIGEON` (3D-POP's 9 keypoints) is the default skeleton. The module-level
 names (:data:`KEYPOINT_NAMES`, :data:`BOTTOM_KEEL`, ...) are the pigeon's, for
@@ -81,6 +84,7 @@ class Skeleton:
     body_length_m: float = REFERENCE_BODY_LENGTH_M
     min_body_m: float = 0.08
     max_body_m: float = 0.6
+    accel_std: float | None = None
     description: str = ""
     source: str = field(default="", compare=False)
 
@@ -97,6 +101,8 @@ class Skeleton:
         used += list(self.head.indices) if self.head else []
         if any(not 0 <= i < k for i in used):
             raise SkeletonError(f"skeleton {where}: an index lies outside its {k} keypoints")
+        if self.accel_std is not None and not self.accel_std > 0:
+            raise SkeletonError(f"skeleton {where}: motion.accel_std must be > 0")
         if not 0 < self.min_body_m <= self.body_length_m <= self.max_body_m:
             raise SkeletonError(
                 f"skeleton {where}: size must satisfy 0 < min_body_m <= body_length_m <= "
@@ -177,6 +183,8 @@ class Skeleton:
                 "max_body_m": self.max_body_m,
             },
         }
+        if self.accel_std is not None:
+            out["motion"] = {"accel_std": self.accel_std}
         if self.head is not None:
             h = self.head
             head: dict[str, Any] = {"front": n[h.front], "back": [n[i] for i in h.back]}
@@ -220,6 +228,7 @@ def skeleton_from_dict(data: Mapping[str, Any], source: str = "") -> Skeleton:
             idx(h["right"], "head.right") if h.get("right") else None,
         )
     size = data.get("size") or {}
+    motion = data.get("motion") or {}
     return Skeleton(
         name=str(data.get("name", Path(source).stem if source else "custom")),
         keypoints=names,
@@ -233,6 +242,7 @@ def skeleton_from_dict(data: Mapping[str, Any], source: str = "") -> Skeleton:
         body_length_m=float(size.get("body_length_m", REFERENCE_BODY_LENGTH_M)),
         min_body_m=float(size.get("min_body_m", 0.08)),
         max_body_m=float(size.get("max_body_m", 0.6)),
+        accel_std=float(motion["accel_std"]) if "accel_std" in motion else None,
         description=str(data.get("description", "")),
         source=source,
     )

@@ -221,6 +221,11 @@ class RigTiming:
         if len(recent) > RECENT_STAMPS:
             del recent[0]
 
+    @property
+    def period_measured(self) -> bool:
+        """Whether the period is a median of some camera's steps, not a first guess."""
+        return any(p is not None for p in self._camera_period.values())
+
     def _learn_step(self, cam: str, step_ns: int) -> None:
         steps = self._steps[cam]
         steps.append(step_ns)
@@ -559,11 +564,17 @@ class FrameSynchronizer:
 
     @property
     def window_ns(self) -> int:
-        """Largest capture-time difference between the views of one set, now."""
+        """Largest capture-time difference between the views of one set, now.
+
+        Never more than half the frame period once a camera's period is
+        measured: a wider window would put two captures of a fast camera (a
+        100 fps rig and the 10 ms default slop) into one set.
+        """
         period = self.timing.period_ns
         if period is None:
             return self.slop_ns
-        return max(self.slop_ns, round(self.slop_period_fraction * period))
+        window = max(self.slop_ns, round(self.slop_period_fraction * period))
+        return min(window, period // 2) if self.timing.period_measured else window
 
     def buffered(self) -> dict[str, int]:
         """Messages waiting per camera."""

@@ -57,3 +57,6 @@ rigid_parts:
 anchor: LM_body_coxa
 # Body about 2.5 mm; legs spread reach about 5 mm.
 size: {body_length_m: 0.004, min_body_m: 0.001, max_body_m: 0.012}
+# A leg swinging about 1 mm at 15 Hz accelerates by A w^2 = 9 m/s^2, far more than the
+# pigeon's 30 m/s^2 scaled to a fly's size (0.4 m/s^2) allows.
+motion: {accel_std: 10.0}
