@@ -58,6 +58,7 @@ def test_report_of_the_mouse_names_its_identity_errors_bones_and_reference(bag, 
     )
     assert run.returncode == 0, run.stderr[-3000:]
     assert "distance to the reference" in run.stdout
+    assert "cameras flagged as inconsistent: side" in run.stdout
     m = json.loads((out / "metrics.json").read_text())
     assert m["skeleton"] == "mouse"
     # One mouse, one identity, over the 120 frames.
@@ -70,6 +71,10 @@ def test_report_of_the_mouse_names_its_identity_errors_bones_and_reference(bag, 
     assert set(cams) == set(MOUSE_CAMERAS) and all(v["n"] > 100 for v in cams.values())
     assert cams["mid"]["median"] < 5 and cams["mid"]["p90"] < 10
     assert max(cams["side"]["median"], cams["top"]["median"]) > 30
+    # The fusion's own check names the camera that does not fit.
+    checked = m["camera_consistency"]["cameras"]
+    assert [c for c, h in checked.items() if h["flagged"]] == ["side"]
+    assert checked["side"]["error_px"] > 30 and checked["mid"]["error_px"] < 20
     # Each edge of the skeleton, its length stable within a few millimetres.
     bones = m["bone_length"]
     assert len(bones) == len(SKELETON.edges)

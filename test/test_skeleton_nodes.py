@@ -2,7 +2,9 @@
 
 Nodes take ``-p skeleton:=mouse``; tracks arrive in any order of the mouse's
 names and are fused in the skeleton's; a camera publishing another skeleton's
-names is rejected, counted and shown as an ERROR status, never fused.
+names is rejected, counted and shown as an ERROR status, never fused; the
+session's side camera, calibrated with the top camera's extrinsics, is named in
+a WARN status.
 """
 
 from __future__ import annotations
@@ -101,7 +103,7 @@ def test_fusion_node_fuses_mouse_tracks_in_any_order_and_rejects_pigeon_names(in
     statuses = _statuses(probe)
     pubs = {c: probe.create_publisher(Detection2DArray, f"/{c}/tracks", 100) for c in MOUSE_CAMERAS}
     assert spin(lambda: all(p.get_subscription_count() for p in pubs.values()))
-    _, frames = mouse_views(12)
+    _, frames = mouse_views(30)
     for frame in frames:
         for cam, det in frame.items():
             if cam == "top":  # the same keypoints in another order: reordered, not rejected
@@ -110,7 +112,7 @@ def test_fusion_node_fuses_mouse_tracks_in_any_order_and_rejects_pigeon_names(in
                 det.keypoint_names = SHUFFLED
             pubs[cam].publish(_msg(det))
         spin(lambda: False, timeout=0.05)
-    assert spin(lambda: len(poses) >= 10), f"{len(poses)} poses"
+    assert spin(lambda: len(poses) >= 28), f"{len(poses)} poses"
     assert all(list(p.keypoint_names) == list(SKELETON.keypoints) for p in poses)
     fused = [a for p in poses[-5:] for a in p.animals if a.state == AnimalPose3D.STATE_CONFIRMED]
     assert fused, "the mouse was never confirmed"
@@ -121,6 +123,10 @@ def test_fusion_node_fuses_mouse_tracks_in_any_order_and_rejects_pigeon_names(in
     lines = [m for ma in markers for m in ma.markers if m.ns == "skeleton"]
     assert spheres and spheres[-1].scale.x == pytest.approx(0.02 * SKELETON.scale)
     assert lines and max(len(m.points) for m in lines) <= 2 * len(SKELETON.edges)
+    # The session's side camera carries the top camera's extrinsics: the fusion names it.
+    cameras = "/fusion_node: cameras"
+    assert spin(lambda: cameras in statuses and statuses[cameras].level == DiagnosticStatus.WARN)
+    assert statuses[cameras].message.startswith("side flagged: ")
 
     # A camera running a pigeon model: all its detections rejected, counted, shown.
     pigeon = frames[-1]["side"].select(slice(0, 0))

@@ -188,14 +188,14 @@ def bone_lengths(outputs: Sequence[FusionOutput], skeleton: Skeleton) -> dict[st
     return out
 
 
-def camera_consistency(outputs: Sequence[Any]) -> dict[str, Any] | None:
-    """The fusion's per-camera check, as its last frame set left it; None where it has none.
+def camera_consistency(outputs: Sequence[FusionOutput]) -> dict[str, Any] | None:
+    """The fusion's per-camera check, as its last frame set left it; None before it had one.
 
     ``cameras``: ``{camera: {error_px, frames, flagged, reason, ...}}`` (the
     fusion's ``camera_health``); ``flagged_frame_sets``: in how many frame sets
     each camera was flagged.
     """
-    health = [h for o in outputs if (h := getattr(o, "camera_health", None))]
+    health = [o.camera_health for o in outputs if o.camera_health]
     if not health:
         return None
     flagged = {cam: sum(bool(h.get(cam, {}).get("flagged")) for h in health) for cam in health[-1]}

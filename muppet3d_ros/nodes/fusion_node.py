@@ -569,8 +569,7 @@ class FusionNode(Node):
             self.diagnostics.tick("frame_sets")
             self._report_identities(out)
             self._report_world(out.world)
-            # A fusion that checks the views against each other reports each camera.
-            self._report_cameras(getattr(out, "camera_health", None) or {})
+            self._report_cameras(out.camera_health)
 
     def _check_unknown_tracks(self) -> None:
         """Warn (once per topic) and count tracks published under a namespace not in ``cameras``."""
