@@ -41,7 +41,12 @@
   <exec_depend>python3-torchvision</exec_depend>
   <exec_depend>python3-filterpy-pip</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
-  <!-- motmetrics, trackeval and aniposelib (evaluation only) have no rosdep key:
+  <!-- Importing SLEAP analysis files and Anipose's points3d.h5; PyTables for
+       DeepLabCut's .h5 through pandas. -->
+  <exec_depend>python3-h5py</exec_depend>
+  <exec_depend>python3-tables</exec_depend>
+  <!-- motmetrics, trackeval and aniposelib (evaluation only), and sleap-io, pynwb
+       and ndx-pose (muppet3d import / export) have no rosdep key:
        pip install -r requirements.txt -c constraints.txt installs them (README). -->
 
   <test_depend>python3-pytest</test_depend>
