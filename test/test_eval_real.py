@@ -111,6 +111,8 @@ def test_references_are_read_in_metres_and_must_fit_the_skeleton(tmp_path):
     assert fly.points.shape == (15, 1, 38, 3) and np.nanmax(np.abs(fly.points)) < 0.01
     with pytest.raises(ReferenceFileError, match="15 keypoints per animal but skeleton 'pigeon'"):
         load_reference(MOUSE / "points3d.h5", PIGEON)
+    with pytest.raises(ReferenceFileError, match="DeepFly3D predicts 38 points"):
+        load_reference(DF3D, SKELETON)
     with pytest.raises(ReferenceFileError, match="unknown format"):
         load_reference(MOUSE / "calibration.toml", SKELETON)
     broken = tmp_path / "broken.h5"

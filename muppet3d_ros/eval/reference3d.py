@@ -7,8 +7,9 @@ agree, not how accurate either is. Read formats:
 - Anipose / sleap-anipose ``points3d.h5``: dataset ``tracks``, frames x tracks x
   nodes x 3, in the calibration's unit (millimetres unless its ``[metadata]
   unit_scale`` says otherwise), NaN where missing.
-- DeepFly3D ``df3d_result.pkl``: key ``points3d``, frames x points x 3 (one
-  animal), in millimetres.
+- DeepFly3D ``df3d_result.pkl``: its ``points3d``, frames x points x 3 (one
+  animal), read with the importer's reader
+  (:func:`~muppet3d_ros.io.deepfly3d.read_deepfly3d`, which knows its unit).
 
 Keypoints are in the skeleton's order, as both tools write the labelling's
 nodes; frame ``i`` of the reference is the ``i``-th capture of the recording.
@@ -16,16 +17,15 @@ nodes; frame ``i`` of the reference is the ``i``-th capture of the recording.
 
 from __future__ import annotations
 
-import pickle
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ..core.calibration import _NumpyUnpickler
 from ..core.keypoints import Skeleton
+from ..io.errors import InputError
 
-#: Metres per unit of either format's default unit (millimetres).
+#: Metres per unit of Anipose's points when its calibration does not say (millimetres).
 DEFAULT_UNIT_SCALE = 0.001
 
 
@@ -59,24 +59,19 @@ def _anipose(path: Path) -> np.ndarray:
     return points
 
 
-def _deepfly3d(path: Path) -> np.ndarray:
-    with open(path, "rb") as f:
-        data = _NumpyUnpickler(f).load()
-    if not isinstance(data, dict) or "points3d" not in data:
-        keys = sorted(map(str, data)) if isinstance(data, dict) else type(data).__name__
-        raise ReferenceFileError(f"{path}: no 'points3d' entry ({keys}); expected df3d_result.pkl")
-    points = np.asarray(data["points3d"], dtype=np.float64)
-    if points.ndim != 3 or points.shape[-1] != 3:
-        raise ReferenceFileError(
-            f"{path}: 'points3d' has shape {points.shape}; expected frames x points x 3"
-        )
-    return points[:, None]
+def _deepfly3d(path: Path, skeleton: Skeleton) -> tuple[np.ndarray, float]:
+    from ..io.deepfly3d import UNIT_SCALE, read_deepfly3d
+
+    return read_deepfly3d(path, skeleton.keypoints).points3d[:, None], UNIT_SCALE
 
 
 def load_reference(
     path: str | Path, skeleton: Skeleton, unit_scale: float = DEFAULT_UNIT_SCALE
 ) -> Reference3D:
-    """The reference 3D points of ``path`` (``.h5``: Anipose, ``.pkl``: DeepFly3D) in metres."""
+    """The reference 3D points of ``path`` (``.h5``: Anipose, ``.pkl``: DeepFly3D) in metres.
+
+    ``unit_scale`` (metres per unit) is Anipose's; DeepFly3D's unit is its reader's.
+    """
     path = Path(path)
     if not path.is_file():
         raise ReferenceFileError(
@@ -86,14 +81,17 @@ def load_reference(
         raise ReferenceFileError(
             f"reference unit scale {unit_scale!r}: expected metres per unit > 0"
         )
-    readers = {".h5": _anipose, ".hdf5": _anipose, ".pkl": _deepfly3d}
-    if path.suffix not in readers:
-        raise ReferenceFileError(
-            f"reference {path}: unknown format {path.suffix!r}; expected {sorted(readers)}"
-        )
     try:
-        points = readers[path.suffix](path)
-    except (OSError, EOFError, pickle.UnpicklingError) as exc:
+        if path.suffix in (".h5", ".hdf5"):
+            points = _anipose(path) * unit_scale
+        elif path.suffix == ".pkl":
+            points, unit_scale = _deepfly3d(path, skeleton)
+        else:
+            raise ReferenceFileError(
+                f"reference {path}: unknown format {path.suffix!r}; expected Anipose's .h5 "
+                "or DeepFly3D's .pkl"
+            )
+    except (OSError, InputError) as exc:
         raise ReferenceFileError(f"reference {path} could not be read: {exc}") from exc
     if points.shape[2] != skeleton.num_keypoints:
         raise ReferenceFileError(
@@ -101,4 +99,4 @@ def load_reference(
             f"{skeleton.name!r} has {skeleton.num_keypoints}; pass the skeleton of the labelling "
             "it was triangulated from (--skeleton)"
         )
-    return Reference3D(points * unit_scale, str(path), unit_scale)
+    return Reference3D(points, str(path), unit_scale)
