@@ -319,3 +319,11 @@ def test_video_of_another_size_than_calibrated_is_an_error(tmp_path: Path) -> No
     save_calibration(rig, session / "calibration.toml")
     with pytest.raises(InputError, match="1280x1024 but the calibration says 640x512"):
         load_session(session)
+
+
+def test_a_video_rate_no_camera_has_asks_for_fps() -> None:
+    from muppet3d_ros.io.session import frame_rate
+
+    with pytest.raises(InputError, match="pass the recording's rate with --fps"):
+        frame_rate(None, {"camera_0.mp4": 0.2}, "df3d_result.pkl")
+    assert frame_rate(100.0, {"camera_0.mp4": 0.2}, "df3d_result.pkl") == (100.0, "--fps")

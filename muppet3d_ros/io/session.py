@@ -105,6 +105,10 @@ def resolve_skeleton(
     )
 
 
+#: Frame rates below this in a video's header are not a camera's (see :func:`frame_rate`).
+MIN_VIDEO_FPS = 1.0
+
+
 def frame_rate(fps: float | None, videos: Mapping[str, float], source: str) -> tuple[float, str]:
     """The session's frame rate and where it came from: ``fps`` if given, else the videos'.
 
@@ -120,6 +124,14 @@ def frame_rate(fps: float | None, videos: Mapping[str, float], source: str) -> t
         raise InputError(
             f"{source}: no video gives a frame rate (image files and predictions carry none); "
             "pass the recording's rate with --fps"
+        )
+    slow = {name: r for name, r in rates.items() if r < MIN_VIDEO_FPS}
+    if slow:
+        # DeepFly3D's videos of a 100 fps recording say 0.2 fps: a preview's rate, not
+        # the cameras'; frames stamped seconds apart would retire every identity.
+        raise InputError(
+            f"{source}: the videos say {slow} frames per second, below any camera's "
+            f"{MIN_VIDEO_FPS} fps; pass the recording's rate with --fps (DeepFly3D: 100)"
         )
     lo, hi = min(rates.values()), max(rates.values())
     if hi > lo * (1 + RATE_TOLERANCE):

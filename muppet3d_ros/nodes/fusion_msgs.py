@@ -131,12 +131,15 @@ def markers_to_msg(
     each marker also has a ``lifetime`` so a display that stops receiving clears
     itself. Coasting animals are drawn translucent. Sizes follow the animal's
     (:attr:`Skeleton.scale`): a pigeon's spheres are 2 cm, a fly's a quarter millimetre.
+    Labels float above the animal along the output's world up axis, z where unknown.
     """
     header = make_header(output.stamp_ns, frame_id)
     life = Duration(sec=int(lifetime_s), nanosec=int((lifetime_s % 1.0) * 1e9))
     markers = [Marker(header=header, action=Marker.DELETEALL)]
     edges = np.asarray(skeleton.edges, dtype=np.intp).reshape(-1, 2)
     sphere_m, line_m, label_m = (v * skeleton.scale for v in (SPHERE_M, LINE_M, LABEL_M))
+    world = getattr(output, "world", None)
+    up = world.up if world is not None and world.up is not None else np.array([0.0, 0.0, 1.0])
     for ident, state, kp in zip(
         np.asarray(output.ids).tolist(),
         np.asarray(output.state).tolist(),
@@ -161,10 +164,13 @@ def markers_to_msg(
             lines.points = [Point(x=p[0], y=p[1], z=p[2]) for p in kp[drawn.ravel()].tolist()]
             markers.append(lines)
         label = Marker(ns="label", type=Marker.TEXT_VIEW_FACING, color=color, **common)
-        top = kp[finite]
-        label.pose.position.x = float(top[:, 0].mean())
-        label.pose.position.y = float(top[:, 1].mean())
-        label.pose.position.z = float(top[:, 2].max() + label_m)
+        seen = kp[finite]
+        centre = seen.mean(axis=0)
+        # Above the animal along the world's up axis where known (z otherwise).
+        rise = float((seen @ up).max() - centre @ up) + label_m
+        label.pose.position.x, label.pose.position.y, label.pose.position.z = (
+            centre + rise * up
+        ).tolist()
         label.pose.orientation.w = 1.0
         label.scale.z = label_m
         label.text = str(ident)
