@@ -30,6 +30,9 @@
     # CPU threads for inference (0 = torch's default, one per core). One thread is fastest
     # on a machine shared with other nodes: extra threads spin while the cores are busy.
     threads: 1
+    # Where shed captures are announced. Absolute, so that a pose node under /<cam> reaches
+    # the fusion node's /muppet3d/frames_shed.
+    shed_topic: /muppet3d/frames_shed
     # QoS: images with sensor-data QoS, detections reliable. The image queue is 4 deep (fixed
     # in pose_node.py), not 1: with 1, DDS overwrites a frame the executor has not reached yet
     # and the loss is silent; 4 hands every frame to the node, whose capture queue then sheds

@@ -17,9 +17,11 @@ Frames are grouped by capture (:class:`~muppet3d_ros.core.frame_queue.FrameSetQu
 one batch is one instant on every served camera. When the model falls behind,
 whole captures are shed, never single cameras' frames, so every processed set
 is complete and the latency stays bounded; each shed capture is counted
-(``shed/frame_sets``) and announced on ``muppet3d/frames_shed``
-(``std_msgs/Header``, the capture's stamp), so downstream can tell a capture
-that was never processed from an animal that was not seen.
+(``shed/frame_sets``) and announced on parameter ``shed_topic`` (default
+``/muppet3d/frames_shed``, absolute so that pose nodes in camera namespaces
+reach the one fusion node; ``std_msgs/Header``, the capture's stamp), so
+downstream can tell a capture that was never processed from an animal that was
+not seen.
 
 The ``skeleton`` parameter (a shipped skeleton's name or a skeleton YAML path,
 default ``pigeon``) names the keypoints the detections carry, in its order; the
@@ -45,6 +47,7 @@ from ..core.detections import Detections
 from ..core.frame_queue import CaptureSet, FrameSetQueue
 from ..core.images import ImageError, compressed_to_bgr, image_to_bgr
 from ..core.keypoints import SkeletonError
+from ..messages import in_skeleton_order, stamp_to_ns
 from ..models.base import KINDS, WeightsError, load_estimator
 from .common import (
     Diagnostics,
@@ -53,13 +56,13 @@ from .common import (
     run,
     served_cameras,
     skeleton_param,
-    stamp_to_ns,
     subscribe,
 )
-from .convert import in_skeleton_order
 from .local_link import deliver
 
 LOG_THROTTLE_S = 5.0
+#: Where shed captures are announced: the fusion node's topic, whatever the pose node's namespace.
+SHED_TOPIC = "/muppet3d/frames_shed"
 
 
 class PoseNode(Node):
@@ -83,6 +86,7 @@ class PoseNode(Node):
                 ("frame_set_slop_s", 0.015),
                 ("max_waiting_sets", 1),
                 ("threads", 1),
+                ("shed_topic", SHED_TOPIC),
             )
         }
         own = served_cameras(self)
@@ -125,7 +129,7 @@ class PoseNode(Node):
         self._outputs = {}
         self._inputs = []
         self._sinks: dict[str, Callable[[Detections, Header], None]] = {}
-        self._shed_pub = self.create_publisher(Header, "muppet3d/frames_shed", out_qos)
+        self._shed_pub = self.create_publisher(Header, p["shed_topic"], out_qos)
         self._shed_sink: Callable[[Header], None] | None = None
         for cam in own:
             prefix = f"/{cam.strip('/')}/" if cam else ""
