@@ -225,8 +225,8 @@ def time_steps(
 
 
 def run_bench(quick: bool) -> list[dict]:
-    """Step time for 1..50 animals x 4 views in both modes (best of 3 runs, see
-    :func:`time_steps`), then both modes on a simulated run."""
+    """Step time for 1..50 animals x 4 views in every mode, and the default one without
+    its camera check (best of 3 runs, see :func:`time_steps`), then each on a simulated run."""
     rows = []
     n_frames = 150 if quick else 300
     sizes = (1, 10, 50) if quick else (1, 2, 5, 10, 30, 50)
@@ -234,10 +234,13 @@ def run_bench(quick: bool) -> list[dict]:
 
     def modes(n_animals: int) -> dict[str, FusionConfig]:
         # The paper's code is told the number of animals; the other modes ignore it.
-        return {
+        out = {
             m: replace(base, identity=replace(base.identity, mode=m, num_animals=n_animals))
             for m in MODES
         }
+        # What the per-camera consistency check costs, in the same run.
+        out["reassociate, no camera check"] = replace(out["reassociate"], check_consistency=False)
+        return out
 
     for n in sizes:
         rig, frames = timing_frames(n, n_frames)
