@@ -12,6 +12,7 @@ from visualization_msgs.msg import MarkerArray
 
 from muppet3d_ros.core.calibration import load_calibration
 from muppet3d_ros.core.keypoints import KEYPOINT_NAMES
+from muppet3d_ros.messages import stamp_to_ns
 from muppet3d_ros.msg import (
     AnimalPose3D,
     AnimalPose3DArray,
@@ -22,7 +23,7 @@ from muppet3d_ros.msg import (
     Keypoint2D,
     RigCalibration,
 )
-from muppet3d_ros.nodes.common import latched_qos, ns_to_stamp, stamp_to_ns
+from muppet3d_ros.nodes.common import latched_qos, ns_to_stamp
 
 CALIBRATION = ROOT / "config" / "calibration_example.yaml"
 CAMS = ["cam0", "cam1", "cam2", "cam3"]

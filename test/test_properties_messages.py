@@ -12,8 +12,9 @@ from std_msgs.msg import Header
 
 from muppet3d_ros.core.detections import Detections
 from muppet3d_ros.core.keypoints import KEYPOINT_NAMES, NUM_KEYPOINTS
+from muppet3d_ros.messages import detections_from_msg
 from muppet3d_ros.msg import Detection2D, Detection2DArray, Keypoint2D
-from muppet3d_ros.nodes.convert import detections_from_msg, detections_to_msg
+from muppet3d_ros.nodes.convert import detections_to_msg
 from muppet3d_ros.nodes.fusion_msgs import identity_table_to_msg, markers_to_msg, poses_to_msg
 
 F32 = st.floats(width=32, allow_nan=True, allow_infinity=True)

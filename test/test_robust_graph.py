@@ -29,8 +29,8 @@ from muppet3d_ros.live.detection_graph import (
     detections_topic,
     rewrite_bag,
 )
+from muppet3d_ros.messages import stamp_to_ns
 from muppet3d_ros.msg import Detection2DArray, RigCalibration
-from muppet3d_ros.nodes.common import stamp_to_ns
 from muppet3d_ros.sim.export import export
 from muppet3d_ros.sim.scenario import Scenario
 from muppet3d_ros.sim.sequence import generate

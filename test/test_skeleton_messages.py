@@ -12,14 +12,14 @@ from std_msgs.msg import Header
 from muppet3d_ros.core.detections import Detections
 from muppet3d_ros.core.keypoints import PIGEON, load_skeleton
 from muppet3d_ros.draw import draw_detections
-from muppet3d_ros.msg import Detection2D, Detection2DArray, Keypoint2D
-from muppet3d_ros.nodes.convert import (
+from muppet3d_ros.messages import (
     KEYPOINT_NAMES_MISMATCH,
     STRUCTURE,
     detections_from_msg,
-    detections_to_msg,
     in_skeleton_order,
 )
+from muppet3d_ros.msg import Detection2D, Detection2DArray, Keypoint2D
+from muppet3d_ros.nodes.convert import detections_to_msg
 from muppet3d_ros.nodes.fusion_msgs import markers_to_msg, poses_to_msg
 
 MOUSE = load_skeleton("mouse")

@@ -58,7 +58,8 @@ def _latency_run(
 
     from muppet3d_ros.msg import AnimalPose3DArray, Detection2DArray
 
-    from ..nodes.common import ns_to_stamp, stamp_to_ns
+    from ..messages import stamp_to_ns
+    from ..nodes.common import ns_to_stamp
     from ..nodes.convert import detections_to_msg
 
     calibration = workdir / "rig.yaml"

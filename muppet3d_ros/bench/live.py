@@ -81,7 +81,7 @@ def live_run(seq, jpegs, rate_hz: float, one_process: bool, workdir: Path) -> di
 
     from muppet3d_ros.msg import AnimalPose3DArray
 
-    from ..nodes.common import stamp_to_ns
+    from ..messages import stamp_to_ns
 
     calibration = workdir / "rig.yaml"
     save_calibration(seq.rig, calibration)
@@ -179,7 +179,8 @@ def handover_rows(seq, frames, repeats: int) -> list[dict]:
     from muppet3d_ros.msg import Detection2DArray
 
     from ..eval.pipeline import as_transmitted
-    from ..nodes.convert import detections_from_msg, detections_to_msg
+    from ..messages import detections_from_msg
+    from ..nodes.convert import detections_to_msg
 
     det = frames[0][0]
     header = Header(frame_id=seq.rig[0].frame_id)

@@ -210,7 +210,7 @@ def run_on_bag(
     names that are not its keypoints are a ``ValueError`` naming the topic.
     """
     from ..bag.reader import BagReader
-    from ..nodes.convert import KEYPOINT_NAMES_MISMATCH, detections_from_msg, in_skeleton_order
+    from ..messages import KEYPOINT_NAMES_MISMATCH, detections_from_msg, in_skeleton_order
 
     rig = bag_rig(bag, calibration)
     cameras = list(cameras or rig.names)

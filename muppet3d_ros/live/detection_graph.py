@@ -183,7 +183,7 @@ class DetectionGraph:
     # ------------------------------------------------------------- driving
 
     def _on_poses(self, msg: Any) -> None:
-        from ..nodes.common import stamp_to_ns
+        from ..messages import stamp_to_ns
 
         self.poses.append(
             PoseRecord(

@@ -26,6 +26,7 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 
+from .. import messages
 from ..core.keypoints import Skeleton, SkeletonError, load_skeleton, shipped_skeletons
 
 EXIT_STARTUP_ERROR = 2
@@ -355,15 +356,9 @@ def latched_qos(depth: int = 1) -> QoSProfile:
     )
 
 
-def stamp_to_ns(stamp: Time) -> int:
-    """A ``builtin_interfaces/Time`` as integer nanoseconds."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
 def ns_to_stamp(ns: int) -> Time:
-    """Integer nanoseconds as a ``builtin_interfaces/Time``."""
-    sec, nanosec = divmod(int(ns), 1_000_000_000)
-    return Time(sec=sec, nanosec=nanosec)
+    """Integer nanoseconds as rclpy's ``builtin_interfaces/Time``."""
+    return messages.ns_to_stamp(ns, Time)
 
 
 class Diagnostics:

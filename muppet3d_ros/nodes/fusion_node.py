@@ -68,6 +68,7 @@ from ..core.camera import Rig
 from ..core.detections import Detections
 from ..core.fusion import Fusion, FusionConfig, fixed_once_running, flat_fields
 from ..core.sync import SYNC_DEFAULTS, FrameSet, synchronizer
+from ..messages import detections_from_msg, in_skeleton_order, stamp_to_ns
 from .common import (
     Diagnostics,
     StartupError,
@@ -75,10 +76,8 @@ from .common import (
     qos_from_params,
     run,
     skeleton_param,
-    stamp_to_ns,
     subscribe,
 )
-from .convert import detections_from_msg, in_skeleton_order
 from .fusion_msgs import identity_table_to_msg, markers_to_msg, poses_to_msg
 from .keypoint_order import KeypointOrderCheck
 from .local_link import LocalLink

@@ -15,8 +15,8 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 
 from ..core.keypoints import Skeleton
+from ..messages import KEYPOINT_NAMES_MISMATCH, Rejection
 from .common import Diagnostics
-from .convert import KEYPOINT_NAMES_MISMATCH, Rejection
 
 LOG_THROTTLE_S = 5.0
 

@@ -28,6 +28,7 @@ from muppet3d_ros.msg import AnimalPose3D, AnimalPose3DArray, IdentityTable
 
 from ..core.head import head_pose
 from ..core.keypoints import SkeletonError
+from ..messages import KEYPOINT_NAMES_MISMATCH, stamp_to_ns
 from .common import (
     Diagnostics,
     StartupError,
@@ -35,10 +36,8 @@ from .common import (
     qos_from_params,
     run,
     skeleton_param,
-    stamp_to_ns,
     subscribe,
 )
-from .convert import KEYPOINT_NAMES_MISMATCH
 
 LOG_THROTTLE_S = 5.0
 

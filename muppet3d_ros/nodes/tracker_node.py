@@ -35,6 +35,7 @@ from muppet3d_ros.msg import Detection2DArray
 
 from ..core.detections import Detections
 from ..core.sort import CameraTracker, SortConfig
+from ..messages import detections_from_msg, in_skeleton_order
 from .common import (
     Diagnostics,
     StartupError,
@@ -44,7 +45,6 @@ from .common import (
     skeleton_param,
     subscribe,
 )
-from .convert import detections_from_msg, in_skeleton_order
 from .keypoint_order import KeypointOrderCheck
 from .local_link import LocalLink, deliver
 

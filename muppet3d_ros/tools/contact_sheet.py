@@ -22,7 +22,7 @@ from muppet3d_ros.bag.reader import BagError, BagReader
 from muppet3d_ros.core.images import decode_image
 from muppet3d_ros.core.keypoints import PIGEON, Skeleton, SkeletonError, load_skeleton
 from muppet3d_ros.draw import draw_detections
-from muppet3d_ros.nodes.convert import KEYPOINT_NAMES_MISMATCH, detections_from_msg
+from muppet3d_ros.messages import KEYPOINT_NAMES_MISMATCH, detections_from_msg
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
