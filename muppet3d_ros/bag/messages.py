@@ -20,6 +20,7 @@ from scipy.spatial.transform import Rotation
 from muppet3d_ros.bag.typestore import make_typestore
 from muppet3d_ros.core.camera import Camera, Rig
 from muppet3d_ros.core.detections import Detections
+from muppet3d_ros.messages import ns_to_stamp
 
 CALIBRATION_TOPIC = "/muppet3d/calibration"
 TF_STATIC_TOPIC = "/tf_static"
@@ -53,10 +54,8 @@ class MessageBuilder:
         self.T = self.ts.types
 
     def header(self, stamp_ns: int, frame_id: str) -> Any:
-        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-        return self.T["std_msgs/msg/Header"](
-            stamp=self.T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=frame_id
-        )
+        stamp = ns_to_stamp(stamp_ns, self.T["builtin_interfaces/msg/Time"])
+        return self.T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
 
     def jpeg(self, stamp_ns: int, cam: Camera, data: bytes | np.ndarray) -> Any:
         """A CompressedImage of JPEG bytes that are already encoded (passed on unchanged)."""
