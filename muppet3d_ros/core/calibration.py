@@ -265,6 +265,11 @@ def _read_yaml(
             raise _err(source, f"#{i}", None, "must be a mapping of calibration fields")
         name = entry.get("name", f"#{i}")
         order.append(name)
+        if "intrinsics" in entry:
+            from muppet3d_ros.core.calibration_formats import camera_from_intrinsics_file
+
+            cameras.append(camera_from_intrinsics_file(path, entry, scale))
+            continue
         if "K" not in entry:
             poses[name] = _pose_only(source, entry, scale)
             continue
@@ -557,7 +562,12 @@ def load_calibration(
     if not path.exists():
         raise _err(str(path), None, None, "does not exist; check the calibration path")
     suffix = path.suffix.lower()
-    if suffix in (".yaml", ".yml"):
+    if suffix in (".yaml", ".yml", ".xml"):
+        # Imported here: calibration_formats builds on this module.
+        from muppet3d_ros.core.calibration_formats import foreign_format, load_foreign
+
+        if foreign_format(path):
+            return load_foreign(path, unit_scale)
         return _load_yaml(path, unit_scale)
     if suffix == ".toml":
         return _load_toml(path, unit_scale)
@@ -721,8 +731,10 @@ def load_partial_calibration(
 
     Anipose and 3D-POP files always hold intrinsics, so they come back complete.
     """
+    from muppet3d_ros.core.calibration_formats import foreign_format
+
     path = Path(path)
-    if path.suffix.lower() in (".yaml", ".yml") and path.is_file():
+    if path.suffix.lower() in (".yaml", ".yml") and path.is_file() and not foreign_format(path):
         cameras, poses, world_frame, order, world = _read_yaml(path, unit_scale)
         if not order:
             raise _err(str(path), None, "cameras", "no cameras found; a rig needs at least one")
