@@ -19,9 +19,9 @@ import pytest
 import rclpy
 from ros_process import node_diagnostics, spin_until
 
-from muppet3d_ros.eval.pipeline import run_on_bag
 from muppet3d_ros.eval.recorded import read_recorded_poses
 from muppet3d_ros.live.graph import LocalGraph, NodeSpec, node_specs
+from muppet3d_ros.offline.pipeline import run_on_bag
 
 ROOT = Path(__file__).resolve().parents[1]
 BAG = ROOT / "bags" / "sample" / "bag"

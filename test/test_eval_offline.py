@@ -113,7 +113,7 @@ def test_eval_command_on_a_bag_without_truth_says_the_scores_are_left_out(tmp_pa
 
 
 def test_an_interrupted_run_keeps_the_frames_it_processed(sim_bag) -> None:
-    from muppet3d_ros.eval.pipeline import run_on_bag
+    from muppet3d_ros.offline.pipeline import run_on_bag
 
     bag, seq = sim_bag
 

@@ -17,12 +17,12 @@ from mcap_ros2.reader import read_ros2_messages
 from muppet3d_ros.cli import main
 from muppet3d_ros.core.calibration import load_calibration, save_calibration
 from muppet3d_ros.core.keypoints import load_skeleton
-from muppet3d_ros.eval.pipeline import PipelineConfig, bag_rig, run_on_bag
 from muppet3d_ros.io.deepfly3d import deepfly3d_session, read_deepfly3d
 from muppet3d_ros.io.dlc import read_dlc
 from muppet3d_ros.io.errors import InputError
 from muppet3d_ros.io.session import load_session
 from muppet3d_ros.io.session_bag import write_session_bag
+from muppet3d_ros.offline.pipeline import PipelineConfig, bag_rig, run_on_bag
 from muppet3d_ros.sim.scenario import Scenario
 from muppet3d_ros.sim.sequence import generate
 from muppet3d_ros.sim.visibility import OUTSIDE, VISIBLE

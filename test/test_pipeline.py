@@ -7,7 +7,7 @@ import pytest
 
 from muppet3d_ros.core.detections import Detections
 from muppet3d_ros.core.keypoints import BOTTOM_KEEL
-from muppet3d_ros.eval.pipeline import Pipeline, as_transmitted
+from muppet3d_ros.offline.pipeline import Pipeline, as_transmitted
 from muppet3d_ros.sim.noise import noisy_sequence
 from muppet3d_ros.sim.scenario import Scenario
 from muppet3d_ros.sim.sequence import generate

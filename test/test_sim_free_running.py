@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from muppet3d_ros.core.keypoints import BOTTOM_KEEL, KEYPOINT_NAMES
-from muppet3d_ros.eval.pipeline import Pipeline
+from muppet3d_ros.offline.pipeline import Pipeline
 from muppet3d_ros.sim.noise import noisy_sequence
 from muppet3d_ros.sim.scenario import Scenario
 from muppet3d_ros.sim.sequence import generate

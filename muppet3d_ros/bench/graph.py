@@ -20,8 +20,8 @@ import cv2
 import numpy as np
 
 from ..core.calibration import save_calibration
-from ..eval.pipeline import Pipeline
 from ..live.graph import LocalGraph, node_specs
+from ..offline.pipeline import Pipeline
 from ..sim.noise import noisy_sequence
 from ..sim.scenario import Scenario
 from ..sim.sequence import generate

@@ -178,9 +178,9 @@ def handover_rows(seq, frames, repeats: int) -> list[dict]:
 
     from muppet3d_ros.msg import Detection2DArray
 
-    from ..eval.pipeline import as_transmitted
     from ..messages import detections_from_msg
     from ..nodes.convert import detections_to_msg
+    from ..offline.pipeline import as_transmitted
 
     det = frames[0][0]
     header = Header(frame_id=seq.rig[0].frame_id)

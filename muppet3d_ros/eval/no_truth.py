@@ -30,7 +30,7 @@ import numpy as np
 from ..core.camera import Rig
 from ..core.fusion import STATE_CONFIRMED, FusionOutput
 from ..core.keypoints import PIGEON, Skeleton
-from .pipeline import PipelineResult
+from ..offline.pipeline import PipelineResult
 from .pose_metrics import align_by_assignment, pose_errors, scale_3d
 from .reference3d import Reference3D
 from .report import write_metrics_json
@@ -449,8 +449,8 @@ def describe_bag(
     reference: Reference3D | None = None,
 ) -> dict[str, Any]:
     """Run the pipeline over a bag without ground truth; write its outputs and what they tell."""
+    from ..offline.pipeline import PipelineConfig, bag_rig
     from .offline import run_bag_printing_progress, write_outputs
-    from .pipeline import PipelineConfig, bag_rig
     from .report import tracks3d_from_outputs
 
     config = config or PipelineConfig()

@@ -1,6 +1,6 @@
 """Score the offline pipeline on a bag with ground truth or on a 3D-POP sequence.
 
-Both entry points run :mod:`muppet3d_ros.eval.pipeline`, write what it produced
+Both entry points run :mod:`muppet3d_ros.offline.pipeline`, write what it produced
 (``tracks3d.csv``, MOTChallenge files: ``mot/<cam>.txt`` 2D tracks and
 ``mot/3d.txt`` the skeleton's anchor keypoint, the pigeon's bottom keel) and then
 :func:`~muppet3d_ros.eval.report.evaluate` (``metrics.json``, ``report.md``, plots)
@@ -19,9 +19,9 @@ from typing import Any
 import numpy as np
 
 from ..core.keypoints import PIGEON, Skeleton
+from ..offline.pipeline import Pipeline, PipelineConfig, PipelineResult, run_on_bag
 from .bag_truth import place_tracks3d, read_bag_truth, view2d
 from .mot import boxes_xyxy_to_xywh, tracks_from_slots, write_mot2d, write_mot3d
-from .pipeline import Pipeline, PipelineConfig, PipelineResult, run_on_bag
 from .pop3d import load_sequence
 from .report import Tracks3D, View2D, evaluate, tracks3d_from_outputs, write_tracks3d_csv
 

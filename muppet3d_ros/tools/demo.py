@@ -44,7 +44,6 @@ from ..core.keypoints import PIGEON, Skeleton, SkeletonError, load_skeleton
 from ..draw import draw_detections
 from ..eval.bag_truth import GT_POSES_TOPIC, place_tracks3d, read_bag_truth
 from ..eval.offline import write_outputs
-from ..eval.pipeline import SIMULATOR_WORLD, PipelineResult, bag_rig
 from ..eval.recorded import POSES_TOPIC, RecordedPoses, read_recorded_poses
 from ..eval.report import evaluate, tracks3d_from_outputs
 from ..live.graph import (
@@ -55,6 +54,7 @@ from ..live.graph import (
     player_spec,
     share_dir,
 )
+from ..offline.pipeline import SIMULATOR_WORLD, PipelineResult, bag_rig
 
 RECORDED = [POSES_TOPIC, "/muppet3d/identities", "/muppet3d/markers", "/pose_follower/head_pose"]
 

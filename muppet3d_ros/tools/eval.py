@@ -176,7 +176,7 @@ def _score_csv(args: argparse.Namespace) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     from muppet3d_ros.eval.offline import evaluate_bag, evaluate_pop3d
-    from muppet3d_ros.eval.pipeline import SIMULATOR_WORLD, PipelineConfig
+    from muppet3d_ros.offline.pipeline import SIMULATOR_WORLD, PipelineConfig
 
     mode = DEPRECATED_MODES.get(args.mode, args.mode or "")
     try:

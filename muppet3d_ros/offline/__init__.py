@@ -1,0 +1,1 @@
+"""The node graph's stages run offline over a bag: deterministic, no DDS."""
