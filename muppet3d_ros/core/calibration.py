@@ -601,6 +601,39 @@ def _get(obj: Any, key: str, default: Any = None) -> Any:
     return getattr(obj, key, default)
 
 
+def _binned_roi(info: Any, source: str, name: str) -> tuple[Any, Any, Any]:
+    """Image size and ``K`` of the images a camera_info describes: its ``roi``, then binned.
+
+    CameraInfo keeps ``k``, ``width`` and ``height`` at full sensor resolution; the
+    images are the ``roi`` (0 width/height: all of it) divided by ``binning_x/y``
+    (0 or 1: none), as ROS's image_geometry reads them.
+    """
+    width, height, k = _get(info, "width"), _get(info, "height"), _get(info, "k")
+    roi = _get(info, "roi")
+    bx, by = (int(_get(info, f"binning_{a}", 0) or 1) for a in ("x", "y"))
+    x0, y0 = (int(_get(roi, f"{a}_offset", 0) or 0) for a in ("x", "y"))
+    roi_w, roi_h = (int(_get(roi, f, 0) or 0) for f in ("width", "height"))
+    if (bx, by, x0, y0, roi_w, roi_h) == (1, 1, 0, 0, 0, 0):
+        return width, height, k
+    width, height = (
+        _positive_int(width, source, name, "width"),
+        _positive_int(height, source, name, "height"),
+    )
+    roi_w, roi_h = roi_w or width - x0, roi_h or height - y0
+    if x0 + roi_w > width or y0 + roi_h > height:
+        raise _err(
+            source,
+            name,
+            "roi",
+            f"x {x0}+{roi_w}, y {y0}+{roi_h} lies outside the {width}x{height} sensor; "
+            "fix the driver's roi or the calibrated size",
+        )
+    K = _array(k, (3, 3), source, name, "k").copy()
+    K[0] = [K[0, 0] / bx, K[0, 1] / bx, (K[0, 2] - x0) / bx]
+    K[1] = [K[1, 0] / by, K[1, 1] / by, (K[1, 2] - y0) / by]
+    return roi_w // bx, roi_h // by, K
+
+
 def rig_from_camera_infos(
     infos: Mapping[str, Any] | Sequence[Any],
     extrinsics: Rig | Mapping[str, Mapping[str, Any]] | None = None,
@@ -611,8 +644,9 @@ def rig_from_camera_infos(
     Args:
         infos: per camera, an object or mapping with ``k`` (9, row-major), ``d``,
             ``width`` and ``height`` (``sensor_msgs/CameraInfo`` or
-            ``muppet3d_ros/CameraCalibration``). A mapping is keyed by camera name;
-            a sequence takes names from each item's ``name``. ``header.frame_id`` or
+            ``muppet3d_ros/CameraCalibration``), and optionally ``binning_x/y`` and
+            ``roi``, which the camera's size and ``K`` then follow. A mapping is keyed
+            by camera name; a sequence takes names from each item's ``name``. ``header.frame_id`` or
             ``frame_id`` gives the optical frame when present.
         extrinsics: a :class:`Rig` (its cameras' ``R``, ``t`` by name) or a mapping
             name -> ``{"R" or "rvec", "t"}`` in metres; ``None`` takes ``r`` (9) and
@@ -642,13 +676,14 @@ def rig_from_camera_infos(
             ext = extrinsics[name]
         else:
             ext = {"R": _get(info, "r"), "t": _get(info, "t")}
+        width, height, K = _binned_roi(info, source, name)
         cameras.append(
             make_camera(
                 source,
                 name=name,
-                width=_get(info, "width"),
-                height=_get(info, "height"),
-                K=_get(info, "k"),
+                width=width,
+                height=height,
+                K=K,
                 dist=_get(info, "d", []),
                 R=_get(ext, "R"),
                 rvec=_get(ext, "rvec"),
