@@ -177,6 +177,8 @@ class FusionNode(Node):
         self.diagnostics.task("calibration", DiagnosticStatus.ERROR, "no rig calibration yet")
         self.keypoint_check = KeypointOrderCheck(self, self.diagnostics, self.skeleton)
         self._flagged: set[str] = set()
+        # camera -> (image size seen, calibrated size) while they differ
+        self._size_mismatch: dict[str, tuple[tuple[int, int], tuple[int, int]]] = {}
         self._world: Any = None
         self.fusion: Fusion | None = None
         self._calibration_msg: RigCalibration | None = None
@@ -519,6 +521,7 @@ class FusionNode(Node):
             self.diagnostics.count("dropped/no_calibration")
             self._warn("nocal", "tracks arrive but no rig calibration yet: dropped")
             return
+        self._check_image_size(cam, det.image_size)
         self.diagnostics.tick(f"received/{cam}")
         # Receive time minus stamp: the camera's and the upstream nodes' latency
         # together. It is reported, never used to judge a camera's clock.
@@ -531,6 +534,38 @@ class FusionNode(Node):
             self.get_logger().info("stamps jumped back: synchroniser and fusion reset")
             self._publish_reset("stamps jumped back")
         self._publish(frame_sets)
+
+    def _check_image_size(self, cam: str, size: tuple[int, int]) -> None:
+        """Count, warn about once per change and report images not of the calibrated size.
+
+        Pixels of a binned, cropped or rescaled image triangulate wrong, and only the
+        camera's side can fix that, so the views are still fused, loudly.
+        """
+        seen = (int(size[0]), int(size[1]))
+        calibrated = (self.rig[cam].width, self.rig[cam].height)
+        mismatch = None if seen in ((0, 0), calibrated) else (seen, calibrated)
+        if mismatch is not None:
+            self.diagnostics.count(f"image_size_mismatch/{cam}")
+        if self._size_mismatch.get(cam) == mismatch:
+            return
+        if mismatch is None:
+            del self._size_mismatch[cam]
+            self.get_logger().info(f"{cam} images are {seen[0]}x{seen[1]} again, as calibrated")
+        else:
+            self._size_mismatch[cam] = mismatch
+            self.get_logger().warning(f"{self._size_text(cam)}; fusing them anyway")
+        if self._size_mismatch:
+            text = "; ".join(self._size_text(c) for c in sorted(self._size_mismatch))
+            self.diagnostics.task("image_size", DiagnosticStatus.WARN, text)
+        else:
+            self.diagnostics.task("image_size", DiagnosticStatus.OK, "as calibrated")
+
+    def _size_text(self, cam: str) -> str:
+        (w, h), (cw, ch) = self._size_mismatch[cam]
+        return (
+            f"{cam} images are {w}x{h} but calibrated at {cw}x{ch}: their pixels triangulate "
+            "wrong; publish images of the calibrated size (no binning or roi) or recalibrate"
+        )
 
     def _on_timer(self) -> None:
         if self.fusion is not None:
