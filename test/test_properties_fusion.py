@@ -15,11 +15,11 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from ros_process import ROOT
 
+from muppet3d_ros.bench.pose_filter import PoseFilter
 from muppet3d_ros.core.calibration import load_calibration
 from muppet3d_ros.core.detections import Detections
 from muppet3d_ros.core.fusion import Fusion
 from muppet3d_ros.core.keypoints import NUM_KEYPOINTS
-from muppet3d_ros.core.smoothing import PoseFilter
 from muppet3d_ros.core.sync import FrameSynchronizer
 
 RIG = load_calibration(ROOT / "config" / "calibration_example.yaml")

@@ -7,7 +7,8 @@ import pytest
 from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 
-from muppet3d_ros.core.smoothing import FilterState, PoseFilter, PoseFilterBank, SmoothingConfig
+from muppet3d_ros.bench.pose_filter import PoseFilter
+from muppet3d_ros.core.smoothing import FilterState, PoseFilterBank, SmoothingConfig
 
 K = 9
 FPS_NS = 33_333_333

@@ -18,8 +18,9 @@ from scipy.linalg import block_diag
 
 from ..core.detections import Detections
 from ..core.keypoints import NUM_KEYPOINTS
-from ..core.smoothing import PoseFilter, SmoothingConfig
+from ..core.smoothing import SmoothingConfig
 from ..core.sync import FrameSynchronizer
+from .pose_filter import PoseFilter
 
 FRAME_NS = 33_333_333
 

@@ -14,7 +14,7 @@ covariance: one 2x2 covariance per keypoint, the filter for all K x 3 channels
 runs as a few numpy operations (a 54-state filterpy ``KalmanFilter`` gives the
 same numbers at about twice the cost; ``muppet3d bench smoothing`` measures both).
 :class:`PoseFilterBank` runs the filters of many identities as one batch, each
-with its own clock; :class:`PoseFilter` is a bank of one.
+with its own clock.
 
 Each keypoint is gated on the Mahalanobis distance of its 3D innovation
 (chi-square, 3 degrees of freedom): a jump no plausible motion explains is
@@ -47,7 +47,7 @@ class FilterState(IntEnum):
 
 @dataclass
 class SmoothingConfig:
-    """Noise model and limits of :class:`PoseFilter` (SI units).
+    """Noise model and limits of :class:`PoseFilterBank` (SI units).
 
     Attributes:
         accel_std: process noise, std of the white acceleration (m/s^2).
@@ -103,27 +103,6 @@ class SmoothingConfig:
         if self.gate_probability == 0:
             return np.inf
         return float(chdtri(3, 1.0 - self.gate_probability))  # chi-square quantile, 3 dof
-
-
-@dataclass
-class FilterOutput:
-    """Result of one :meth:`PoseFilter.step`.
-
-    Attributes:
-        keypoints: ``(K, 3)`` filtered positions (m), NaN where unknown or lost.
-        velocity: ``(K, 3)`` filtered velocities (m/s), NaN like ``keypoints``.
-        position_std: ``(K,)`` std of each position along one axis (m), NaN likewise.
-        updated: ``(K,)`` measurement accepted (or started the keypoint) this step.
-        gated: ``(K,)`` measurement rejected by the gate this step.
-        state: the identity's :class:`FilterState` after this step.
-    """
-
-    keypoints: np.ndarray
-    velocity: np.ndarray
-    position_std: np.ndarray
-    updated: np.ndarray
-    gated: np.ndarray
-    state: FilterState
 
 
 class PoseFilterBank:
@@ -215,7 +194,11 @@ class PoseFilterBank:
     def predict(self, stamp_ns: int) -> np.ndarray:
         """Advance every filter to ``stamp_ns`` without a measurement: ``(B, K, 3)``.
 
-        As :meth:`PoseFilter.predict`, row by row.
+        Calling it again, or :meth:`step`, at the same stamp does not predict
+        twice. A stamp earlier than a filter's means its source restarted: that
+        filter resets. Keypoints unmeasured for longer than ``max_coast_s`` are
+        forgotten (NaN); a filter's state becomes COASTING, or LOST when no
+        keypoint is left.
         """
         self._advance(int(stamp_ns))
         return self.x.copy()
@@ -251,7 +234,7 @@ class PoseFilterBank:
         confidence: np.ndarray | None = None,
         trusted: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Advance every filter to ``stamp_ns`` and fuse its measurement (:meth:`PoseFilter.step`).
+        """Advance every filter to ``stamp_ns`` (see :meth:`predict`) and fuse its measurement.
 
         Args:
             stamp_ns: time of the measurements.
@@ -350,96 +333,3 @@ class PoseFilterBank:
         self.P00 = np.where(m, P00 + 2.0 * dt * P01 + dt * dt * P11 + q00[:, None], P00)
         self.P01 = np.where(m, P01 + dt * P11 + q01[:, None], P01)
         self.P11 = np.where(m, P11 + q11[:, None], P11)
-
-
-class PoseFilter:
-    """Kalman filter of one identity's K keypoints (see the module docstring): a bank of one."""
-
-    def __init__(self, config: SmoothingConfig | None = None, num_keypoints: int = NUM_KEYPOINTS):
-        self.config = config or SmoothingConfig()
-        self.num_keypoints = num_keypoints
-        self._bank = PoseFilterBank(self.config, num_keypoints)
-        self._bank.add([0])
-        self.last: FilterOutput | None = None
-
-    def reset(self) -> None:
-        """Forget everything (state EMPTY)."""
-        self._bank.reset()
-        self.last = None
-
-    @property
-    def state(self) -> FilterState:
-        """The filter's :class:`FilterState`."""
-        return FilterState(int(self._bank.state[0]))
-
-    @property
-    def stamp_ns(self) -> int | None:
-        """Stamp the filter was last advanced to; ``None`` when EMPTY since a reset."""
-        return int(self._bank.stamp_ns[0]) if self._bank.has_stamp[0] else None
-
-    @property
-    def x(self) -> np.ndarray:
-        """``(K, 3)`` positions (m), NaN where unknown."""
-        return self._bank.x[0]
-
-    @property
-    def v(self) -> np.ndarray:
-        """``(K, 3)`` velocities (m/s), NaN where unknown."""
-        return self._bank.v[0]
-
-    def predict(self, stamp_ns: int) -> np.ndarray:
-        """Advance the filter to ``stamp_ns`` without a measurement (filterpy's ``predict``).
-
-        Returns the ``(K, 3)`` predicted keypoints, NaN where unknown. Calling it
-        again, or :meth:`update`, at the same stamp does not predict twice, so
-        ``predict(t)`` (to reproject the expected pose) then ``update(z, t)`` is
-        the intended use. A stamp earlier than the filter's means the source
-        restarted: the filter resets. Keypoints unmeasured for longer than
-        ``max_coast_s`` are forgotten (NaN); the state becomes COASTING, or LOST
-        when no keypoint is left.
-        """
-        if self.stamp_ns is not None and int(stamp_ns) < self.stamp_ns:
-            self.last = None  # the source restarted: the bank resets the filter
-        return self._bank.predict(stamp_ns)[0]
-
-    def update(
-        self, measurement: np.ndarray, stamp_ns: int, confidence: np.ndarray | None = None
-    ) -> np.ndarray:
-        """Predict to ``stamp_ns`` and fuse ``measurement``; the ``(K, 3)`` filtered keypoints.
-
-        Same as :meth:`step` but returns the keypoints only (the rest stays in
-        :attr:`last`).
-        """
-        return self.step(stamp_ns, measurement, confidence).keypoints
-
-    def step(
-        self,
-        stamp_ns: int,
-        measurement: np.ndarray | None = None,
-        confidence: np.ndarray | None = None,
-    ) -> FilterOutput:
-        """Advance to ``stamp_ns`` (see :meth:`predict`) and fuse a measurement.
-
-        Args:
-            stamp_ns: time of the measurement (frame-set stamp); dt comes from the
-                previous stamp, so irregular frame intervals are handled.
-            measurement: ``(K, 3)`` triangulated keypoints in metres, NaN rows
-                where missing; ``None`` to predict only (coasting).
-            confidence: ``(K,)`` triangulation confidence in [0, 1] scaling the
-                measurement std by ``1 / max(confidence, min_confidence)``; ``None``
-                for confidence 1.
-        """
-        k = self.num_keypoints
-        z = None if measurement is None else np.asarray(measurement, np.float64).reshape(1, k, 3)
-        c = None if confidence is None else np.asarray(confidence, np.float64).reshape(1, k)
-        bank = self._bank
-        keypoints = bank.step(stamp_ns, z, c)[0]
-        self.last = FilterOutput(
-            keypoints=keypoints,
-            velocity=bank.v[0].copy(),
-            position_std=np.sqrt(bank.P00[0]),
-            updated=bank.updated[0],
-            gated=bank.gated[0],
-            state=self.state,
-        )
-        return self.last
