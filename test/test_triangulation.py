@@ -11,14 +11,13 @@ import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
-from muppet3d_ros.bench.triangulation import outlier_case_4k
+from muppet3d_ros.bench.triangulation import outlier_case_4k, triangulate_pointwise_loop
 from muppet3d_ros.core import jit
 from muppet3d_ros.core.calibration import load_calibration
 from muppet3d_ros.core.triangulation import (
     _gauss_newton,
     triangulate,
     triangulate_dlt,
-    triangulate_pointwise_loop,
 )
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "config" / "calibration_example.yaml"

@@ -57,12 +57,36 @@ from ..core.calibration import load_calibration
 from ..core.camera import Rig
 from ..core.keypoints import NUM_KEYPOINTS
 from ..core.paper import triangulate_paper
-from ..core.triangulation import triangulate, triangulate_dlt, triangulate_pointwise_loop
+from ..core.triangulation import check_dlt_inputs, triangulate, triangulate_dlt
 from ..sim.noise import DetectionNoise
 from ..sim.scenario import Scenario
 from ..sim.sequence import generate
 
 EXAMPLE_CALIBRATION = Path(__file__).resolve().parents[2] / "config" / "calibration_example.yaml"
+
+
+def triangulate_pointwise_loop(
+    P: np.ndarray, xy: np.ndarray, weights: np.ndarray | None = None
+) -> np.ndarray:
+    """Plain per-point DLT with a Python loop over points and views.
+
+    The baseline that :func:`~muppet3d_ros.core.triangulation.triangulate_dlt`
+    (same arguments and result on well-posed input) is timed against.
+    """
+    P, xy, w = check_dlt_inputs(P, xy, weights)
+    out = np.full((xy.shape[1], 3), np.nan)
+    for i in range(xy.shape[1]):
+        rows = []
+        for c in range(P.shape[0]):
+            x, y = xy[c, i]
+            if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(w[c, i]) and w[c, i] > 0):
+                continue
+            for r in (x * P[c, 2] - P[c, 0], y * P[c, 2] - P[c, 1]):
+                rows.append(w[c, i] * r / np.linalg.norm(r))
+        if len(rows) >= 4:
+            X = np.linalg.svd(np.array(rows))[2][-1]
+            out[i] = X[:3] / X[3]
+    return out
 
 
 def _time_ms(fn: Callable[[], object], repeats: int, warm_up: bool = True) -> np.ndarray:

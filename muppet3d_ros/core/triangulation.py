@@ -110,9 +110,10 @@ class TriangulationResult:
         )
 
 
-def _check_dlt_inputs(
+def check_dlt_inputs(
     P: np.ndarray, xy: np.ndarray, weights: np.ndarray | None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``P``, ``xy`` and the weights of a DLT as float arrays, checked; the weights default to 1."""
     P = np.asarray(P, dtype=np.float64)
     xy = np.asarray(xy, dtype=np.float64)
     if P.ndim != 3 or P.shape[1:] != (3, 4):
@@ -155,7 +156,7 @@ def triangulate_dlt(P: np.ndarray, xy: np.ndarray, weights: np.ndarray | None = 
     Raises:
         ValueError: shapes do not match, or ``P`` is not finite.
     """
-    P, xy, w = _check_dlt_inputs(P, xy, weights)
+    P, xy, w = check_dlt_inputs(P, xy, weights)
     n = xy.shape[1]
     # rows[c, i, j] = xy[c, i, j] * P[c, 2] - P[c, j]: shape (C, N, 2, 4).
     with np.errstate(invalid="ignore", over="ignore"):
@@ -179,30 +180,6 @@ def triangulate_dlt(P: np.ndarray, xy: np.ndarray, weights: np.ndarray | None = 
         with np.errstate(divide="ignore", invalid="ignore"):
             pts = X[:, :3] / X[:, 3:]
         out[solvable] = np.where(np.isfinite(pts).all(axis=1, keepdims=True), pts, np.nan)
-    return out
-
-
-def triangulate_pointwise_loop(
-    P: np.ndarray, xy: np.ndarray, weights: np.ndarray | None = None
-) -> np.ndarray:
-    """Plain per-point DLT with a Python loop over points and views.
-
-    Kept only as the benchmark baseline for :func:`triangulate_dlt` (same
-    arguments and result on well-posed input); the pipeline never calls it.
-    """
-    P, xy, w = _check_dlt_inputs(P, xy, weights)
-    out = np.full((xy.shape[1], 3), np.nan)
-    for i in range(xy.shape[1]):
-        rows = []
-        for c in range(P.shape[0]):
-            x, y = xy[c, i]
-            if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(w[c, i]) and w[c, i] > 0):
-                continue
-            for r in (x * P[c, 2] - P[c, 0], y * P[c, 2] - P[c, 1]):
-                rows.append(w[c, i] * r / np.linalg.norm(r))
-        if len(rows) >= 4:
-            X = np.linalg.svd(np.array(rows))[2][-1]
-            out[i] = X[:3] / X[3]
     return out
 
 
