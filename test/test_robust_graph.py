@@ -227,23 +227,63 @@ def test_no_animals_for_a_while_then_back(graph, tmp_path):
     }
 
 
+def split_bag(src, first, second, at_ns: int) -> None:
+    """Copy a bag into two: the messages logged before ``at_ns``, and the rest.
+
+    Latched messages (the calibration) go into both, as a player of either needs them;
+    in the second at ``at_ns``, so that its player does not first wait out the first part.
+    """
+    from muppet3d_ros.bag.qos import is_latched
+    from muppet3d_ros.bag.writer import BagWriter
+
+    store = make_typestore()
+    with (
+        BagReader(src, store) as reader,
+        BagWriter(first, store) as early,
+        BagWriter(second, store) as late,
+    ):
+        latched = {name for name, info in reader.topics.items() if is_latched(info.qos)}
+        for writer in (early, late):
+            for name, info in reader.topics.items():
+                writer.add_topic(name, info.msgtype, latched=name in latched)
+        for m in reader.messages(list(reader.topics)):
+            if m.topic in latched:
+                early.write_raw(m.topic, m.stamp_ns, m.data)
+                late.write_raw(m.topic, max(m.stamp_ns, at_ns), m.data)
+            else:
+                (late if m.stamp_ns >= at_ns else early).write_raw(m.topic, m.stamp_ns, m.data)
+
+
+def subscribed(graph, fqn: str, topic: str) -> bool:
+    """Whether node ``fqn`` has a subscription on ``topic`` in the graph."""
+    ns, _, name = fqn.rpartition("/")
+    return any(
+        (info.node_namespace, info.node_name) == (ns or "/", name)
+        for info in graph.node.get_subscriptions_info_by_topic(topic)
+    )
+
+
 # A camera whose stream runs ahead of the others (a tracker that restarts while the others
 # are backlogged, a clock that runs ahead) opens windows the others' older messages then
 # arrive "late" for: core/sync.py drops them (sync/dropped_late) and the fusion starves.
 def test_tracker_killed_and_restarted(graph, tmp_path):
     seq, bag = scenario_bag(tmp_path, duration_s=20.0, seed=5)
+    # The second half is played only once the restarted tracker listens, however long its
+    # start takes under load: a tracker back after the replay's end shows nothing.
+    halves = tmp_path / "before", tmp_path / "after"
+    split_bag(bag, *halves, at(seq, 10.0))
     graph.settle(quiet_s=1.2)
-    before = counters(graph)
-    graph.play(bag, name=f"bag_player_{_next[0]}")
-    PLAYED.update(bag_counts(bag, [detections_topic(c) for c in CAMS]))
     victim = TRACKER.format("cam2")
+    graph.play(halves[0], name=f"bag_player_{_next[0]}_before")
+    PLAYED.update(bag_counts(bag, [detections_topic(c) for c in CAMS]))
     assert graph.spin_until(lambda: any(p.stamp_ns >= at(seq, 5.0) for p in graph.poses), 30)
     assert graph.kill(victim) == -9
     killed_at = graph.poses[-1].stamp_ns
     graph.restart(victim)
-    assert graph.spin_until(
-        lambda: ("tracker_node", "/cam2") in graph.node.get_node_names_and_namespaces(), timeout=60
-    )
+    assert graph.wait_player(timeout=120) == 0
+    assert graph.spin_until(lambda: subscribed(graph, victim, detections_topic("cam2")), 120)
+    # Its player waits, too, until every tracker reports the detections publisher matched.
+    graph.play(halves[1], name=f"bag_player_{_next[0]}_after")
     assert graph.wait_player(timeout=120) == 0
     graph.settle(quiet_s=1.5)
     assert not graph.crashed(), graph.crashed()
@@ -254,7 +294,6 @@ def test_tracker_killed_and_restarted(graph, tmp_path):
     rec = all_seen_again(recs, back, ids)
     assert rec <= 1.0, timeline(recs, seq)
     assert steady_ids([p for p in recs if p.stamp_ns >= back + 1_000_000_000]) == ids
-    del before
     MATRIX["tracker cam2 SIGKILL, restarted"] = {
         "recovery_s": f"{rec:.2f} after its first output (down {(back - killed_at) * 1e-9:.1f} s)",
         "lost": "0 (recorder); cam2 frames while down were not tracked",
