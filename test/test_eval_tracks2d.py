@@ -69,6 +69,12 @@ def test_detections_in_another_skeleton_are_refused_and_counted(frames) -> None:
     assert rejected == 10 and len(pred) == 0
 
 
+def test_frames_out_of_order_are_an_error(frames) -> None:
+    detections = [labels_as_detections(f, FLY13) for f in frames[:3]]
+    with pytest.raises(ValueError, match="frame 1201 is not after the frame before it"):
+        run_sort(detections, [1200, 1202, 1201], FLY13)
+
+
 def test_frame_gaps() -> None:
     assert frame_gaps([3, 4, 5, 9, 10, 12]) == 2 and frame_gaps([]) == 0
 
@@ -84,5 +90,10 @@ def test_eval_tracks_tool_on_labels_and_a_model(tmp_path, capsys) -> None:
     assert result["labels"]["IDS"] == 0 and result["labels"]["MOTA"] == 1.0
     assert set(result["model"]) >= {"MOTA", "IDF1", "IDS", "rejected_detections"}
     assert {p.name for p in (tmp_path / "mot").iterdir()} == {"gt.txt", "labels.txt", "model.txt"}
+    # Without a test fraction, every frame: the labels are tracked as SLEAP tracked them.
+    assert main(["eval-tracks", "--labels", str(SLP)]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["frames"] == 1500 and result["gt_rows"] == 3000
+    assert result["labels"]["IDS"] == 0 and result["labels"]["IDF1"] == 1.0
     assert main(["eval-tracks", "--labels", str(SLP), "--skeleton", "mouse"]) == 2
     assert "its nodes do not fit" in capsys.readouterr().err

@@ -15,9 +15,10 @@ from pose_fixtures import synthetic_image
 from muppet3d_ros.core import flip_test
 from muppet3d_ros.core.detections import Detections
 from muppet3d_ros.core.keypoints import PIGEON, SkeletonError, load_skeleton
-from muppet3d_ros.models.base import WeightsError, default_weights, load_estimator
+from muppet3d_ros.models.base import WeightsError
 from muppet3d_ros.models.coco import coco_skeleton, load_coco, write_coco
 from muppet3d_ros.models.evaluate import pose_accuracy
+from muppet3d_ros.models.factory import default_weights, load_estimator
 from muppet3d_ros.models.fast_pose import encode_targets, load_fast_pose, pose_loss, save_fast_pose
 from muppet3d_ros.models.fast_pose_net import STRIDE, FastPoseNet
 from muppet3d_ros.models.keypoint_rcnn import build_keypoint_rcnn, save_upstream_checkpoint
@@ -213,7 +214,7 @@ def test_keypoint_rcnn_for_another_skeleton(tmp_path) -> None:
     small = dict(device="cpu", min_size=120, max_size=160, score_threshold=0.0, max_animals=2)
     est = load_estimator("keypoint_rcnn", tmp_path / "kp.pth", skeleton="mouse", **small)
     assert est.keypoint_names == MOUSE.keypoints  # a lab's own checkpoint: the skeleton's order
-    image, _, _ = synthetic_image(np.random.default_rng(0), 2, (160, 120))
+    image = np.random.default_rng(0).integers(0, 256, (120, 160, 3), dtype=np.uint8)
     (det,) = est.predict([image])
     assert det.keypoints.shape[1:] == (15, 3) and det.keypoint_names == MOUSE.keypoints
     with pytest.raises(WeightsError, match=r"kp.pth.*does not fit KeypointRCNN .*9 keypoints"):

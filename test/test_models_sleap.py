@@ -13,8 +13,13 @@ import sleap_io as sio
 import torch
 
 from muppet3d_ros.core.keypoints import SkeletonError, load_skeleton
-from muppet3d_ros.models.base import load_estimator
-from muppet3d_ros.models.labels import load_labels, skeleton_from_labels, split_held_out
+from muppet3d_ros.models.factory import load_estimator
+from muppet3d_ros.models.labels import (
+    load_labels,
+    scored_part,
+    skeleton_from_labels,
+    split_held_out,
+)
 from muppet3d_ros.models.sleap_labels import read_slp
 from muppet3d_ros.models.train_fast import train
 from muppet3d_ros.tools import train as train_tool
@@ -157,6 +162,9 @@ def test_train_tool_holds_out_the_last_frames_and_scores_them(subset, tmp_path, 
     assert train_tool.run(args) == 0
     again = json.loads(capsys.readouterr().out)
     assert again["pck10"] == scores["pck10"] and again["images"] == 2
+    # Without a test fraction every labelled frame is scored.
+    assert train_tool.run(parser.parse_args(["--evaluate", best, "--data", str(subset)])) == 0
+    assert json.loads(capsys.readouterr().out)["images"] == 8
 
 
 def test_the_held_out_split_is_by_order() -> None:
@@ -165,3 +173,4 @@ def test_the_held_out_split_is_by_order() -> None:
     assert split_held_out(items, 0.0) == (items, [])
     with pytest.raises(ValueError, match=r"test fraction 1.5 must be in \[0, 1\)"):
         split_held_out(items, 1.5)
+    assert scored_part(items, 0.2) == items[8:] and scored_part(items, 0.0) == items

@@ -1,8 +1,8 @@
 """Per-view tracking scored against the identities of a SLEAP project's tracks.
 
-The per-camera tracking stage (:func:`~muppet3d_ros.core.validate.validate_detections`
-against the skeleton, then :class:`~muppet3d_ros.core.sort.Sort`) runs over the
-frames of one video, on detections from a pose model or on the labels' own
+The per-camera tracking stage (:class:`~muppet3d_ros.core.sort.CameraTracker`:
+validation against the skeleton, then SORT) runs over the frames of one video,
+stamped with their frame numbers, on detections from a pose model or on the labels' own
 instances with their track numbers removed. Its tracks are scored against the
 labels' tracks with py-motmetrics and TrackEval (:func:`~muppet3d_ros.eval.mot.
 evaluate_mot2d`: boxes matched at IoU 0.5; MOTA, IDF1, ID switches, HOTA).
@@ -17,14 +17,14 @@ count as false positives if matched to nothing).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..core.detections import Detections
 from ..core.keypoints import Skeleton
-from ..core.sort import Sort, SortConfig
-from ..core.validate import validate_detections
+from ..core.sort import CameraTracker, SortConfig
 from .mot import Tracks, boxes_xyxy_to_xywh, evaluate_mot2d
 
 if TYPE_CHECKING:
@@ -83,12 +83,14 @@ def run_sort(
     number of detections the validation refused (they are not tracked)."""
     if len(detections) != len(frame_idx):
         raise ValueError(f"{len(detections)} detection frames but {len(frame_idx)} frame indices")
-    sort = Sort(config)
+    tracker = CameraTracker(config, skeleton)
     frames, ids, boxes, rejected = [], [], [], 0
     for det, f in zip(detections, frame_idx, strict=True):
-        valid, refused = validate_detections(det, skeleton.keypoints)
-        rejected += len(refused)
-        out = sort.update(valid)
+        step = tracker.step(replace(det, stamp_ns=int(f)))
+        if step.tracks is None or step.reset:
+            raise ValueError(f"frame {f} is not after the frame before it; give frames in order")
+        rejected += len(step.rejected)
+        out = step.tracks
         frames += [int(f)] * len(out)
         ids += out.track_ids.tolist()
         boxes.append(out.boxes)

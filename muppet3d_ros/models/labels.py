@@ -86,3 +86,9 @@ def split_held_out(
         raise ValueError(f"test fraction {test_fraction} must be in [0, 1)")
     n_test = round(len(images) * test_fraction)
     return images[: len(images) - n_test], images[len(images) - n_test :]
+
+
+def scored_part(images: Sequence[LabeledImage], test_fraction: float) -> Sequence[LabeledImage]:
+    """The images a model is scored on: the held-out last ``test_fraction`` (see
+    :func:`split_held_out`), or all of them where it is 0 (labels not trained on at all)."""
+    return split_held_out(images, test_fraction)[1] if test_fraction else images

@@ -91,7 +91,6 @@ def augment(
         # The animal lands anywhere in the middle two thirds of the crop.
         tx = out_w / 2 - s * px + rng.uniform(-1 / 3, 1 / 3) * out_w
         ty = out_h / 2 - s * py + rng.uniform(-1 / 3, 1 / 3) * out_h
-        w, h = out_w, out_h
     M = np.array([[s, 0, tx], [0, s, ty]], np.float64)
     image = cv2.warpAffine(sample.image, M, (out_w, out_h), flags=cv2.INTER_LINEAR, borderValue=0)
     boxes = sample.boxes * s + np.array([tx, ty, tx, ty])
@@ -100,12 +99,12 @@ def augment(
     kp[..., 1] = kp[..., 1] * s + ty
     if rng.random() < 0.5:
         image = image[:, ::-1]
-        boxes, kp = mirror_labels(boxes, kp, w, skeleton)
-    out_of_image = (kp[..., 0] < 0) | (kp[..., 0] >= w) | (kp[..., 1] < 0) | (kp[..., 1] >= h)
-    kp[out_of_image, 2] = 0
-    centre = (boxes[:, :2] + boxes[:, 2:]) / 2
-    keep = (centre[:, 0] >= 0) & (centre[:, 0] < w) & (centre[:, 1] >= 0) & (centre[:, 1] < h)
-    boxes = np.clip(boxes[keep], 0, [w, h, w, h])
+        boxes, kp = mirror_labels(boxes, kp, out_w, skeleton)
+    x, y = kp[..., 0], kp[..., 1]
+    kp[(x < 0) | (x >= out_w) | (y < 0) | (y >= out_h), 2] = 0
+    cx, cy = (boxes[:, 0] + boxes[:, 2]) / 2, (boxes[:, 1] + boxes[:, 3]) / 2
+    keep = (cx >= 0) & (cx < out_w) & (cy >= 0) & (cy < out_h)
+    boxes = np.clip(boxes[keep], 0, [out_w, out_h, out_w, out_h])
     gain, bias = rng.uniform(0.7, 1.3), rng.uniform(-25, 25)
     image = cv2.convertScaleAbs(np.ascontiguousarray(image), alpha=gain, beta=bias)
     return Sample(image, boxes, kp[keep])

@@ -52,8 +52,9 @@ def run(args: argparse.Namespace) -> int:
         score_tracks,
         truth_tracks,
     )
-    from ..models.base import WeightsError, as_skeleton, load_estimator
-    from ..models.labels import split_held_out
+    from ..models.base import WeightsError, as_skeleton
+    from ..models.factory import load_estimator
+    from ..models.labels import scored_part
     from ..models.sleap_labels import read_slp
 
     try:
@@ -80,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
                 f"{args.labels}: labelled frames of {len(videos)} videos; tracking is scored "
                 "per video, give an .slp of one"
             )
-        frames = split_held_out(labels.frames, args.test_fraction)[1]
+        frames = scored_part(labels.frames, args.test_fraction)
     except (OSError, ValueError, WeightsError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

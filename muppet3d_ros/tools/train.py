@@ -174,8 +174,8 @@ def _labelled_samples(images: Iterable) -> Iterable[tuple[np.ndarray, np.ndarray
 
 def _evaluate(args: argparse.Namespace, seq: Pop3DSequence | None) -> int:
     """Score checkpoint ``args.evaluate`` on ``args.data``; prints the metrics as JSON."""
-    from ..models.base import load_estimator
-    from ..models.labels import load_labels, split_held_out
+    from ..models.factory import load_estimator
+    from ..models.labels import load_labels, scored_part
 
     params: dict[str, object] = {"device": args.device, "flip_test": args.flip_test}
     if args.skeleton:
@@ -188,7 +188,7 @@ def _evaluate(args: argparse.Namespace, seq: Pop3DSequence | None) -> int:
         samples = ((image, b, k) for _, _, image, b, k in seq.iter_annotated(args.every or 1))
     else:
         images, _ = load_labels(args.data, est.skeleton)
-        samples = _labelled_samples(split_held_out(images, args.test_fraction)[1])
+        samples = _labelled_samples(scored_part(images, args.test_fraction))
     print(json.dumps(_score(est, samples)))
     return 0
 
@@ -269,7 +269,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     log(f"done: {json.dumps(summary)}")
     if test_images and Path(summary["best_path"]).exists():
-        from ..models.base import load_estimator
+        from ..models.factory import load_estimator
 
         est = load_estimator(
             "fast", summary["best_path"], device=args.device, flip_test=args.flip_test
