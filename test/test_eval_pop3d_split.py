@@ -28,7 +28,7 @@ from muppet3d_ros.eval.pop3d import (
     sequence_dir,
     split_of,
 )
-from muppet3d_ros.models.base import default_weights
+from muppet3d_ros.models.factory import default_weights
 
 
 @pytest.fixture(scope="module")

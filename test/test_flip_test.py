@@ -11,8 +11,9 @@ import torch
 from muppet3d_ros.core import flip_test
 from muppet3d_ros.core.detections import Detections
 from muppet3d_ros.core.keypoints import INDEX, KEYPOINT_NAMES, NUM_KEYPOINTS
-from muppet3d_ros.models.base import PoseEstimator, default_weights, load_estimator
+from muppet3d_ros.models.base import PoseEstimator
 from muppet3d_ros.models.evaluate import pose_accuracy
+from muppet3d_ros.models.factory import default_weights, load_estimator
 
 WIDTH, HEIGHT = 64, 32
 LEFT, RIGHT = INDEX["hd_leftEye"], INDEX["hd_rightEye"]

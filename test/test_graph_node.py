@@ -17,7 +17,7 @@ import pytest
 from muppet3d_ros.bag.reader import BagReader
 from muppet3d_ros.eval.recorded import read_recorded_poses
 from muppet3d_ros.live.graph import LocalGraph, NodeSpec
-from muppet3d_ros.models.base import load_estimator
+from muppet3d_ros.models.factory import load_estimator
 from muppet3d_ros.offline.pipeline import run_on_bag
 
 ROOT = Path(__file__).resolve().parents[1]

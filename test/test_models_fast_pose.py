@@ -9,9 +9,10 @@ import torch
 from pose_fixtures import COLOURS, synthetic_image
 
 from muppet3d_ros.core.keypoints import FLIP_PAIRS, KEYPOINT_NAMES
-from muppet3d_ros.models.base import WeightsError, load_estimator
+from muppet3d_ros.models.base import WeightsError
 from muppet3d_ros.models.coco import load_coco, write_coco
 from muppet3d_ros.models.evaluate import pose_accuracy
+from muppet3d_ros.models.factory import load_estimator
 from muppet3d_ros.models.fast_pose import decode, encode_targets, save_fast_pose
 from muppet3d_ros.models.fast_pose_net import STRIDE, FastPoseNet, for_inference
 from muppet3d_ros.models.train_fast import Sample, augment, train

@@ -22,7 +22,8 @@ from torchvision.models.detection.backbone_utils import _resnet_fpn_extractor
 from torchvision.ops.misc import FrozenBatchNorm2d
 
 from muppet3d_ros.core.keypoints import KEYPOINT_NAMES
-from muppet3d_ros.models.base import WeightsError, load_estimator
+from muppet3d_ros.models.base import WeightsError
+from muppet3d_ros.models.factory import load_estimator
 from muppet3d_ros.models.keypoint_rcnn import upstream_state_dict
 
 # Upstream's Utils/PigeonMetaData.py PIGEON_KEYPOINT_NAMES: the checkpoint's output order.

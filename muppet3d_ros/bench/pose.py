@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..models.base import default_weights, load_estimator
+from ..models.factory import default_weights, load_estimator
 from ..models.keypoint_rcnn import build_keypoint_rcnn, save_upstream_checkpoint
 
 

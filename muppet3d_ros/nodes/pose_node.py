@@ -48,7 +48,8 @@ from ..core.frame_queue import CaptureSet, FrameSetQueue
 from ..core.images import ImageError, compressed_to_bgr, image_to_bgr
 from ..core.keypoints import SkeletonError
 from ..messages import in_skeleton_order, stamp_to_ns
-from ..models.base import KINDS, WeightsError, load_estimator
+from ..models.base import WeightsError
+from ..models.factory import KINDS, load_estimator
 from .common import (
     Diagnostics,
     StartupError,

@@ -39,7 +39,8 @@ from muppet3d_ros.eval.mot import GATE_3D_M
 from muppet3d_ros.eval.pop3d import Pop3DError, load_sequence
 from muppet3d_ros.eval.reference3d import DEFAULT_UNIT_SCALE, ReferenceFileError, load_reference
 from muppet3d_ros.eval.report import evaluate, read_tracks3d_csv
-from muppet3d_ros.models.base import KINDS, WeightsError
+from muppet3d_ros.models.base import WeightsError
+from muppet3d_ros.models.factory import KINDS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -185,7 +186,7 @@ def run(args: argparse.Namespace) -> int:
         needs_model = not (args.pred or (_is_bag(args.input) and args.source == "detections"))
         estimator = None
         if needs_model:
-            from muppet3d_ros.models.base import load_estimator
+            from muppet3d_ros.models.factory import load_estimator
 
             estimator = load_estimator(
                 args.model, args.weights or None, device=args.device, flip_test=args.flip_test
