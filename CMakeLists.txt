@@ -78,5 +78,23 @@ exec(compile(open('${_src}/__init__.py').read(), '${_src}/__init__.py', 'exec'))
     endif()")
 endif()
 
+if(BUILD_TESTING)
+  # `colcon test` runs the ROS-free core's unit tests: no DDS, no node processes,
+  # no data outside the repository, about a minute on two cores. The graph, node,
+  # model and real-data tests run with `make test` (the whole suite, in the venv).
+  # One ctest test per file, so colcon test-result names the file that failed; run
+  # from the source tree, where they find config/ and test/data/.
+  find_package(ament_cmake_pytest REQUIRED)
+  set(_core_tests
+    test_calibration test_calibration_camera test_calibration_formats test_frame_queue
+    test_fusion_core test_head test_identity test_skeleton test_smoothing test_sort_core
+    test_sort_validate test_sync test_triangulation test_triangulation_properties)
+  foreach(_test IN LISTS _core_tests)
+    ament_add_pytest_test(${_test} "test/${_test}.py"
+      WORKING_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}"
+      TIMEOUT 300)
+  endforeach()
+endif()
+
 ament_export_dependencies(rosidl_default_runtime)
 ament_package()
