@@ -258,7 +258,7 @@ def test_a_pose_model_without_the_skeletons_keypoints_stops_the_pose_node():
     proc = start("pose_node", ["--ros-args", "-p", "skeleton:=mouse", "-p", "device:=cpu"])
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode == EXIT_STARTUP_ERROR, out
-    assert "does not detect the keypoints of parameter skeleton" in out and "Nose" in out
+    assert "is not a permutation of skeleton 'mouse'" in out and "Nose" in out
 
 
 def test_an_unknown_skeleton_stops_a_node_naming_the_choices():

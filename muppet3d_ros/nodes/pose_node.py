@@ -46,7 +46,6 @@ from muppet3d_ros.msg import Detection2DArray
 from ..core.detections import Detections
 from ..core.frame_queue import CaptureSet, FrameSetQueue
 from ..core.images import ImageError, compressed_to_bgr, image_to_bgr
-from ..core.keypoints import SkeletonError
 from ..messages import in_skeleton_order, stamp_to_ns
 from ..models.base import WeightsError
 from ..models.factory import KINDS, load_estimator
@@ -99,7 +98,10 @@ class PoseNode(Node):
             raise StartupError(
                 f"parameter model={p['model']!r} is not one of {list(KINDS)}; e.g. -p model:=fast"
             )
+        self.skeleton = skeleton_param(self)
         try:
+            # The model's detections come in the skeleton's order; weights trained
+            # for other keypoints are refused here, naming the file.
             self.estimator = load_estimator(
                 p["model"],
                 p["weights"] or None,
@@ -107,16 +109,12 @@ class PoseNode(Node):
                 score_threshold=p["score_threshold"],
                 max_animals=p["max_animals"],
                 flip_test=p["flip_test"],
+                skeleton=self.skeleton,
             )
         except (WeightsError, RuntimeError, ValueError) as exc:
-            raise StartupError(f"pose model {p['model']!r}: {exc}") from exc
-        self.skeleton = skeleton_param(self)
-        try:
-            self.skeleton.reorder_index(self.estimator.keypoint_names)
-        except SkeletonError as exc:
             raise StartupError(
-                f"pose model {p['model']!r} (weights {p['weights'] or 'shipped'!r}) does not "
-                f"detect the keypoints of parameter skeleton: {exc}"
+                f"pose model {p['model']!r} (weights {p['weights'] or 'shipped'!r}, skeleton "
+                f"{self.skeleton.name!r}): {exc}"
             ) from exc
         self.diagnostics = Diagnostics(self)
         # Deep enough that frames of one capture (one per camera) are never
