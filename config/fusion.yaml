@@ -195,6 +195,8 @@
         floor_box: 0.02
         # Keypoints a camera must share with a camera pair's points for a figure.
         min_points: 3
+        # Check every this many frame sets (the check costs about half a fusion step).
+        interval: 3
       world:
         # The world frame's up axis and floor (core/world.py WorldConfig): the
         # height gates need both. [] / .nan: from the calibration where it declares

@@ -394,7 +394,9 @@ class Fusion:
         pixels, conf, sizes = self._gather(assoc, views)
         checked = cfg.check_consistency and cfg.identity.mode != "paper"
         if checked:
-            self._consistency.update(self.rig, pixels, np.isfinite(pixels).all(-1) & (conf > 0))
+            if self.counters["frame_sets"] % cfg.consistency.interval == 0:
+                seen = np.isfinite(pixels).all(-1) & (conf > 0)
+                self._consistency.update(self.rig, pixels, seen)
             weights = self._consistency.weights
             if (weights < 1).any():  # a camera whose views keep landing off the others'
                 conf = conf * weights[:, None, None]

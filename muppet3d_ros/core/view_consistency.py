@@ -73,6 +73,9 @@ class ViewConsistencyConfig:
             differences in noise far below any keypoint's accuracy.
         min_points: keypoints a camera must share with a pair's points in a
             frame set for a figure.
+        interval: the fusion checks every this many frame sets (the check
+            costs about half a fusion step; a camera's calibration does not
+            change from one frame to the next).
     """
 
     window: int = 100
@@ -82,6 +85,7 @@ class ViewConsistencyConfig:
     clear_ratio: float = 2.0
     floor_box: float = 0.02
     min_points: int = 3
+    interval: int = 3
 
     def __post_init__(self) -> None:
         problems = []
@@ -100,6 +104,8 @@ class ViewConsistencyConfig:
             problems.append(f"floor_box={self.floor_box} must be > 0")
         if self.min_points < 1:
             problems.append(f"min_points={self.min_points} must be >= 1")
+        if self.interval < 1:
+            problems.append(f"interval={self.interval} must be >= 1")
         if problems:
             raise ValueError("ViewConsistencyConfig: " + "; ".join(problems))
 
