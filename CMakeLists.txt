@@ -80,7 +80,7 @@ endif()
 
 if(BUILD_TESTING)
   # `colcon test` runs the ROS-free core's unit tests: no DDS, no node processes,
-  # no data outside the repository, about a minute on two cores. The graph, node,
+  # no data outside the repository, 2 minutes on two cores. The graph, node,
   # model and real-data tests run with `make test` (the whole suite, in the venv).
   # One ctest test per file, so colcon test-result names the file that failed; run
   # from the source tree, where they find config/ and test/data/.
