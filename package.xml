@@ -49,6 +49,7 @@
        and ndx-pose (muppet3d import / export) have no rosdep key:
        pip install -r requirements.txt -c constraints.txt installs them (README). -->
 
+  <test_depend>ament_cmake_pytest</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>mcap-ros2-support</test_depend>

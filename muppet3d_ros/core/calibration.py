@@ -1,6 +1,7 @@
 """Load, validate and save camera-rig calibrations.
 
-Three sources are read by :func:`load_calibration`, chosen from the path:
+These sources are read by :func:`load_calibration`, chosen from the path and,
+for ``.yaml``/``.yml``/``.xml``, the content:
 
 ``*.yaml`` / ``*.yml`` -- our own schema, metres throughout::
 
@@ -35,6 +36,15 @@ a directory -- a 3D-POP sequence (or its ``CalibrationInfo`` folder) holding
   in millimetres (``unit_scale`` default 0.001), in the Vicon world (z up,
   floor at 0). Cameras are named
   ``cam{k}``; the image size is 3840x2160 unless ``image_size`` says otherwise.
+
+OpenCV FileStorage (``%YAML:1.0`` with ``!!opencv-matrix`` nodes, or ``.xml``)
+-- read with ``cv2.FileStorage`` (:mod:`muppet3d_ros.core.calibration_formats`
+lists the key names taken), metres unless ``unit_scale`` says otherwise.
+
+A ``camera_calibration_parsers`` YAML (what ``camera_info_url`` points to)
+holds one camera's intrinsics only: a camera entry of our YAML refers to it
+with ``intrinsics: cam0.yaml`` (relative to the rig file) beside its ``R`` or
+``rvec`` and ``t``.
 
 Every camera is validated; problems raise :class:`CalibrationError` naming the
 file, the camera and the field, and saying how to fix it.
