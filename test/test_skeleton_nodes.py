@@ -94,6 +94,9 @@ def test_fusion_node_fuses_mouse_tracks_in_any_order_and_rejects_pigeon_names(in
         f"calibration:={CALIBRATION}",
         "-p",
         CAMERAS,
+        # 30 frame sets: the camera check must look at each to judge within them.
+        "-p",
+        "algorithm.consistency.interval:=1",
     )
     assert fusion.skeleton == SKELETON
     poses: list[AnimalPose3DArray] = []
