@@ -46,14 +46,19 @@ from muppet3d_ros.bag.qos import is_latched
 from muppet3d_ros.bag.rclpy_interop import message_class, playback_profile, string_list
 from muppet3d_ros.bag.reader import BagError, BagMessage, BagReader
 from muppet3d_ros.msg import AnimalPose3DArray
-from muppet3d_ros.nodes.common import Diagnostics, StartupError, ns_to_stamp, run
+from muppet3d_ros.nodes.common import (
+    FRAMES_SHED_TOPIC,
+    Diagnostics,
+    StartupError,
+    ns_to_stamp,
+    run,
+)
 
 # Each timer callback publishes what falls due within this window, sleeping
 # between messages for accurate timing, then returns so signals are handled.
 _HORIZON_S = 0.02
 _PROGRESS_PERIOD_S = 1.0
 _ACK_TIMEOUT_S = 5.0
-FRAMES_SHED_TOPIC = "/muppet3d/frames_shed"
 
 
 class BagPlayer(Node):

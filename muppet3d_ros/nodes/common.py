@@ -29,6 +29,10 @@ from rclpy.qos import (
 from .. import messages
 from ..core.keypoints import Skeleton, SkeletonError, load_skeleton, shipped_skeletons
 
+#: Where pose nodes announce the captures they shed and the fusion and the paced
+#: player listen: absolute, so that pose nodes in camera namespaces reach them.
+FRAMES_SHED_TOPIC = "/muppet3d/frames_shed"
+
 EXIT_STARTUP_ERROR = 2
 # Longer than a healthy teardown takes here (well under 1 s), shorter than a
 # launch system's wait before it escalates to SIGTERM/SIGKILL (5 s each).

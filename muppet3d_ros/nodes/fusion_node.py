@@ -70,6 +70,7 @@ from ..core.fusion import Fusion, FusionConfig, fixed_once_running, flat_fields
 from ..core.sync import SYNC_DEFAULTS, FrameSet, synchronizer
 from ..messages import detections_from_msg, in_skeleton_order, stamp_to_ns
 from .common import (
+    FRAMES_SHED_TOPIC,
     Diagnostics,
     StartupError,
     latched_qos,
@@ -227,7 +228,7 @@ class FusionNode(Node):
         self._shed_since_publish = 0
         self._newest_emitted_ns = -1
         self.shed_sub = subscribe(
-            self, Header, "muppet3d/frames_shed", self._on_frames_shed, qos, "", self.diagnostics
+            self, Header, FRAMES_SHED_TOPIC, self._on_frames_shed, qos, "", self.diagnostics
         )
         self.timer = self.create_timer(poll_period_s, self._on_timer)
         self._started = time.monotonic()

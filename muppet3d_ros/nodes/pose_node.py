@@ -50,6 +50,7 @@ from ..messages import in_skeleton_order, stamp_to_ns
 from ..models.base import WeightsError
 from ..models.factory import KINDS, load_estimator
 from .common import (
+    FRAMES_SHED_TOPIC,
     Diagnostics,
     StartupError,
     qos_from_params,
@@ -62,7 +63,6 @@ from .local_link import deliver
 
 LOG_THROTTLE_S = 5.0
 #: Where shed captures are announced: the fusion node's topic, whatever the pose node's namespace.
-SHED_TOPIC = "/muppet3d/frames_shed"
 
 
 class PoseNode(Node):
@@ -86,7 +86,7 @@ class PoseNode(Node):
                 ("frame_set_slop_s", 0.015),
                 ("max_waiting_sets", 1),
                 ("threads", 1),
-                ("shed_topic", SHED_TOPIC),
+                ("shed_topic", FRAMES_SHED_TOPIC),
             )
         }
         own = served_cameras(self)
