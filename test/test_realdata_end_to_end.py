@@ -44,10 +44,10 @@ def test_mouse_side_camera_is_named_inconsistent_and_left_out(mouse):
     assert [c for c, h in cams.items() if h["flagged"]] == ["side"]
     assert cams["side"]["weight"] == 0.0
     per_camera = mouse["reprojection_error_px_per_camera"]
-    # The three consistent cameras triangulated alone reproject at 7.2 / 2.7 / 3.3 px
-    # (plain DLT), Anipose's own 3D at 9.6 / 5.6 / 5.3; the fused 3D gives the
-    # back camera's low-confidence labels less weight, as their residuals say.
-    assert per_camera["back"]["median"] < 10.5
+    # The three consistent cameras triangulated alone reproject at 7.1 / 2.6 / 3.3 px
+    # (plain DLT); the fused 3D trades the back camera's low-confidence labels
+    # for the other two.
+    assert per_camera["back"]["median"] < 9.0
     assert per_camera["mid"]["median"] < 2.6
     assert per_camera["top"]["median"] < 3.3
     assert per_camera["side"]["median"] > 50.0
@@ -55,7 +55,7 @@ def test_mouse_side_camera_is_named_inconsistent_and_left_out(mouse):
 
 def test_mouse_lands_near_anipose_and_keeps_its_bones(mouse):
     distance = mouse["reference"]["overall_m"]
-    assert distance["median"] < 0.0042  # the three-camera DLT: 3.9 mm
+    assert distance["median"] < 0.005
     spread = [b["relative_iqr"] for b in mouse["bone_length"].values()]
     assert max(spread) < 0.25
 

@@ -35,7 +35,6 @@ from .triangulation import (
     DEFAULT_OUTLIER_SCALE,
     DEFAULT_REPROJ_GATE_PX,
     DEFAULT_WEIGHT_FLOOR,
-    ConfidenceBands,
     triangulate,
 )
 from .view_consistency import ViewConsistency, ViewConsistencyConfig
@@ -282,7 +281,6 @@ class Fusion:
         )
         self._set_world()
         self._consistency = ViewConsistency(rig.names, self.config.consistency)
-        self._bands = ConfidenceBands()
 
     def _set_world(self) -> None:
         """The world frame from the parameters and the calibration; an estimator for the rest."""
@@ -412,7 +410,7 @@ class Fusion:
             tri = triangulate_paper(self.rig, pixels)
         else:
             # TriangulationConfig's fields are triangulate's keyword arguments.
-            tri = triangulate(self.rig, pixels, conf, **vars(cfg.triangulation), bands=self._bands)
+            tri = triangulate(self.rig, pixels, conf, **vars(cfg.triangulation))
         triangulated = np.isfinite(tri.points).all(axis=-1)  # (M, K)
         used_conf = np.where(tri.used, conf, 0.0).sum(axis=0)
         nv = tri.num_views.astype(np.int64)

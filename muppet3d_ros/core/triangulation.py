@@ -17,7 +17,6 @@ usable views comes back as NaN, never as a guess.
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
 from functools import cache
 
@@ -418,39 +417,8 @@ def _consensus_views(
     return _Consensus(np.where(settled, chosen, used), settled, X[best, points], bound, residuals)
 
 
-class ConfidenceBands:
-    """Recent out-of-sample residuals per confidence bin, for frames too small to learn from.
-
-    A frame of one or two animals has too few residuals in any confidence bin
-    (:data:`MIN_SCALE_SAMPLES`) to say what a confidence is worth, and would
-    fall back to the raw confidences as weights. A caller that triangulates a
-    stream keeps one of these and passes it to :func:`triangulate`: such a
-    frame then learns from the last ``window`` residuals of each bin. A frame
-    with enough residuals of its own is weighed by them alone, as without it.
-    """
-
-    def __init__(self, window: int = 500):
-        self._history = [deque(maxlen=window) for _ in range(len(CONFIDENCE_BIN_EDGES) + 1)]
-
-    def add(self, bins: np.ndarray, residuals: np.ndarray) -> None:
-        """Remember a frame's residuals ``(S,)`` with their confidence bins ``(S,)``."""
-        for b, r in zip(bins.tolist(), residuals.tolist(), strict=True):
-            self._history[b].append(r)
-
-    def samples(self) -> tuple[np.ndarray, np.ndarray]:
-        """The remembered bins and residuals, flat."""
-        bins = np.concatenate([np.full(len(h), b) for b, h in enumerate(self._history)])
-        values = np.concatenate([np.array(h, dtype=np.float64) for h in self._history])
-        return bins.astype(np.intp), values
-
-
 def _confidence_weights(
-    conf: np.ndarray,
-    residuals: np.ndarray,
-    used: np.ndarray,
-    prior: np.ndarray,
-    floor: float,
-    bands: ConfidenceBands | None = None,
+    conf: np.ndarray, residuals: np.ndarray, used: np.ndarray, prior: np.ndarray, floor: float
 ) -> np.ndarray:
     """View weights ``(C, M)`` from what the frame's residuals say each confidence is worth.
 
@@ -460,23 +428,14 @@ def _confidence_weights(
     the best bin's, at least ``floor``. A detector whose low confidences mark
     hidden but well placed keypoints gets near-equal weights, one whose low
     confidences mark wrong points gets them down-weighted. A bin with too few
-    residuals keeps the ``prior`` weights of its views. Where no bin has
-    enough, ``bands`` (when given) lends the recent frames' residuals.
+    residuals keeps the ``prior`` weights of its views.
     """
     bins = np.searchsorted(CONFIDENCE_BIN_EDGES, conf, side="right")  # np.digitize's bins
     known = np.isfinite(residuals)
     r, rb = residuals[known], bins[known]
-    n_bins = len(CONFIDENCE_BIN_EDGES) + 1
-    counts = np.bincount(rb, minlength=n_bins)
-    if bands is not None:
-        own_enough = (counts >= MIN_SCALE_SAMPLES).any()
-        past_bins, past = bands.samples()
-        bands.add(rb, r)
-        if not own_enough:
-            r, rb = np.concatenate([r, past]), np.concatenate([rb, past_bins])
-            counts = np.bincount(rb, minlength=n_bins)
     # One sort by bin, then residual, gives every bin's median at once.
     ordered = r[np.lexsort((r, rb))]
+    counts = np.bincount(rb, minlength=len(CONFIDENCE_BIN_EDGES) + 1)
     starts = np.cumsum(counts) - counts
     enough = counts >= MIN_SCALE_SAMPLES
     if not enough.any():
@@ -501,7 +460,6 @@ def triangulate(
     outlier_scale: float = DEFAULT_OUTLIER_SCALE,
     min_gate_px: float = DEFAULT_MIN_GATE_PX,
     learn_weights: bool = True,
-    bands: ConfidenceBands | None = None,
 ) -> TriangulationResult:
     """Robust confidence-weighted triangulation of keypoints from distorted pixels.
 
@@ -530,8 +488,6 @@ def triangulate(
             :data:`DEFAULT_WEIGHT_FLOOR`); 0 weighs by the raw confidence.
         gate_reference_width: each camera's gate is ``reproj_gate_px`` times
             its image width over this; 0 uses ``reproj_gate_px`` as it is.
-        bands: a stream's recent residuals per confidence bin
-            (:class:`ConfidenceBands`), for frames too small to learn from.
 
     Returns:
         :class:`TriangulationResult`; a point with a view it could not drop
@@ -583,7 +539,7 @@ def triangulate(
     )
     used, settled = cons.used, cons.settled
     if learn_weights:
-        w = _confidence_weights(conf, cons.residuals, used, prior, weight_floor, bands)
+        w = _confidence_weights(conf, cons.residuals, used, prior, weight_floor)
     points = np.full((M, 3), np.nan)
     w = np.where(used, w, 0.0)
     # The refinement takes a settled point from its two-view hypothesis to the same
