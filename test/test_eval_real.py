@@ -97,7 +97,9 @@ def test_report_of_the_mouse_names_its_identity_errors_bones_and_reference(bag, 
 
 
 def test_the_pigeon_skeleton_on_mouse_detections_stops_with_the_fix(bag, tmp_path):
-    run = _eval(str(bag), "--source", "detections", "--out", str(tmp_path / "out"))
+    run = _eval(
+        str(bag), "--source", "detections", "--skeleton", "pigeon", "--out", str(tmp_path / "out")
+    )
     assert run.returncode == 2
     assert "not a permutation of skeleton 'pigeon'" in run.stderr and "--skeleton" in run.stderr
 

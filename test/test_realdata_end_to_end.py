@@ -17,11 +17,14 @@ from muppet3d_ros.cli import main
 REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
 
 
-def _import_and_eval(tmp: Path, session: str, skeleton: str, reference: Path, *extra: str):
-    bag = tmp / f"{skeleton}.bag"
-    assert main(["import", str(REALDATA / session), "--out", str(bag), "--no-images", *extra]) == 0
+def _import_and_eval(tmp: Path, session: str, skeleton: str | None, reference: Path, *extra: str):
+    """``import`` then ``eval``; with ``skeleton`` None both find it from the keypoint names."""
+    bag = tmp / "session.bag"
+    chosen = ["--skeleton", skeleton] if skeleton else []
+    imported = ["import", str(REALDATA / session), "--out", str(bag), "--no-images", *chosen]
+    assert main([*imported, *extra]) == 0
     out = tmp / "eval"
-    args = ["eval", str(bag), "--source", "detections", "--skeleton", skeleton]
+    args = ["eval", str(bag), "--source", "detections", *chosen]
     assert main([*args, "--reference", str(reference), "--out", str(out)]) == 0
     return json.loads((out / "metrics.json").read_text())
 
@@ -29,10 +32,12 @@ def _import_and_eval(tmp: Path, session: str, skeleton: str, reference: Path, *e
 @pytest.fixture(scope="module")
 def mouse(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("mouse")
-    return _import_and_eval(tmp, "mouse-4cam", "mouse", REALDATA / "mouse-4cam" / "points3d.h5")
+    # As a new user runs it: no --skeleton, the labels' node names choose it.
+    return _import_and_eval(tmp, "mouse-4cam", None, REALDATA / "mouse-4cam" / "points3d.h5")
 
 
 def test_mouse_is_one_identity_over_all_frames_with_15_keypoints(mouse):
+    assert mouse["skeleton"] == "mouse"
     assert mouse["frame_sets"] == 120
     assert mouse["identities"]["count"] == 1
     assert mouse["identities"]["frame_sets_per_identity"]["max"] == 120

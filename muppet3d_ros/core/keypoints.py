@@ -259,6 +259,14 @@ def shipped_skeletons() -> list[str]:
     return sorted(p.stem for p in SKELETON_DIR.glob("*.yaml"))
 
 
+def shipped_skeleton_with(names: Sequence[str]) -> Skeleton | None:
+    """The shipped skeleton whose keypoints are exactly ``names`` (in any order), or None."""
+    for name in shipped_skeletons():
+        if sorted(load_skeleton(name).keypoints) == sorted(names):
+            return load_skeleton(name)
+    return None
+
+
 @cache
 def load_skeleton(name_or_path: str | Path = "pigeon") -> Skeleton:
     """A shipped skeleton by name (``"mouse"``) or a skeleton YAML file by path."""

@@ -14,7 +14,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from muppet3d_ros.core.camera import Camera, Rig
-from muppet3d_ros.core.keypoints import Skeleton, SkeletonError, load_skeleton, shipped_skeletons
+from muppet3d_ros.core.keypoints import (
+    Skeleton,
+    SkeletonError,
+    load_skeleton,
+    shipped_skeleton_with,
+    shipped_skeletons,
+)
 from muppet3d_ros.io.errors import InputError
 from muppet3d_ros.io.frames import ImageFiles, VideoFrames
 from muppet3d_ros.io.predictions import Predictions
@@ -94,10 +100,9 @@ def resolve_skeleton(
             return load_skeleton(str(requested))
         except SkeletonError as exc:
             raise InputError(str(exc)) from None
-    if names is not None:
-        for name in shipped_skeletons():
-            if sorted(load_skeleton(name).keypoints) == sorted(names):
-                return load_skeleton(name)
+    found = shipped_skeleton_with(names) if names is not None else None
+    if found is not None:
+        return found
     raise InputError(
         f"{source}: keypoint names {list(names or [])} are not those of any shipped skeleton "
         f"({shipped_skeletons()}); write a skeleton YAML with them (see "

@@ -168,6 +168,17 @@ def bag_rig(bag: Path, calibration: Path | None = None) -> Rig:
     )
 
 
+def bag_keypoint_names(bag: Path) -> tuple[str, ...] | None:
+    """The keypoint names the first detections message of ``bag`` declares, if any."""
+    from ..bag.reader import BagReader
+
+    with BagReader(bag) as reader:
+        topics = [t for t in reader.topics if t.endswith("/detections")]
+        for message in reader.messages(topics=topics) if topics else ():
+            return tuple(reader.decode(message).keypoint_names)
+    return None
+
+
 def _frames(reader: Any, topics: dict[str, str]) -> Iterator[list[tuple[str, Any]]]:
     """Messages of ``topics`` grouped by log time (the images of one capture instant)."""
     group: list[tuple[str, Any]] = []

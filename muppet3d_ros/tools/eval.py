@@ -34,7 +34,14 @@ import numpy as np
 from muppet3d_ros.bag.reader import BagError
 from muppet3d_ros.core.calibration import CalibrationError
 from muppet3d_ros.core.identity import DEPRECATED_MODES, MODES
-from muppet3d_ros.core.keypoints import SkeletonError, load_skeleton, shipped_skeletons
+from muppet3d_ros.core.keypoints import (
+    PIGEON,
+    Skeleton,
+    SkeletonError,
+    load_skeleton,
+    shipped_skeleton_with,
+    shipped_skeletons,
+)
 from muppet3d_ros.eval.mot import GATE_3D_M
 from muppet3d_ros.eval.pop3d import Pop3DError, load_sequence
 from muppet3d_ros.eval.reference3d import DEFAULT_UNIT_SCALE, ReferenceFileError, load_reference
@@ -67,8 +74,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--skeleton",
-        default="pigeon",
-        help=f"keypoint layout: one of {shipped_skeletons()} or a skeleton YAML (default pigeon)",
+        help=f"keypoint layout: one of {shipped_skeletons()} or a skeleton YAML (default: "
+        "with --source detections, the shipped one whose keypoints the bag's detections "
+        "name; else pigeon)",
     )
     parser.add_argument(
         "--reference",
@@ -175,13 +183,35 @@ def _score_csv(args: argparse.Namespace) -> dict:
     )
 
 
+def _skeleton(args: argparse.Namespace) -> Skeleton:
+    """``--skeleton``, else the shipped one the bag's detections name, else the pigeon."""
+    from muppet3d_ros.offline.pipeline import bag_keypoint_names
+
+    if args.skeleton:
+        return load_skeleton(args.skeleton)
+    if not (_is_bag(args.input) and args.source == "detections"):
+        return PIGEON
+    names = bag_keypoint_names(args.input)
+    if names is None:
+        return PIGEON
+    found = shipped_skeleton_with(names)
+    if found is None:
+        raise SkeletonError(
+            f"{args.input}: its detections name keypoints {list(names)}, which no shipped "
+            f"skeleton ({shipped_skeletons()}) has; write a skeleton YAML with them (see "
+            "muppet3d_ros/skeletons/mouse.yaml) and pass it with --skeleton FILE"
+        )
+    print(f"skeleton: {found.name} (the keypoints the bag's detections name)")
+    return found
+
+
 def run(args: argparse.Namespace) -> int:
     from muppet3d_ros.eval.offline import evaluate_bag, evaluate_pop3d
     from muppet3d_ros.offline.pipeline import SIMULATOR_WORLD, PipelineConfig
 
     mode = DEPRECATED_MODES.get(args.mode, args.mode or "")
     try:
-        skeleton = load_skeleton(args.skeleton)
+        skeleton = _skeleton(args)
         config = PipelineConfig(mode=mode, num_animals=args.animals, skeleton=skeleton)
         needs_model = not (args.pred or (_is_bag(args.input) and args.source == "detections"))
         estimator = None
