@@ -12,13 +12,13 @@ from functools import cache
 from pathlib import Path
 
 import numpy as np
+from realdata import REALDATA
 
 from muppet3d_ros.core.camera import Rig
 from muppet3d_ros.core.detections import Detections
 from muppet3d_ros.io.session import Session, load_session
 from muppet3d_ros.io.session_bag import write_session_bag
 
-REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
 MOUSE = REALDATA / "mouse-4cam"
 MOUSE_CAMERAS = ("back", "mid", "side", "top")
 

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import copy
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+from realdata import REALDATA
 
 from muppet3d_ros.cli import main
 from muppet3d_ros.core.calibration import load_calibration, save_calibration
@@ -18,7 +18,7 @@ from muppet3d_ros.sim.scenario import Scenario
 from muppet3d_ros.sim.sequence import generate
 
 EXAMPLE = "config/calibration_example.yaml"
-MOUSE = Path(__file__).resolve().parents[2] / "shared" / "realdata" / "mouse-4cam"
+MOUSE = REALDATA / "mouse-4cam"
 
 
 def _kinds(rig: Rig) -> list[tuple[str, tuple[str, ...], str]]:

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from realdata import REALDATA
 
 from muppet3d_ros.cli import main
 from muppet3d_ros.core.keypoints import load_skeleton
@@ -23,7 +23,7 @@ from muppet3d_ros.models.fast_pose import save_fast_pose
 from muppet3d_ros.models.fast_pose_net import FastPoseNet
 from muppet3d_ros.models.sleap_labels import read_slp
 
-SLP = Path(__file__).resolve().parents[2] / "shared" / "realdata" / "flies-2-one-view" / "clip.slp"
+SLP = REALDATA / "flies-2-one-view" / "clip.slp"
 FLY13 = load_skeleton("fly13")
 
 pytestmark = pytest.mark.skipif(not SLP.is_file(), reason=f"real data not found at {SLP}")

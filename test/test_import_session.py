@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from mcap_ros2.reader import read_ros2_messages
+from realdata import REALDATA
 
 from muppet3d_ros.cli import main
 from muppet3d_ros.core.calibration import load_calibration, save_calibration
@@ -27,7 +28,6 @@ from muppet3d_ros.sim.scenario import Scenario
 from muppet3d_ros.sim.sequence import generate
 from muppet3d_ros.sim.visibility import OUTSIDE, VISIBLE
 
-REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
 MOUSE = REALDATA / "mouse-4cam"
 FLY = REALDATA / "fly-7cam"
 MOUSE_CAMERAS = ["back", "mid", "side", "top"]

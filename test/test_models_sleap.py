@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import sleap_io as sio
 import torch
+from realdata import REALDATA
 
 from muppet3d_ros.core.keypoints import SkeletonError, load_skeleton
 from muppet3d_ros.models.factory import load_estimator
@@ -24,7 +25,7 @@ from muppet3d_ros.models.sleap_labels import read_slp
 from muppet3d_ros.models.train_fast import train
 from muppet3d_ros.tools import train as train_tool
 
-FLIES = Path(__file__).resolve().parents[2] / "shared" / "realdata" / "flies-2-one-view"
+FLIES = REALDATA / "flies-2-one-view"
 SLP = FLIES / "clip.slp"
 FLY13 = load_skeleton("fly13")
 

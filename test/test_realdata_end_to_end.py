@@ -11,10 +11,9 @@ import json
 from pathlib import Path
 
 import pytest
+from realdata import REALDATA
 
 from muppet3d_ros.cli import main
-
-REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
 
 
 def _import_and_eval(tmp: Path, session: str, skeleton: str | None, reference: Path, *extra: str):

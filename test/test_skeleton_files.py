@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import h5py
 import numpy as np
 import pytest
 import yaml
+from realdata import REALDATA
 
 from muppet3d_ros.core.detections import Detections
 from muppet3d_ros.core.keypoints import (
@@ -20,8 +19,6 @@ from muppet3d_ros.core.keypoints import (
     shipped_skeletons,
     skeleton_from_dict,
 )
-
-REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
 
 
 def test_shipped_skeletons_load_and_round_trip():

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import copy
 from itertools import pairwise
-from pathlib import Path
 
 import cv2
 import h5py
 import numpy as np
 import pytest
+from realdata import REALDATA
 
 from muppet3d_ros.core.calibration import load_calibration
 from muppet3d_ros.core.camera import Rig
@@ -19,7 +19,7 @@ from muppet3d_ros.sim.scenario import Scenario
 from muppet3d_ros.sim.sequence import generate
 from muppet3d_ros.sim.visibility import VISIBLE
 
-MOUSE = Path(__file__).resolve().parents[2] / "shared" / "realdata" / "mouse-4cam"
+MOUSE = REALDATA / "mouse-4cam"
 
 
 def _mouse_labels(rig: Rig) -> np.ndarray:

@@ -3,18 +3,16 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
+from realdata import REALDATA
 
 from muppet3d_ros.core.calibration import load_calibration, save_calibration
 from muppet3d_ros.core.identity import AnimalGates, IdentityConfig
 from muppet3d_ros.core.keypoints import PIGEON, load_skeleton
 from muppet3d_ros.core.world import FloorEstimator, WorldConfig, WorldFrame, resolve_world
 from muppet3d_ros.sim.rig import make_rig
-
-REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
 
 
 def _tilted_frame(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
