@@ -24,3 +24,57 @@ def node(request: pytest.FixtureRequest):
     yield n
     n.destroy_node()
     rclpy.try_shutdown()
+
+
+@pytest.fixture()
+def in_process(request: pytest.FixtureRequest):
+    """A starter: rclpy with the given arguments, a node built by ``make`` and a probe node
+    on one executor -> (node, probe, spin); everything is shut down after the test.
+
+    ``spin(condition, timeout)`` spins until ``condition()`` holds or ``timeout`` s pass.
+    """
+    import time
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    made: list = []
+
+    def start_node(make, *args: str):
+        rclpy.init(args=["--ros-args", *args])
+        node = make()
+        probe = rclpy.create_node(f"{request.module.__name__.rpartition('.')[2]}_probe")
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.add_node(probe)
+        made.extend([executor, node, probe])
+
+        def spin(condition, timeout: float = 15.0) -> bool:
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline and not condition():
+                executor.spin_once(timeout_sec=0.02)
+            return bool(condition())
+
+        return node, probe, spin
+
+    yield start_node
+    if made:
+        executor, *nodes = made
+        executor.shutdown()
+        for node in nodes:
+            node.destroy_node()
+    rclpy.try_shutdown()
+
+
+@pytest.fixture(scope="module")
+def weights(tmp_path_factory):
+    """Small random fast-pose weights for pose node processes."""
+    import torch
+
+    from muppet3d_ros.models.fast_pose import save_fast_pose
+    from muppet3d_ros.models.fast_pose_net import FastPoseNet
+
+    torch.manual_seed(0)
+    path = tmp_path_factory.mktemp("pose") / "fast.pt"
+    save_fast_pose(path, FastPoseNet(width=8), (320, 192))
+    return path

@@ -2,16 +2,13 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.srv import SetParameters
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import CameraInfo
@@ -28,34 +25,14 @@ CAM12 = ("cam1", "cam2")
 
 
 @pytest.fixture
-def graph():
-    """A starter: rclpy with the given parameters -> (fusion node, probe node, spin)."""
-    made: list = []
+def graph(in_process):
+    """A starter: a fusion node with config/fusion.yaml and the given parameters ->
+    (fusion node, probe node, spin)."""
 
     def start(*params: str):
-        rclpy.init(args=["--ros-args", "--params-file", "config/fusion.yaml", *params])
-        fusion = FusionNode()
-        probe = rclpy.create_node("fusion_setup_probe")
-        executor = SingleThreadedExecutor()
-        executor.add_node(fusion)
-        executor.add_node(probe)
-        made.extend([executor, fusion, probe])
+        return in_process(FusionNode, "--params-file", "config/fusion.yaml", *params)
 
-        def spin(condition, timeout: float = 10.0) -> bool:
-            deadline = time.monotonic() + timeout
-            while time.monotonic() < deadline and not condition():
-                executor.spin_once(timeout_sec=0.05)
-            return bool(condition())
-
-        return fusion, probe, spin
-
-    yield start
-    if made:
-        executor, *nodes = made
-        executor.shutdown()
-        for node in nodes:
-            node.destroy_node()
-    rclpy.try_shutdown()
+    return start
 
 
 def test_camera_info_gives_the_intrinsics_the_file_leaves_out(graph, tmp_path):

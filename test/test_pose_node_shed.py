@@ -4,24 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 from pose_fixtures import synthetic_image
 from ros_process import spin_until, start, stop
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
-from muppet3d_ros.models.fast_pose import save_fast_pose
-from muppet3d_ros.models.fast_pose_net import FastPoseNet
-
 BASE_NS = 1_700_000_000_000_000_000
-
-
-@pytest.fixture(scope="module")
-def weights(tmp_path_factory):
-    torch.manual_seed(0)
-    path = tmp_path_factory.mktemp("pose") / "fast.pt"
-    save_fast_pose(path, FastPoseNet(width=8), (320, 192))
-    return path
 
 
 @pytest.mark.parametrize(

@@ -6,28 +6,16 @@ import time
 
 import cv2
 import numpy as np
-import pytest
 import rclpy
-import torch
 from diagnostic_msgs.msg import DiagnosticArray
 from pose_fixtures import synthetic_image
 from ros_process import spin_until, start, stop
 from sensor_msgs.msg import CompressedImage
 
-from muppet3d_ros.models.fast_pose import save_fast_pose
-from muppet3d_ros.models.fast_pose_net import FastPoseNet
 from muppet3d_ros.msg import Detection2DArray
 
 BASE_NS = 1_700_000_000_000_000_000
 FUSION = ["--params-file", "config/fusion.yaml"]
-
-
-@pytest.fixture(scope="module")
-def weights(tmp_path_factory):
-    torch.manual_seed(0)
-    path = tmp_path_factory.mktemp("pose") / "fast.pt"
-    save_fast_pose(path, FastPoseNet(width=8), (320, 192))
-    return path
 
 
 def fails_fast(executable: str, args: list[str], *needles: str) -> str:

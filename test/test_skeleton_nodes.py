@@ -10,14 +10,11 @@ a WARN status.
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Point, PoseStamped
-from rclpy.executors import SingleThreadedExecutor
 from realdata_bags import MOUSE, MOUSE_CAMERAS, mouse_views
 from ros_process import node_diagnostics, spin_until, start, stop
 from std_msgs.msg import Header
@@ -50,37 +47,6 @@ def _statuses(node) -> dict[str, DiagnosticStatus]:
 
     node.create_subscription(DiagnosticArray, "/diagnostics", keep, 50)
     return latest
-
-
-@pytest.fixture
-def in_process():
-    """rclpy with the given arguments, a node built by ``make`` and a probe on one executor."""
-    made: list = []
-
-    def start_node(make, *args: str):
-        rclpy.init(args=["--ros-args", *args])
-        node = make()
-        probe = rclpy.create_node("skeleton_nodes_probe")
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.add_node(probe)
-        made.extend([executor, node, probe])
-
-        def spin(condition, timeout: float = 15.0) -> bool:
-            deadline = time.monotonic() + timeout
-            while time.monotonic() < deadline and not condition():
-                executor.spin_once(timeout_sec=0.02)
-            return bool(condition())
-
-        return node, probe, spin
-
-    yield start_node
-    if made:
-        executor, *nodes = made
-        executor.shutdown()
-        for node in nodes:
-            node.destroy_node()
-    rclpy.try_shutdown()
 
 
 def test_fusion_node_fuses_mouse_tracks_in_any_order_and_rejects_pigeon_names(in_process):
