@@ -280,7 +280,12 @@ class Fusion:
             [np.full((1, k, 2), np.nan), np.zeros((1, k, 1))], axis=-1
         )
         self._set_world()
-        self._consistency = ViewConsistency(rig.names, self.config.consistency)
+        self._new_consistency()
+
+    def _new_consistency(self) -> None:
+        """A camera check for the current rig; its summary is kept until it next updates."""
+        self._consistency = ViewConsistency(self.rig.names, self.config.consistency)
+        self._health = self._consistency.summary()
 
     def _set_world(self) -> None:
         """The world frame from the parameters and the calibration; an estimator for the rest."""
@@ -344,7 +349,7 @@ class Fusion:
         self.rig = rig
         self.identity.rig = rig
         self._set_world()
-        self._consistency = ViewConsistency(rig.names, self.config.consistency)
+        self._new_consistency()
         self.reset()
 
     def _clean_views(
@@ -397,6 +402,8 @@ class Fusion:
             if self.counters["frame_sets"] % cfg.consistency.interval == 0:
                 seen = np.isfinite(pixels).all(-1) & (conf > 0)
                 self._consistency.update(self.rig, pixels, seen)
+                # The summary changes only here: built once, not per frame set.
+                self._health = self._consistency.summary()
             weights = self._consistency.weights
             if (weights < 1).any():  # a camera whose views keep landing off the others'
                 conf = conf * weights[:, None, None]
@@ -452,7 +459,7 @@ class Fusion:
             events=events,
             problems=problems,
             world=self.world,
-            camera_health=self._consistency.summary() if checked else {},
+            camera_health=self._health if checked else {},
         )
 
     def _to_set_instant(
