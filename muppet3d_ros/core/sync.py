@@ -50,10 +50,11 @@ whose every other camera arrives more than ``max_clock_offset`` later than it
 looks ahead of them and is left out. A camera whose shutter sits half a frame
 period from the rest's may be grouped with either neighbouring capture.
 
-Time comes in as ``now_ns`` arguments (the node passes its wall clock), so the
-behaviour is deterministic under test. Every message that is not emitted is
-counted under a reason in :attr:`FrameSynchronizer.counters`, and the reason is
-also queued as a human-readable event (:meth:`FrameSynchronizer.pop_events`).
+Time comes in as ``now_ns`` arguments (the node passes when each message reached
+it, and its clock when it polls), so the behaviour is deterministic under test.
+Every message that is not emitted is counted under a reason in
+:attr:`FrameSynchronizer.counters`, and the reason is also queued as a
+human-readable event (:meth:`FrameSynchronizer.pop_events`).
 """
 
 from __future__ import annotations

@@ -285,34 +285,49 @@ def subscribe(
     node: Node,
     msg_type: type,
     topic: str,
-    callback: Callable[[object], None],
+    callback: Callable[..., None],
     qos: QoSProfile,
     fix: str = "",
     diagnostics: Diagnostics | None = None,
+    waited: bool = False,
 ) -> object:
     """``node.create_subscription`` with :func:`qos_events` for the same topic and profile.
 
     With ``diagnostics``, messages the subscription never received
     (:class:`SequenceGaps`) are counted as ``not_received/<topic>``, and the
     topic gets its own status, WARN while it has no publisher or no data
-    (:meth:`Diagnostics.watch`).
+    (:meth:`Diagnostics.watch`). With ``waited``, the callback gets a second
+    argument, :func:`queue_wait_ns` of the message.
     """
     events = qos_events(node, topic, qos, fix)
-    if diagnostics is None:
-        return node.create_subscription(msg_type, topic, callback, qos, event_callbacks=events)
     gaps = SequenceGaps()
     key = f"not_received/{topic.lstrip('/')}"
     resolved = node.resolve_topic_name(topic)
-    diagnostics.watch(resolved)
+    if diagnostics is not None:
+        diagnostics.watch(resolved)
 
-    def counted(msg: object, info: dict) -> None:
-        missed = gaps.missed(info.get("publication_sequence_number"))
-        if missed:
-            diagnostics.count(key, missed)
-        diagnostics.received(resolved)
-        callback(msg)
+    def handle(msg: object, info: dict) -> None:
+        if diagnostics is not None:
+            missed = gaps.missed(info.get("publication_sequence_number"))
+            if missed:
+                diagnostics.count(key, missed)
+            diagnostics.received(resolved)
+        if waited:
+            callback(msg, queue_wait_ns(info))
+        else:
+            callback(msg)
 
-    return node.create_subscription(msg_type, topic, counted, qos, event_callbacks=events)
+    return node.create_subscription(msg_type, topic, handle, qos, event_callbacks=events)
+
+
+def queue_wait_ns(info: dict) -> int:
+    """How long a message waited in this process between the middleware receiving it
+    and its callback: the node's own backlog, which is not upstream latency.
+
+    The reception stamp is the system clock's (rmw); 0 where the middleware gives none.
+    """
+    received = info.get("received_timestamp") or 0
+    return max(0, time.time_ns() - received) if received > 0 else 0
 
 
 def served_cameras(node: Node) -> list[str]:

@@ -216,10 +216,11 @@ class FusionNode(Node):
                 self,
                 Detection2DArray,
                 f"{cam}/tracks",
-                lambda msg, cam=cam: self._on_tracks(cam, msg),
+                lambda msg, waited, cam=cam: self._on_tracks(cam, msg, waited),
                 qos,
                 "Set tracks_reliability to match the trackers (best_effort accepts both).",
                 self.diagnostics,
+                waited=True,
             )
             for cam in self.cameras
         ]
@@ -231,6 +232,13 @@ class FusionNode(Node):
             self, Header, FRAMES_SHED_TOPIC, self._on_frames_shed, qos, "", self.diagnostics
         )
         self.timer = self.create_timer(poll_period_s, self._on_timer)
+        self._poll_period_ns = round(poll_period_s * 1e9)
+        # When the last poll ran and the last input was read (monotonic), and when that
+        # input arrived (node clock): see _sync_now_ns.
+        self._last_timer_ns = time.monotonic_ns()
+        self._stalled = False
+        self._last_read_ns = 0
+        self._last_arrival_ns = 0
         self._started = time.monotonic()
         self.calibration_timer = self.create_timer(NO_CALIBRATION_WARN_S, self._warn_no_calibration)
         self._unknown_topics: set[str] = set()
@@ -484,13 +492,15 @@ class FusionNode(Node):
         the callable may be called from any thread (the work runs on this node's executor).
         """
         sub = self.subs[self.cameras.index(cam)]
-        link = LocalLink(self, sub, lambda det: self._on_local(cam, det), self.diagnostics)
+        link = LocalLink(
+            self, sub, lambda det, waited: self._on_local(cam, det, waited), self.diagnostics, True
+        )
         return lambda det, header: link.send(det)
 
-    def _on_local(self, cam: str, det: Detections) -> None:
+    def _on_local(self, cam: str, det: Detections, waited_ns: int) -> None:
         det, mismatch = in_skeleton_order(det, self.skeleton)
         self.keypoint_check.check(cam, [mismatch] if mismatch else [])
-        self._on_view(cam, det)
+        self._on_view(cam, det, waited_ns)
 
     def take_local_shed(self) -> Callable[[Header], None]:
         """Like :meth:`take_local_input`, for the announcements of shed frame sets."""
@@ -502,14 +512,16 @@ class FusionNode(Node):
         if stamp_to_ns(msg.stamp) > self._newest_emitted_ns:
             self._shed_since_publish += 1
 
-    def _on_tracks(self, cam: str, msg: Detection2DArray) -> None:
+    def _on_tracks(self, cam: str, msg: Detection2DArray, waited_ns: int) -> None:
         det, rejections = detections_from_msg(msg, self.skeleton)
         for problem in self.keypoint_check.check(cam, rejections):
             self.diagnostics.count(f"rejected/{cam}/detection")
             self._warn(f"problem/{cam}", str(problem))
-        self._on_view(cam, det)
+        self._on_view(cam, det, waited_ns)
 
-    def _on_view(self, cam: str, det: Detections) -> None:
+    def _on_view(self, cam: str, det: Detections, waited_ns: int) -> None:
+        """Synchronise and fuse one camera's tracks, which waited ``waited_ns`` in this
+        node's queue (see :meth:`_sync_now_ns`)."""
         if det.camera != cam:
             self.diagnostics.count(f"renamed/{cam}/camera_name")
             self._warn(
@@ -526,15 +538,20 @@ class FusionNode(Node):
         self.diagnostics.tick(f"received/{cam}")
         # Receive time minus stamp: the camera's and the upstream nodes' latency
         # together. It is reported, never used to judge a camera's clock.
-        self.diagnostics.latency(f"age_at_receive/{cam}", (self._now_ns() - det.stamp_ns) * 1e-9)
+        arrival_ns = self._now_ns() - waited_ns
+        self.diagnostics.latency(f"age_at_receive/{cam}", (arrival_ns - det.stamp_ns) * 1e-9)
+        # This node's own backlog, apart from upstream latency.
+        self.diagnostics.latency("queue_wait", waited_ns * 1e-9)
         resets = self.sync.counters["resets"]
-        frame_sets = self.sync.push(det, self._now_ns())
+        frame_sets = self.sync.push(det, arrival_ns)
         if self.sync.counters["resets"] != resets:
             # The source restarted (a bag loop): identities and filters start afresh too.
             self.fusion.reset()
             self.get_logger().info("stamps jumped back: synchroniser and fusion reset")
             self._publish_reset("stamps jumped back")
         self._publish(frame_sets)
+        self._last_read_ns = time.monotonic_ns()
+        self._last_arrival_ns = arrival_ns
 
     def _check_image_size(self, cam: str, size: tuple[int, int]) -> None:
         """Count, warn about once per change and report images not of the calibrated size.
@@ -569,9 +586,29 @@ class FusionNode(Node):
         )
 
     def _on_timer(self) -> None:
+        now = time.monotonic_ns()
+        self._stalled = now - self._last_timer_ns > 2 * self._poll_period_ns
+        self._last_timer_ns = now
         if self.fusion is not None:
-            self._publish(self.sync.poll(self._now_ns()))
+            self._publish(self.sync.poll(self._sync_now_ns()))
         self._report_sync()
+
+    def _sync_now_ns(self) -> int:
+        """The synchroniser's clock: when the input arrived, not when this node got to it.
+
+        A message arrives when the middleware received it, however long it then
+        waited in this node's queue: this node's backlog is not a camera arriving
+        late. The executor runs due timers before queued messages, so while there may
+        be input waiting unread (the timer came late: the node could not run; or the
+        last input read had waited), the clock stands at the last input's arrival;
+        deadlines and staleness judged on the wall clock then would give up on a
+        camera whose message is already here.
+        """
+        now = self._now_ns()
+        reading = time.monotonic_ns() - self._last_read_ns < self._poll_period_ns
+        if self._last_read_ns and (self._stalled or reading):
+            return min(now, self._last_arrival_ns)
+        return now
 
     def _publish(self, frame_sets: list[FrameSet]) -> None:
         assert self.fusion is not None
@@ -665,7 +702,7 @@ class FusionNode(Node):
 
     def _report_sync_figures(self) -> None:
         """The synchroniser's counters, staleness, lag and phase, once per diagnostics period."""
-        now = self._now_ns()
+        now = self._sync_now_ns()
         for name, value in self.sync.counters.items():
             self.diagnostics.set(f"sync/{name}", value)
         live = set(self.sync.live_cameras(now))
@@ -680,7 +717,7 @@ class FusionNode(Node):
 
     def _report_sync(self) -> None:
         """Events as they happen, and the health of the camera set, on every poll."""
-        live = set(self.sync.live_cameras(self._now_ns()))
+        live = set(self.sync.live_cameras(self._sync_now_ns()))
         for kind, event in self.sync.pop_events():
             if kind in ("went_stale", "rejoined", "resets"):
                 self.get_logger().info(f"sync: {event}")

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import collections
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -32,10 +33,11 @@ class LocalLink:
     """A bounded queue into ``node``'s executor: ``send`` from any thread, ``callback`` there.
 
     It replaces the subscription ``replaces`` (destroyed, so nothing arrives
-    twice). The node's diagnostics report the sender in this process as that
-    topic's publisher (``publishers<topic>``: 1), so whoever waits until the
-    node's inputs are matched (the bag player's ``wait_for_nodes``, the demo)
-    sees this one matched.
+    twice). With ``waited``, ``callback`` also gets how long (ns) the item waited
+    in the queue, as :func:`~.common.subscribe` gives it. The node's diagnostics
+    report the sender in this process as that topic's publisher
+    (``publishers<topic>``: 1), so whoever waits until the node's inputs are
+    matched (the bag player's ``wait_for_nodes``, the demo) sees this one matched.
     """
 
     def __init__(
@@ -44,13 +46,15 @@ class LocalLink:
         replaces: Subscription,
         callback: Callable[[Any], None],
         diagnostics: Diagnostics,
+        waited: bool = False,
     ) -> None:
         topic = replaces.topic_name
         node.destroy_subscription(replaces)
         diagnostics.set(f"publishers{topic}", 1)
-        self._queue: collections.deque[Any] = collections.deque()
+        self._queue: collections.deque[tuple[Any, int]] = collections.deque()
         self._lock = threading.Lock()
         self._callback = callback
+        self._waited = waited
         self._diagnostics = diagnostics
         self._guard = node.create_guard_condition(self._drain)
 
@@ -59,7 +63,7 @@ class LocalLink:
             if len(self._queue) >= MAX_QUEUED:
                 self._queue.popleft()
                 self._diagnostics.count("dropped/local_queue_full")
-            self._queue.append(item)
+            self._queue.append((item, time.monotonic_ns()))
         self._guard.trigger()
 
     def _drain(self) -> None:
@@ -67,8 +71,11 @@ class LocalLink:
             with self._lock:
                 if not self._queue:
                     return
-                item = self._queue.popleft()
-            self._callback(item)
+                item, sent_ns = self._queue.popleft()
+            if self._waited:
+                self._callback(item, time.monotonic_ns() - sent_ns)
+            else:
+                self._callback(item)
 
 
 def deliver(
