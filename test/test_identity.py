@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pickle
+
 import numpy as np
 import pytest
 from bird_shapes import CENTRES, RIG, SHAPE
@@ -13,6 +15,7 @@ from muppet3d_ros.core.identity import (
     cluster_detections,
     reprojection_costs,
 )
+from muppet3d_ros.core.identity_events import IdentityEvent, IdentityEventKind, reset_event
 
 
 def poses(centres: np.ndarray) -> np.ndarray:
@@ -123,6 +126,10 @@ def test_first_frame_binds_one_track_per_camera(mode):
     assert list(a.ids) == [1, 2, 3]
     assert sum(e.startswith("new id") for e in a.events) == 3
     assert sum(e.startswith("bound") for e in a.events) == 12
+    kinds = [e.kind for e in a.events]
+    assert kinds.count(IdentityEventKind.CREATED) == 3
+    assert kinds.count(IdentityEventKind.BOUND) == 12
+    assert all(e.ids in ((1,), (2,), (3,)) for e in a.events)
     table = mgr.table()
     for i in a.ids:
         bird = founded[int(i)]
@@ -160,3 +167,14 @@ def test_switch_in_one_view_is_followed_by_first_frame_and_repaired_by_reassocia
     for i, row in ours.table().items():
         assert row["tracks"]["cam1"] == 10 + swapped[founded[i]] + 1
     assert all(not r.events for r in res[swapped_at + cfg_switch :])
+
+
+def test_an_event_is_its_text_with_a_kind_and_ids_and_survives_pickling():
+    event = IdentityEvent(IdentityEventKind.RETIRED, "retired id 4 (unseen for 3.1 s)", [4])
+    assert event == "retired id 4 (unseen for 3.1 s)" and str(event) == event.text
+    assert type(str(event)) is str and event.ids == (4,)
+    back = pickle.loads(pickle.dumps([event]))[0]
+    assert (back.kind, back.text, back.ids) == (event.kind, event.text, event.ids)
+    reset = reset_event("new rig calibration")
+    assert reset.kind is IdentityEventKind.RESET and reset.ids == ()
+    assert reset == "new rig calibration: all identities reset"

@@ -24,10 +24,11 @@ import yaml
 from .camera import Rig
 from .detections import Detections, box_size
 from .identity import Association, IdentityConfig, IdentityManager
+from .identity_events import IdentityEvent, IdentityEventKind
 from .keypoints import PIGEON, Skeleton, SkeletonError
 from .paper import triangulate_paper
 from .skeleton import SkeletonBank, SkeletonConfig
-from .smoothing import PoseFilterBank, SmoothingConfig
+from .smoothing import FilterSnapshot, PoseFilterBank, SmoothingConfig
 from .triangulation import (
     DEFAULT_GATE_REFERENCE_WIDTH,
     DEFAULT_MIN_CONFIDENCE,
@@ -184,13 +185,17 @@ class FusionOutput:
         table: identity -> ``{"tracks": {camera: track}, "costs": {camera: px},
             "confidence": c}``.
         table_changed: whether the identity table changed in this step.
-        events: the table's changes, human readable.
+        events: the table's changes (:class:`~muppet3d_ros.core.identity_events.IdentityEvent`:
+            text, kind and identities).
         problems: bad input met in this step (and skipped), human readable.
         world: the world frame's up axis and floor as known after this step.
         camera_health: per camera, how far its views land from what the other
             cameras agree on, and whether it is flagged
             (:meth:`~muppet3d_ros.core.view_consistency.ViewConsistency.summary`);
             empty where the check is off.
+        motion: the 3D filters after this step, rows as ``ids``: velocities,
+            covariances, and what :func:`~muppet3d_ros.core.predict.predict_to`
+            needs to predict the poses to a later instant.
     """
 
     stamp_ns: int
@@ -202,10 +207,11 @@ class FusionOutput:
     state: np.ndarray
     table: dict[int, dict[str, Any]]
     table_changed: bool
-    events: list[str]
+    events: list[IdentityEvent]
     problems: list[str] = field(default_factory=list)
     world: WorldFrame = field(default_factory=WorldFrame)
     camera_health: dict[str, dict[str, Any]] = field(default_factory=dict)
+    motion: FilterSnapshot | None = None
 
 
 #: Dotted parameters (prefixes) a running :class:`Fusion` keeps from its start: the
@@ -301,7 +307,7 @@ class Fusion:
             else None
         )
 
-    def _learn_world(self, poses: np.ndarray) -> list[str]:
+    def _learn_world(self, poses: np.ndarray) -> list[IdentityEvent]:
         """Feed the floor estimator confirmed poses; once it has an estimate, use it."""
         if self._floor is None:
             return []
@@ -312,7 +318,7 @@ class Fusion:
         self.world = found
         self.identity.world = found
         self._floor = None
-        return [f"world frame: {found.describe()}"]
+        return [IdentityEvent(IdentityEventKind.WORLD_FRAME, f"world frame: {found.describe()}")]
 
     def reset(self) -> None:
         """Forget all identities and filters (a restarted source); IDs are not reused."""
@@ -460,6 +466,7 @@ class Fusion:
             problems=problems,
             world=self.world,
             camera_health=self._health if checked else {},
+            motion=self._filters.snapshot(),
         )
 
     def _to_set_instant(

@@ -65,6 +65,7 @@ from scipy.optimize import linear_sum_assignment
 
 from .camera import Rig, closest_approach
 from .detections import Detections, box_size
+from .identity_events import IdentityEvent, IdentityEventKind
 from .keypoints import PIGEON, Skeleton
 from .paper import MATCH_KEYPOINTS, PaperMatcher
 from .world import WorldFrame
@@ -235,7 +236,8 @@ class Association:
             against the prediction, NaN where none or unpredicted.
         new_ids: identities created in this frame set.
         retired_ids: identities retired in this frame set.
-        events: identity-table changes, human readable.
+        events: identity-table changes (:class:`~muppet3d_ros.core.identity_events.IdentityEvent`:
+            their text, kind and identities).
     """
 
     ids: np.ndarray
@@ -243,7 +245,7 @@ class Association:
     cost_px: np.ndarray
     new_ids: list[int] = field(default_factory=list)
     retired_ids: list[int] = field(default_factory=list)
-    events: list[str] = field(default_factory=list)
+    events: list[IdentityEvent] = field(default_factory=list)
 
     @property
     def changed(self) -> bool:
@@ -589,7 +591,9 @@ class IdentityManager:
 
     # binding bookkeeping -------------------------------------------------
 
-    def _bind(self, cam: str, track: int, ident: int, cost: float, events: list[str]) -> None:
+    def _bind(
+        self, cam: str, track: int, ident: int, cost: float, events: list[IdentityEvent]
+    ) -> None:
         old = self._id_to_track.setdefault(ident, {}).get(cam)
         if old is not None and old != track:
             self._unbind(cam, old, f"replaced by {cam}:{track}", events)
@@ -597,29 +601,45 @@ class IdentityManager:
         self._id_to_track[ident][cam] = track
         self._identities[ident].costs[cam] = cost
         self._disagree.pop((cam, track), None)
-        events.append(f"bound {cam}:{track} to id {ident}")
+        events.append(
+            IdentityEvent(IdentityEventKind.BOUND, f"bound {cam}:{track} to id {ident}", (ident,))
+        )
 
-    def _unbind(self, cam: str, track: int, reason: str, events: list[str]) -> None:
+    def _unbind(self, cam: str, track: int, reason: str, events: list[IdentityEvent]) -> None:
         ident = self._track_to_id[cam].pop(track)
         self._id_to_track[ident].pop(cam, None)
         self._identities[ident].costs.pop(cam, None)
         self._disagree.pop((cam, track), None)
-        events.append(f"unbound {cam}:{track} from id {ident} ({reason})")
+        events.append(
+            IdentityEvent(
+                IdentityEventKind.UNBOUND,
+                f"unbound {cam}:{track} from id {ident} ({reason})",
+                (ident,),
+            )
+        )
 
-    def _new_identity(self, stamp_ns: int, reason: str, events: list[str]) -> int:
+    def _new_identity(self, stamp_ns: int, reason: str, events: list[IdentityEvent]) -> int:
         ident = self._next_id
         self._next_id += 1
         self._identities[ident] = _Identity(created_ns=stamp_ns, last_seen_ns=stamp_ns)
         self._id_to_track[ident] = {}
-        events.append(f"new id {ident} ({reason})")
+        events.append(
+            IdentityEvent(IdentityEventKind.CREATED, f"new id {ident} ({reason})", (ident,))
+        )
         return ident
 
-    def _retire(self, ident: int, reason: str, events: list[str]) -> None:
+    def _retire(
+        self,
+        ident: int,
+        reason: str,
+        events: list[IdentityEvent],
+        kind: IdentityEventKind = IdentityEventKind.RETIRED,
+    ) -> None:
         for cam, track in list(self._id_to_track.get(ident, {}).items()):
             self._unbind(cam, track, "identity retired", events)
         del self._identities[ident]
         self._id_to_track.pop(ident, None)
-        events.append(f"retired id {ident} ({reason})")
+        events.append(IdentityEvent(kind, f"retired id {ident} ({reason})", (ident,)))
 
     # the per-frame-set step ---------------------------------------------
 
@@ -634,7 +654,7 @@ class IdentityManager:
             predicted: ``(M, K, 3)`` predicted poses of :attr:`ids` at ``stamp_ns``
                 (NaN where unknown); needed in ``reassociate`` mode.
         """
-        events: list[str] = []
+        events: list[IdentityEvent] = []
         ids_before = self.ids
         if predicted is None:
             predicted = np.full((len(ids_before), 0, 3), np.nan)
@@ -710,7 +730,7 @@ class IdentityManager:
         """Whether each identity has been confirmed (by a third view or consistent frames)."""
         return np.array([self._identities[int(i)].confirmed for i in ids], dtype=bool)
 
-    def _retire_stale(self, stamp_ns: int, events: list[str]) -> list[int]:
+    def _retire_stale(self, stamp_ns: int, events: list[IdentityEvent]) -> list[int]:
         if self.config.mode != "reassociate":  # neither the paper nor cluster_once retires
             return []
         limit = self.config.retire_after_s * 1e9
@@ -723,14 +743,19 @@ class IdentityManager:
             )
         return stale
 
-    def _dissolve_disagreeing(self, events: list[str]) -> list[int]:
+    def _dissolve_disagreeing(self, events: list[IdentityEvent]) -> list[int]:
         """Retire identities whose views disagreed too long; their tracks become free."""
         if self.config.mode != "reassociate":
             return []
         limit = self.config.dissolve_frames
         bad = [i for i, s in self._identities.items() if s.disagreeing >= limit]
         for i in bad:
-            self._retire(i, f"dissolved: its views disagreed for {limit} frame sets", events)
+            self._retire(
+                i,
+                f"dissolved: its views disagreed for {limit} frame sets",
+                events,
+                IdentityEventKind.DISSOLVED,
+            )
         return bad
 
     def _tracked(self, views: Mapping[str, Detections]) -> dict[str, Detections]:
@@ -742,7 +767,7 @@ class IdentityManager:
         views: Mapping[str, Detections],
         allowed: Mapping[str, np.ndarray],
         reason: str,
-        events: list[str],
+        events: list[IdentityEvent],
         assigned: dict[str, dict[int, tuple[int, float]]],
         predicted: np.ndarray,
         ids: np.ndarray,
