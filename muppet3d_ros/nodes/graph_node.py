@@ -15,8 +15,12 @@ to it (a recorder of ``/<cam>/detections``).
 
 Parameters (its own; the nodes inside read theirs from their files, and from
 ``params_file``, a parameters YAML with keys ``/fusion_node``,
-``/cam0/tracker_node``, ...: the process's own ``--ros-args`` are not passed
-on, as a ``-p cameras:=...`` meant for this node would reach every tracker):
+``/cam0/tracker_node``, ...: the process's own ``-p`` arguments are not passed
+on, as a ``-p cameras:=...`` meant for this node would reach every tracker;
+its ``use_sim_time`` and its remap rules are, as a launch file means them for
+the whole graph: with ``use_sim_time`` the player publishes the recording's
+``/clock`` and every other node follows it, and ``-r /muppet3d/poses:=/lab/poses``
+moves the fusion's output and what the paced player listens to alike):
 ``cameras``, ``calibration``, ``skeleton`` (given to every node it starts; default
 ``config/graph.yaml``'s), ``compressed``, ``params_file``, ``pose``
 (false: no pose node, the trackers take ``/<cam>/detections`` from DDS, and a
@@ -32,6 +36,7 @@ import sys
 import time
 from typing import Any
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -59,8 +64,10 @@ NODE_CLASSES: dict[str, type[Node]] = {
 class GraphNode(Node):
     """Builds and wires the graph's nodes; ends the process after a replay when asked to."""
 
-    def __init__(self, **node_options: Any) -> None:
+    def __init__(self, argv: list[str] | None = None, **node_options: Any) -> None:
         super().__init__("graph_node", **node_options)
+        self.remaps = forwarded_remaps(sys.argv if argv is None else argv)
+        self.sim_time = bool(self.get_parameter("use_sim_time").value)
         graph = load_graph_config()
         declare = self.declare_parameter
         self.cameras = [c for c in declare("cameras", list(graph["cameras"])).value if c]
@@ -83,7 +90,10 @@ class GraphNode(Node):
         self.nodes: list[Node] = []
         self._bag_done: int | None = None
         self._fused_at = (0, time.monotonic())
-        self._timer = self.create_timer(0.2, self._check_done)
+        # Steady: with use_sim_time the recording's clock stops with the bag.
+        self._timer = self.create_timer(
+            0.2, self._check_done, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
 
     def build(self) -> list[Node]:
         """Every node of the graph, wired; this node first, player last."""
@@ -117,12 +127,16 @@ class GraphNode(Node):
                     rate=self.rate,
                     paced=self.paced,
                     max_in_flight=self.max_in_flight,
+                    publish_clock=self.sim_time,
                 )
             )
+        for spec in specs:
+            if spec.executable != "bag_player":  # the player keeps wall time: it is the clock
+                spec.params["use_sim_time"] = self.sim_time
         extra = ["--params-file", self.params_file] if self.params_file else []
         built = {
             s.fqn: NODE_CLASSES[s.executable](
-                cli_args=[*s.ros_args(), *extra], use_global_arguments=False
+                cli_args=[*s.ros_args(), *self.remaps, *extra], use_global_arguments=False
             )
             for s in specs
         }
@@ -161,8 +175,20 @@ class GraphNode(Node):
             raise SystemExit(self._bag_done)
 
 
-def _build() -> list[Node]:
-    return GraphNode().build()
+def forwarded_remaps(argv: list[str]) -> list[str]:
+    """The remap rules among the process's ``--ros-args``, as arguments for the nodes
+    inside; rules for the node's name and namespace (``__node``, ``__ns``) stay this
+    node's."""
+    out: list[str] = []
+    ros = False
+    for arg, value in zip(argv, [*argv[1:], ""], strict=True):
+        if arg in ("--ros-args", "--"):
+            ros = arg == "--ros-args"
+        elif ros and arg in ("-r", "--remap") and value:
+            source = value.split(":=", 1)[0].rsplit(":", 1)[-1]
+            if source not in ("__node", "__name", "__ns"):
+                out += ["-r", value]
+    return out
 
 
 def main(args: list[str] | None = None) -> int:
@@ -171,4 +197,4 @@ def main(args: list[str] | None = None) -> int:
     # while the executor thread runs trackers and fusion; at Python's default
     # 5 ms switch interval it waits up to that long at every hand-back.
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
-    return run(_build, args)
+    return run(lambda: GraphNode(args).build(), args)
