@@ -94,14 +94,23 @@ def test_ground_truth_2d_is_the_projection(seq):
     assert 0.3 < (seq.visibility == VISIBLE).mean() < 0.8
 
 
-def test_entries_exits_and_dropouts():
+def test_entries_exits_absences_and_dropouts():
     sc = Scenario(
-        n_animals=3, duration_s=2.0, entries=[(2, 0.5, 1.5)], dropouts=[("cam1", 1.0, 1.5)]
+        n_animals=3,
+        duration_s=2.0,
+        entries=[(2, 0.5, 1.5)],
+        absences=[(3, 0.2, 0.6), (3, 1.0, 1.8)],
+        dropouts=[("cam1", 1.0, 1.5)],
     )
     s = generate(sc)
     t = s.times_s
     assert np.array_equal(s.present[:, 1], (t >= 0.5) & (t < 1.5))
-    assert s.present[:, [0, 2]].all()
+    away = ((t >= 0.2) & (t < 0.6)) | ((t >= 1.0) & (t < 1.8))
+    assert np.array_equal(s.present[:, 2], ~away)
+    assert s.present[:, 0].all()
+    # It walked on while out of sight: it comes back where it went, not where it left.
+    left, back = np.flatnonzero(away)[0] - 1, np.flatnonzero(~away & (t > 0.6))[0]
+    assert np.abs(s.poses3d[back, 2] - s.poses3d[left, 2]).max() > 0.01
     assert np.isnan(s.poses3d[~s.present]).all() and np.isfinite(s.poses3d[s.present]).all()
     assert (s.visibility[~s.present[:, None, :].repeat(4, 1)] == OUTSIDE).all()
     assert np.array_equal(s.camera_active[:, 1], ~((t >= 1.0) & (t < 1.5)))
@@ -109,6 +118,8 @@ def test_entries_exits_and_dropouts():
     assert all(len(det[k][1]) == 0 for k in np.flatnonzero(~s.camera_active[:, 1]))
     with pytest.raises(ValueError, match=r"ids are 1\.\.3"):
         Scenario(n_animals=3, entries=[(4, 0.0, 1.0)])
+    with pytest.raises(ValueError, match="absence for animal 1: start 2"):
+        Scenario(n_animals=3, absences=[(1, 2.0, 1.0)])
     with pytest.raises(ValueError, match="cam9"):
         Scenario(dropouts=[("cam9", 0.0, 1.0)])
 

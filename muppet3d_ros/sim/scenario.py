@@ -2,7 +2,10 @@
 
 Animal ids are ``1..n_animals`` (as in ``SimSequence.ids``). By default every
 animal is present for the whole run; ``entries`` limits chosen animals to a
-time window, so late entries and exits can be scripted. ``dropouts`` silences
+time window, so late entries and exits can be scripted; ``absences`` take an
+animal out of every camera's sight for a window, during which it keeps moving,
+so it comes back elsewhere (a known group whose members hide now and then).
+``dropouts`` silences
 a camera for a window (no images, no detections). Times are seconds from the
 first frame; a frame at time ``t`` belongs to a window when
 ``start <= t < end``.
@@ -27,6 +30,9 @@ class Scenario:
         seed: seeds the rig, the motion and (by default) the detection noise.
         entries: ``(animal_id, t_enter, t_exit)``: the animal is present only
             for ``t_enter <= t < t_exit`` (``math.inf`` for "until the end").
+        absences: ``(animal_id, t_start, t_end)``: the animal is out of sight
+            (no images, detections or ground truth of it) during the window; it
+            keeps walking meanwhile, ignored by the others (repeatable per animal).
         dropouts: ``(camera_name, t_start, t_end)``: the camera delivers nothing
             during the window.
         crowding: > 1 shrinks the floor area the birds may use by this factor
@@ -48,6 +54,7 @@ class Scenario:
     height: int = 360
     seed: int = 0
     entries: list[tuple[int, float, float]] = field(default_factory=list)
+    absences: list[tuple[int, float, float]] = field(default_factory=list)
     dropouts: list[tuple[str, float, float]] = field(default_factory=list)
     crowding: float = 1.0
     shutter_offsets_s: list[float] = field(default_factory=list)
@@ -66,11 +73,12 @@ class Scenario:
             problems.append(f"n_cameras={self.n_cameras} must be >= 1")
         if not self.crowding >= 1:
             problems.append(f"crowding={self.crowding} must be >= 1")
-        for animal, t0, t1 in self.entries:
-            if not 1 <= animal <= self.n_animals:
-                problems.append(f"entry for animal {animal}: ids are 1..{self.n_animals}")
-            if not t0 < t1:
-                problems.append(f"entry for animal {animal}: t_enter {t0} must be < t_exit {t1}")
+        for kind, windows in (("entry", self.entries), ("absence", self.absences)):
+            for animal, t0, t1 in windows:
+                if not 1 <= animal <= self.n_animals:
+                    problems.append(f"{kind} for animal {animal}: ids are 1..{self.n_animals}")
+                if not t0 < t1:
+                    problems.append(f"{kind} for animal {animal}: start {t0} must be < end {t1}")
         names = {f"cam{k}" for k in range(self.n_cameras)}
         for cam, t0, t1 in self.dropouts:
             if cam not in names:

@@ -146,6 +146,8 @@ def generate(scenario: Scenario) -> SimSequence:
     for k, animal in enumerate(ids):
         t0, t1 = sc.present_window(int(animal))
         present[:, k] = _window_mask(times, t0, t1)
+    for animal, t0, t1 in sc.absences:
+        present[:, animal - 1] &= ~_window_mask(times, t0, t1)
     camera_active = np.ones((T, C), dtype=bool)
     for cam, t0, t1 in sc.dropouts:
         camera_active[:, rig.index(cam)] &= ~_window_mask(times, t0, t1)

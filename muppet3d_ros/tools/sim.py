@@ -8,6 +8,10 @@ writes ``calibration.{yaml,toml}``, ``ground_truth.npz``, MOT ground truth under
 ``gt/`` and the bag under ``bag/`` (see :mod:`muppet3d_ros.sim.export` for the
 topics). ``--pop3d DIR`` also writes the sequence in the 3D-POP layout.
 
+A known group whose members hide for a while and come back elsewhere::
+
+    muppet3d sim --out /tmp/group --duration 60 --detections --absent 2:8:22 --absent 5:30:45
+
 A rig without a common trigger (shutters a few ms apart, jittering stamps)::
 
     muppet3d sim --out /tmp/free --detections --shutter-offsets -6,0,4,9 --stamp-jitter 1.5
@@ -28,7 +32,7 @@ from muppet3d_ros.sim.sequence import generate
 
 
 def _window(kind: str, first: type):
-    """Parser of ``WHO:START:END`` (END may be ``inf``) for ``--enter`` / ``--dropout``."""
+    """Parser of ``WHO:START:END`` (END may be ``inf``): --enter, --absent, --dropout."""
 
     def parse(text: str) -> tuple:
         parts = text.split(":")
@@ -92,6 +96,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="animal ID is present only from START to END seconds (repeatable)",
     )
     parser.add_argument(
+        "--absent",
+        action="append",
+        default=[],
+        type=_window("absent", int),
+        metavar="ID:START:END",
+        help="animal ID is out of every camera's sight from START to END seconds and comes "
+        "back where it walked meanwhile (repeatable)",
+    )
+    parser.add_argument(
         "--dropout",
         action="append",
         default=[],
@@ -129,6 +142,7 @@ def run(args: argparse.Namespace) -> int:
             height=args.height,
             seed=args.seed,
             entries=list(args.enter),
+            absences=list(args.absent),
             dropouts=list(args.dropout),
             crowding=args.crowding,
             shutter_offsets_s=list(args.shutter_offsets),
