@@ -436,6 +436,12 @@ class Fusion:
             placed = np.zeros(nv.shape, bool)
         # Three views that agree outweigh the motion model (two can share one wrong point).
         smoothed = self._filters.step(t, points, kp_conf, trusted=(nv >= 3) & ~placed)
+        if cfg.identity.mode == "paper":
+            # Upstream reports (and its evaluation scores) the raw triangulation.
+            smoothed = points
+            failure = self.identity.paper_failure
+            if failure is not None and failure.frame == self.identity.paper_frame:
+                problems.append(str(failure))
         seen = triangulated.any(axis=1)
         err = np.where(triangulated, tri.reproj_error, 0.0).sum(axis=1)
         n_tri = triangulated.sum(axis=1)

@@ -67,7 +67,7 @@ from .camera import Rig, closest_approach
 from .detections import Detections, box_size
 from .identity_events import IdentityEvent, IdentityEventKind
 from .keypoints import PIGEON, Skeleton
-from .paper import MATCH_KEYPOINTS, PaperMatcher
+from .paper import MATCH_KEYPOINTS, PaperFailure, PaperMatcher
 from .world import WorldFrame
 
 MODES = ("reassociate", "cluster_once", "paper")
@@ -843,6 +843,16 @@ class IdentityManager:
                 if np.isfinite(p):
                     self._identities[ident].costs[name] = float(p)
         return assigned, new_ids
+
+    @property
+    def paper_failure(self) -> PaperFailure | None:
+        """In ``paper`` mode, where upstream's code would have stopped (None: it runs on)."""
+        return self._paper.failure if self._paper is not None else None
+
+    @property
+    def paper_frame(self) -> int:
+        """In ``paper`` mode, the index of the last frame set matched since the start (-1: none)."""
+        return self._paper.frame if self._paper is not None else -1
 
     def _paper_step(self, stamp_ns, views, events):
         """Upstream's bindings (:class:`~muppet3d_ros.core.paper.PaperMatcher`) as identities."""

@@ -47,11 +47,18 @@ is the tail (``bp_tail``). :data:`MATCH_KEYPOINTS` names both.
 Where this differs from upstream, and why:
 
 - Upstream ties SORT tracks back to detections by the nearest sum of box
-  coordinates; our tracker puts the track ID on each detection, so the
-  detection's own ID is used. Detections without a track ID are skipped.
-- Where upstream raises (no camera pair with equal counts in the first frame,
-  a reference camera lacking a global index, a track absent from the frame),
-  the frame or that index is skipped instead.
+  coordinates; our trackers (:mod:`~muppet3d_ros.core.paper_sort` in paper
+  mode) put the track ID on each detection, so the detection's own ID is
+  used. A detection whose track SORT withholds in this frame is not bound;
+  upstream would tie it to the reported track of nearest box sum.
+- Where upstream raises, :class:`PaperMatcher` records a :class:`PaperFailure`
+  (frame and reason) and binds nothing from then on, as upstream's run ends
+  there: no camera pair with equal counts in the first frame, or in a later
+  one while not every track is bound (``Eval_KPRCNN``; ``TrackingInference``
+  skips such a frame); a reference camera without a binding for a missing
+  global index, or whose bound track is not reported in the frame; a
+  reference detection in no cluster; a camera with a clustered detection and
+  no reported track.
 - A cluster's entries are a Python ``set`` upstream, so which of two
   detections of one camera it reports depends on the string hash seed; here
   the first one added is reported.
@@ -69,6 +76,7 @@ Where this differs from upstream, and why:
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -235,12 +243,25 @@ def match_views(
     return result
 
 
+@dataclass(frozen=True)
+class PaperFailure:
+    """Where upstream's code would raise and stop: the frame (paper-mode step from 0) and why."""
+
+    frame: int
+    reason: str
+
+    def __str__(self) -> str:
+        return f"upstream's method fails on this sequence at frame {self.frame}: {self.reason}"
+
+
 class PaperMatcher:
     """Upstream's per-frame binding of global indices to SORT tracks (module docstring).
 
     State: per camera, global index -> track ID (``GlobalMatchedDict``),
     whether the first matching ran (``Rematched``) and whether all
-    ``cameras x N`` bindings exist (``AllMatched``).
+    ``cameras x N`` bindings exist (``AllMatched``). Where upstream raises,
+    :attr:`failure` is set and every later frame binds nothing, as upstream's
+    run ends there.
     """
 
     def __init__(
@@ -262,10 +283,12 @@ class PaperMatcher:
         self.reset()
 
     def reset(self) -> None:
-        """Forget every binding: the next frame is a first frame again."""
+        """Forget every binding and any failure: the next frame is a first frame again."""
         self.bound: dict[str, dict[int, int]] = {}
         self.rematched = False
         self.all_matched = False
+        self.frame = -1
+        self.failure: PaperFailure | None = None
 
     def _count_bindings(self, names: Sequence[str]) -> None:
         total = sum(len(self.bound.get(n, {})) for n in names)
@@ -277,8 +300,29 @@ class PaperMatcher:
         ``views``: camera name -> tracked detections (cameras not in the rig ignored).
         """
         names = rig.names
+        self.frame += 1
         for n in names:
             self.bound.setdefault(n, {})
+        if self.failure is None:
+            try:
+                top, tracks = self._match(rig, views)
+            except _UpstreamRaisesError as exc:
+                self.failure = PaperFailure(self.frame, str(exc))
+        if self.failure is not None:
+            return {n: {} for n in names}
+        out: dict[str, dict[int, int]] = {}
+        for n in names:
+            rows = {}
+            for g, t in self.bound[n].items():
+                hit = np.flatnonzero(tracks[n] == t)
+                if hit.size:  # upstream: "skipped a cam"
+                    rows[g] = int(top[n][hit[0]])
+            out[n] = rows
+        return out
+
+    def _match(self, rig: Rig, views: Mapping[str, Detections]):
+        """The matching blocks of one frame; raises where upstream raises."""
+        names = rig.names
         top = {
             n: top_detections(views[n], self.num_animals) if n in views else np.zeros(0, np.intp)
             for n in names
@@ -292,58 +336,94 @@ class PaperMatcher:
 
         if not self.rematched:
             clusters = matched()
-            if clusters:  # upstream raises on an empty result here
-                for n in names:
-                    for g, cl in enumerate(clusters):
-                        if n in cl and tracks[n][cl[n]] >= 0:
-                            self.bound[n][g] = int(tracks[n][cl[n]])
-                self._count_bindings(names)
-                self.rematched = True
-        if self.rematched and not self.all_matched:
+            if not clusters:
+                raise _UpstreamRaisesError(
+                    "no two cameras have the same number of detections in its first frame, "
+                    "so its matching finds nothing to bind"
+                )
+            for n in names:
+                for g, cl in enumerate(clusters):
+                    if n in cl:
+                        t = self._track_of(n, tracks, cl[n])
+                        if t is not None:
+                            self.bound[n][g] = t
+            self._count_bindings(names)
+            self.rematched = True
+        if not self.all_matched:
             clusters = matched() if clusters is None else clusters
+            if not clusters:
+                raise _UpstreamRaisesError(
+                    "not every track is bound yet and no two cameras have the same number "
+                    "of detections, so its re-matching finds no clusters"
+                )
             self._rematch(rig, views, top, tracks, clusters)
             self._count_bindings(names)
-        out: dict[str, dict[int, int]] = {}
-        for n in names:
-            rows = {}
-            for g, t in self.bound[n].items():
-                hit = np.flatnonzero(tracks[n] == t)
-                if hit.size:  # upstream: "skipped a cam"
-                    rows[g] = int(top[n][hit[0]])
-            out[n] = rows
-        return out
+        return top, tracks
+
+    @staticmethod
+    def _track_of(camera: str, tracks: Mapping[str, np.ndarray], j: int) -> int | None:
+        """The track of detection ``j``; upstream raises where the camera reports no track."""
+        if not (tracks[camera] >= 0).any():
+            raise _UpstreamRaisesError(
+                f"camera {camera} has a detection in a cluster but SORT reports no track"
+            )
+        t = int(tracks[camera][j])
+        return t if t >= 0 else None
 
     def _rematch(self, rig, views, top, tracks, clusters) -> None:
         """The ``AllMatched == False`` block: bind unbound tracks through the reference camera."""
         names = rig.names
-        if not clusters or self.reference_camera >= len(names):
-            return
+        if self.reference_camera >= len(names):
+            raise _UpstreamRaisesError(
+                f"the reference camera (index {self.reference_camera}) is not in the rig {names}"
+            )
         ref = names[self.reference_camera]
         ref_sums = views[ref].boxes[top[ref]].sum(axis=1) if ref in views else np.zeros(0)
         for n in names:
             bound = self.bound[n]
             tracked = int((tracks[n] >= 0).sum())  # len(TrackingOutList[x])
             for k, cl in enumerate(clusters):
-                if n not in cl or tracks[n][cl[n]] < 0:
+                if n not in cl:
                     continue
-                t = int(tracks[n][cl[n]])
-                if t in bound.values():
+                t = self._track_of(n, tracks, cl[n])
+                if t is None or t in bound.values():
                     continue
                 hits = []
                 for g in sorted(set(range(self.num_animals)) - set(bound)):
                     ref_track = self.bound[ref].get(g)
-                    row = np.flatnonzero(tracks[ref] == ref_track) if ref_track is not None else []
+                    if ref_track is None:
+                        raise _UpstreamRaisesError(
+                            f"camera {n} has an unbound track in a cluster and the reference "
+                            f"camera {ref} has no track bound to global index {g}"
+                        )
+                    row = np.flatnonzero(tracks[ref] == ref_track)
+                    if not len(row):
+                        raise _UpstreamRaisesError(
+                            f"the reference camera {ref}'s track for global index {g} is not "
+                            "in its SORT output in this frame"
+                        )
                     # Upstream searches the reference camera's first len(TrackingOutList[x])
-                    # detections (the count of this camera's tracks) and raises beyond it.
-                    if not len(row) or not 0 < tracked <= len(ref_sums):
-                        continue
+                    # detections (the count of this camera's tracks).
+                    if tracked > len(ref_sums):
+                        raise _UpstreamRaisesError(
+                            f"camera {n} reports {tracked} tracks, the reference camera {ref} "
+                            f"only {len(ref_sums)} detections"
+                        )
                     local = int(np.argmin(np.abs(ref_sums[:tracked] - ref_sums[row[0]])))
                     owner = next((x for x, c in enumerate(clusters) if c.get(ref) == local), None)
-                    if owner is not None:
-                        hits.append((g, owner))
+                    if owner is None:
+                        raise _UpstreamRaisesError(
+                            f"the reference camera {ref}'s detection of global index {g} is in "
+                            "no cluster of this frame"
+                        )
+                    hits.append((g, owner))
                 g = next((g for g, owner in hits if owner == k), None)
                 if g is not None:
                     bound[g] = t
+
+
+class _UpstreamRaisesError(Exception):
+    """Where upstream's code raises (its message is the :class:`PaperFailure`'s reason)."""
 
 
 def _gauss_newton(rig: Rig, start: np.ndarray, pixels: np.ndarray, obs: np.ndarray) -> np.ndarray:

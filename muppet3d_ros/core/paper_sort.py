@@ -1,0 +1,117 @@
+"""The per-camera tracking of 3D-MuPPET's public code, as its ``paper`` mode is fed.
+
+Upstream (``Evaluation/Eval_KPRCNN.py``, ``Tracking/TrackingInference.py``,
+with Bewley's ``sort.py``) keeps the ``N`` best-scored boxes of the detector's
+raw output (``N``: the known number of animals; KeypointRCNN's own 0.05 score
+floor, no other cut) and gives only those to SORT. :class:`PaperSort` does the
+same with these rules of that SORT, which differ from
+:class:`~muppet3d_ros.core.sort.Sort`:
+
+- A track is reported only in frames where it was matched (or born) and its
+  ``hit_streak`` (consecutive matches) has reached ``min_hits``, or during the
+  first ``min_hits`` updates. A miss resets the streak, so a track is withheld
+  again for ``min_hits`` frames after every miss.
+- A frame without detections is not an update at all (TrackingInference skips
+  ``update`` there): tracks neither age nor predict through it.
+- The assignment: where every detection and every prediction has at most one
+  partner with IoU above the threshold, those pairs; otherwise the
+  maximum-total-IoU assignment over all pairs, whose pairs under the threshold
+  are then dropped (not excluded beforehand, as ours does).
+
+Deliberately kept from our tracker: the track ID is put on the detection the
+track was matched to, where upstream takes SORT's filtered boxes and ties each
+back to the detection with the nearest sum of box coordinates. Every
+detection of the top ``N`` is passed on (the matching uses all of them);
+those whose track is withheld carry :data:`~muppet3d_ros.core.detections.TRACK_ID_NONE`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from .detections import TRACK_ID_NONE, Detections
+from .keypoints import PIGEON, Skeleton
+from .paper import top_detections
+from .sort import CameraTracker, SortConfig, _Track, boxes_to_z, iou_matrix, x_to_boxes
+
+
+def associate_paper(ious: np.ndarray, threshold: float) -> np.ndarray:
+    """SORT's reference assignment: ``(P, 2)`` pairs ``(detection, prediction)``."""
+    if min(ious.shape, default=0) == 0:
+        return np.zeros((0, 2), dtype=np.intp)
+    above = ious > threshold
+    if above.sum(1).max() == 1 and above.sum(0).max() == 1:
+        return np.argwhere(above)
+    rows, cols = linear_sum_assignment(-ious)
+    keep = ious[rows, cols] >= threshold
+    return np.stack([rows[keep], cols[keep]], axis=1)
+
+
+class PaperSort:
+    """Upstream's SORT on the top ``num_animals`` detections of each frame (module docstring).
+
+    Has :class:`~muppet3d_ros.core.sort.Sort`'s interface (``config``,
+    ``update``, ``reset``), so a :class:`PaperCameraTracker` runs it behind the
+    same validation and stamp checks.
+    """
+
+    def __init__(self, num_animals: int, config: SortConfig | None = None) -> None:
+        if num_animals < 1:
+            raise ValueError(
+                f"the paper's tracking keeps the top N detections: N >= 1, not {num_animals}"
+            )
+        self.num_animals = num_animals
+        self.config = config or SortConfig()
+        self._tracks: list[_Track] = []
+        self._next_id = 1
+        self.frame_count = 0
+
+    def reset(self) -> None:
+        """Forget all tracks and restart the frame count; IDs keep increasing."""
+        self._tracks = []
+        self.frame_count = 0
+
+    def update(self, det: Detections) -> Detections:
+        """One frame: the top ``num_animals`` of ``det``, in input order, with track IDs set
+        where upstream's SORT reports the track in this frame (``confirmed`` there)."""
+        out = det.select(top_detections(det, self.num_animals))
+        out.track_ids = np.full(len(out), TRACK_ID_NONE, dtype=np.int64)
+        out.confirmed = np.zeros(len(out), dtype=bool)
+        if not len(out):
+            return out
+        cfg = self.config
+        self.frame_count += 1
+        predicted = np.array([t.predict() for t in self._tracks]).reshape(-1, 7)
+        alive = np.isfinite(predicted[:, :4]).all(axis=1)
+        if not alive.all():
+            self._tracks = [t for t, ok in zip(self._tracks, alive, strict=True) if ok]
+            predicted = predicted[alive]
+        z = boxes_to_z(out.boxes)
+        pairs = associate_paper(iou_matrix(out.boxes, x_to_boxes(predicted)), cfg.iou_threshold)
+        track_of = np.full(len(out), -1, dtype=np.intp)
+        track_of[pairs[:, 0]] = pairs[:, 1]
+        for d, t in pairs:
+            self._tracks[t].update(z[d], cfg.min_hits)
+        for d in np.flatnonzero(track_of < 0):
+            track_of[d] = len(self._tracks)
+            self._tracks.append(_Track(z[d], self._next_id, cfg.min_hits))
+            self._next_id += 1
+        warm_up = self.frame_count <= cfg.min_hits
+        for d, t in enumerate(track_of):
+            track = self._tracks[t]
+            if warm_up or track.hit_streak >= cfg.min_hits:
+                out.track_ids[d] = track.id
+                out.confirmed[d] = True
+        self._tracks = [t for t in self._tracks if t.time_since_update <= cfg.max_age]
+        return out
+
+
+class PaperCameraTracker(CameraTracker):
+    """:class:`~muppet3d_ros.core.sort.CameraTracker` running :class:`PaperSort`."""
+
+    def __init__(
+        self, num_animals: int, config: SortConfig | None = None, skeleton: Skeleton = PIGEON
+    ) -> None:
+        super().__init__(config, skeleton)
+        self.sort = PaperSort(num_animals, config)  # type: ignore[assignment]
