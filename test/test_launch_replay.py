@@ -127,3 +127,33 @@ def test_skeleton_reaches_every_node_that_reads_keypoints(launch_file):
     mouse = skeletons(launch_file(skeleton="mouse", play_detections="true", bag=SAMPLE))
     assert mouse == {"tracker_node": "mouse", "fusion_node": "mouse"}
     assert skeletons(launch_file(skeleton="fly", one_process="true")) == {"graph_node": "fly"}
+
+
+def test_a_labs_parameter_file_comes_after_the_shipped_ones_for_every_node(launch_file, tmp_path):
+    lab = str(tmp_path / "lab.yaml")
+    nodes = launch_file(bag=SAMPLE, record=str(tmp_path / "out"), params_file=lab)
+    for node in nodes:
+        params = node.kwargs["parameters"]
+        # The shipped files, then the lab's, then the launch's own values and use_sim_time.
+        assert params[-3] == lab, node.kwargs["executable"]
+        assert all(isinstance(p, str) for p in params[:-2])
+    one = _by_executable(launch_file(one_process="true", params_file=lab))
+    assert one["graph_node"].kwargs["parameters"][-2]["params_file"] == lab
+
+
+def test_image_topics_remap_each_cameras_input_to_its_drivers_topic(launch_file):
+    topics = "cam0=/flir_0/image_raw/compressed,cam2=/flir_2/image_raw/compressed"
+    nodes = _by_executable(launch_file(image_topics=topics))
+    rules = [("/cam0/image_raw/compressed", "/flir_0/image_raw/compressed")]
+    rules += [("/cam2/image_raw/compressed", "/flir_2/image_raw/compressed")]
+    assert nodes["pose_node"].kwargs["remappings"] == rules
+    assert nodes["fusion_node"].kwargs["remappings"] == []
+    raw = _by_executable(launch_file(image_topics="cam1=/usb/image", compressed="false"))
+    assert raw["pose_node"].kwargs["remappings"] == [("/cam1/image_raw", "/usb/image")]
+    # One process: the rules go to graph_node, which passes them to the pose node inside.
+    one = _by_executable(launch_file(image_topics=topics, one_process="true"))
+    assert one["graph_node"].kwargs["remappings"] == rules
+    with pytest.raises(RuntimeError, match="names camera 'cam9', not one of"):
+        launch_file(image_topics="cam9=/x")
+    with pytest.raises(RuntimeError, match="is not camera=topic"):
+        launch_file(image_topics="cam0")
