@@ -392,6 +392,10 @@ class Fusion:
         predicted = self._filters.predict(t)
         predicted_ids = self._filters.ids
         assoc = self.identity.associate(t, views, predicted)
+        if assoc.retired_ids:  # a known group tells a returning animal by its bones
+            self.identity.remember_bones(
+                assoc.retired_ids, self._skeleton.lengths(assoc.retired_ids)
+            )
         self._filters.remove(assoc.retired_ids)
         self._filters.add(assoc.new_ids)
         self._skeleton.remove(assoc.retired_ids)

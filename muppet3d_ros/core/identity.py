@@ -37,6 +37,15 @@ Three modes (:attr:`IdentityConfig.mode`):
     in a row: two animals' detections paired the wrong way round) is dissolved
     and its detections are clustered again.
 
+A known group (``num_animals`` N given, in ``reassociate`` and ``cluster_once``)
+has at most N identities, 1..N: once N exist no new one is founded. In
+``reassociate`` an animal that comes back after an absence (its identity
+retired) is given back the retired identity that fits it
+(:func:`~muppet3d_ros.core.reidentify.reidentify`: where it left, how far it
+could have walked since at ``reidentify_max_speed_m_s``, its bone lengths); where
+two fit about as well, an ``AMBIGUOUS`` event names them. A reset starts the
+group's IDs at 1 again.
+
 In every mode an identity starts tentative and is confirmed by a frame set in
 which three or more views agree on it (where the rig has three cameras), or by
 ``confirm_frames`` consecutive frame sets of agreeing views.
@@ -57,7 +66,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -68,6 +77,7 @@ from .detections import Detections, box_size
 from .identity_events import IdentityEvent, IdentityEventKind
 from .keypoints import PIGEON, Skeleton
 from .paper import MATCH_KEYPOINTS, PaperFailure, PaperMatcher
+from .reidentify import Departed, Reidentification, reidentify
 from .world import WorldFrame
 
 MODES = ("reassociate", "cluster_once", "paper")
@@ -103,7 +113,15 @@ class IdentityConfig:
         require_confirmed_tracks: only confirmed tracks may found an identity.
         retire_after_s: an identity unseen for this long is retired.
         num_animals: how many animals the recording holds; ``paper`` mode needs
-            it (upstream's ``len(SequenceObj.Subjects)``), the others ignore it.
+            it (upstream's ``len(SequenceObj.Subjects)``); in the others it makes
+            a known group (see the module docstring); 0: unknown.
+        reidentify_max_speed_m_s: a known group's top speed: a retired identity
+            can be an animal that reappears this far per second away (plus
+            ``new_identity_min_separation_m``) from where it was last seen.
+        reidentify_bone_margin: a known group's retired identity whose bone
+            lengths differ from a reappearing animal's by less than this more
+            (median relative difference) than the best one's fits as well: the
+            choice is published as ambiguous.
         paper_match_keypoint: the one keypoint ``paper`` mode matches on:
             ``bp_tail`` as Tracking/TrackingInference.py, ``hd_nose`` as
             Evaluation/Eval_KPRCNN.py (:data:`~muppet3d_ros.core.paper.MATCH_KEYPOINTS`).
@@ -137,6 +155,8 @@ class IdentityConfig:
     require_confirmed_tracks: bool = True
     retire_after_s: float = 3.0
     num_animals: int = 0
+    reidentify_max_speed_m_s: float = 1.0
+    reidentify_bone_margin: float = 0.03
     paper_match_keypoint: str = MATCH_KEYPOINTS["TrackingInference"]
     paper_reference_camera: int = 0
     min_height_m: float = -0.03
@@ -176,6 +196,15 @@ class IdentityConfig:
                 "identity mode 'paper' needs IdentityConfig.num_animals (the number of "
                 "animals in the recording), as the paper's code does"
             )
+        if self.num_animals < 0:
+            raise ValueError(
+                f"IdentityConfig.num_animals must be >= 0 (0: unknown), got {self.num_animals}"
+            )
+        if not self.reidentify_max_speed_m_s > 0 or not self.reidentify_bone_margin >= 0:
+            raise ValueError(
+                "IdentityConfig.reidentify_max_speed_m_s must be > 0 and "
+                "reidentify_bone_margin >= 0"
+            )
         if self.paper_reference_camera < 0:
             raise ValueError("IdentityConfig.paper_reference_camera must be >= 0")
 
@@ -187,6 +216,7 @@ class AnimalGates:
     cluster_max_distance_m: float
     candidate_max_ray_gap_m: float
     new_identity_min_separation_m: float
+    reidentify_max_speed_m_s: float
     min_body_m: float
     max_body_m: float
     min_height_m: float
@@ -203,6 +233,7 @@ class AnimalGates:
             config.cluster_max_distance_m * s,
             config.candidate_max_ray_gap_m * s,
             config.new_identity_min_separation_m * s,
+            config.reidentify_max_speed_m_s * s,
             skeleton.min_body_m if math.isnan(config.min_body_size_m) else config.min_body_size_m,
             skeleton.max_body_m if math.isnan(config.max_body_size_m) else config.max_body_size_m,
             config.min_height_m * s,
@@ -234,7 +265,8 @@ class Association:
             each identity, -1 for none.
         cost_px: ``(C, M)`` reprojection cost in pixels of those detections
             against the prediction, NaN where none or unpredicted.
-        new_ids: identities created in this frame set.
+        new_ids: identities created in this frame set (a known group's restored
+            ones among them: they start afresh).
         retired_ids: identities retired in this frame set.
         events: identity-table changes (:class:`~muppet3d_ros.core.identity_events.IdentityEvent`:
             their text, kind and identities).
@@ -545,8 +577,14 @@ class IdentityManager:
         self.confirm_frames = confirm_frames
         self.reset()
 
+    @property
+    def known_group(self) -> bool:
+        """Whether the number of animals is known and bounds the identities (not ``paper``)."""
+        return self.config.num_animals > 0 and self.config.mode != "paper"
+
     def reset(self) -> None:
-        """Forget every identity; IDs keep counting up (never reused in a run)."""
+        """Forget every identity; IDs keep counting up (never reused in a run), except a
+        known group's, which start at 1 again."""
         self._identities: dict[int, _Identity] = {}
         self._track_to_id: dict[str, dict[int, int]] = {n: {} for n in self.rig.names}
         self._id_to_track: dict[int, dict[str, int]] = {}
@@ -565,7 +603,11 @@ class IdentityManager:
             if self.config.mode == "paper"
             else None
         )
-        if not hasattr(self, "_next_id"):
+        # A known group's retired identities (restored when their animal is back)
+        # and every identity's last learned bone lengths.
+        self._departed: dict[int, Departed] = {}
+        self._bones: dict[int, np.ndarray] = {}
+        if not hasattr(self, "_next_id") or self.known_group:
             self._next_id = 1
 
     @property
@@ -628,6 +670,66 @@ class IdentityManager:
         )
         return ident
 
+    def _found(
+        self, stamp_ns: int, cluster: Cluster, reason: str, events: list[IdentityEvent]
+    ) -> int | None:
+        """The identity a cluster no active identity explains founds: a new one, or in a
+        known group a retired one given back (None: the group is complete)."""
+        if not self.known_group:
+            return self._new_identity(stamp_ns, reason, events)
+        if self._departed:
+            found = reidentify(
+                cluster.pose,
+                stamp_ns,
+                list(self._departed.values()),
+                self.skeleton.bones,
+                self.gates.reidentify_max_speed_m_s,
+                self.gates.new_identity_min_separation_m,
+                self.config.reidentify_bone_margin,
+            )
+            if found.ident is not None:
+                return self._restore(stamp_ns, found, events)
+        if self._next_id <= self.config.num_animals:
+            return self._new_identity(stamp_ns, reason, events)
+        return None
+
+    def _restore(self, stamp_ns: int, found: Reidentification, events: list[IdentityEvent]) -> int:
+        ident = int(found.ident)
+        del self._departed[ident]
+        self._identities[ident] = _Identity(created_ns=stamp_ns, last_seen_ns=stamp_ns)
+        self._id_to_track[ident] = {}
+        events.append(
+            IdentityEvent(
+                IdentityEventKind.RESTORED,
+                f"restored id {ident} (back after {found.away_s:.1f} s, "
+                f"{found.moved_m:.2f} m from where it was last seen)",
+                (ident,),
+            )
+        )
+        if found.rivals:
+            others = ", ".join(str(i) for i in found.rivals)
+            events.append(
+                IdentityEvent(
+                    IdentityEventKind.AMBIGUOUS,
+                    f"id {ident} is ambiguous: retired ids {others} fit the returning "
+                    "animal about as well",
+                    (ident, *found.rivals),
+                )
+            )
+        return ident
+
+    def remember_bones(self, ids: Sequence[int], lengths: np.ndarray) -> None:
+        """Keep the learned bone lengths ``(len(ids), B)`` of ``ids`` (NaN: not learned;
+        earlier ones are kept there) for a known group's re-identification."""
+        if not self.known_group:
+            return
+        for ident, new in zip(ids, np.asarray(lengths, dtype=np.float64), strict=True):
+            key = int(ident)
+            old = self._bones.get(key, new)
+            self._bones[key] = np.where(np.isfinite(new), new, old)
+            if key in self._departed:
+                self._departed[key].bones = self._bones[key]
+
     def _retire(
         self,
         ident: int,
@@ -637,8 +739,15 @@ class IdentityManager:
     ) -> None:
         for cam, track in list(self._id_to_track.get(ident, {}).items()):
             self._unbind(cam, track, "identity retired", events)
-        del self._identities[ident]
+        state = self._identities.pop(ident)
         self._id_to_track.pop(ident, None)
+        if self.known_group:
+            self._departed[ident] = Departed(
+                ident,
+                state.last_pose,
+                state.last_seen_ns,
+                self._bones.get(ident, np.full(len(self.skeleton.bones), np.nan)),
+            )
         events.append(IdentityEvent(kind, f"retired id {ident} ({reason})", (ident,)))
 
     # the per-frame-set step ---------------------------------------------
@@ -801,7 +910,9 @@ class IdentityManager:
                     if views_of[target] >= self.config.min_views_new:
                         continue  # an identity already triangulated: stray detections of it
             if target is None:
-                target = self._new_identity(stamp_ns, reason, events)
+                target = self._found(stamp_ns, cl, reason, events)
+                if target is None:
+                    continue  # a known group, all present: no animal left for it to be
                 new_ids.append(target)
             for cam, j in cl.members.items():
                 if target in assigned.setdefault(cam, {}):

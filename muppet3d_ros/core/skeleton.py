@@ -140,6 +140,12 @@ class SkeletonBank:
         fresh = np.full((len(ids), *self._first.shape[1:]), np.nan)
         self._first = np.concatenate([self._first, fresh])[order]
 
+    def lengths(self, ids: np.ndarray) -> np.ndarray:
+        """``(len(ids), B)`` learned lengths of identities in the bank, NaN where not yet used."""
+        rows = np.searchsorted(self.ids, np.asarray(ids, np.int64))
+        known = self.samples[rows] >= self.config.min_samples
+        return np.where(known, self.length[rows], np.nan)
+
     def remove(self, ids: np.ndarray) -> None:
         if not len(ids):
             return
