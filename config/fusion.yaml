@@ -92,6 +92,13 @@
         require_confirmed_tracks: true
         # Identities unseen this long are retired (IDs are never reused) (s).
         retire_after_s: 3.0
+        # Animals in the group; 0: unknown. Given, at most this many identities
+        # exist and an animal back after its identity retired gets that id again.
+        num_animals: 0
+        # A retired identity can be an animal back this far per second away (m/s).
+        reidentify_max_speed_m_s: 1.0
+        # Bone lengths closer than this (relative) to the best fit's: ambiguous.
+        reidentify_bone_margin: 0.03
         # A 3D candidate with a keypoint below/above these heights above the floor
         # is no animal: a wrong cross-view pairing is off its true depth (m). Only
         # where the world's up axis and floor are known (the world section).

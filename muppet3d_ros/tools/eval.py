@@ -70,7 +70,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--animals",
         type=int,
         default=0,
-        help="number of animals, for --mode paper (default: the ground truth's)",
+        help="number of animals: a known group, whose identities come back after an absence "
+        "(default: unknown); --mode paper needs it (default there: the ground truth's)",
     )
     parser.add_argument(
         "--skeleton",
