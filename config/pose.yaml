@@ -6,8 +6,11 @@
     # start-up); detections carry them in the skeleton's order. Nodes started by the
     # launch file, graph_node or the demo take config/graph.yaml's skeleton instead.
     skeleton: pigeon
-    # 'fast' (our compact network, CPU-friendly) or 'keypoint_rcnn' (the paper's model).
+    # 'fast' (our compact network, CPU-friendly), 'keypoint_rcnn' (the paper's model) or
+    # 'onnx' (a lab's own export: weights = its model card, see muppet3d_ros/models/model_card.py).
     model: fast
+    # What runs the fast model: torch, or onnxruntime (about 3x the images/s on CPU).
+    backend: torch
     # Checkpoint path; empty = the fast model's shipped weights. keypoint_rcnn needs a path
     # (an upstream 3D-MuPPET checkpoint).
     weights: ""
@@ -27,8 +30,9 @@
     cameras: [""]
     # How long a batch waits for the other cameras' frames once one has arrived (seconds).
     batch_wait_s: 0.02
-    # CPU threads for inference (0 = torch's default, one per core). One thread is fastest
-    # on a machine shared with other nodes: extra threads spin while the cores are busy.
+    # CPU threads for inference (0 = torch's default, one per core; with onnxruntime, its
+    # session's intra-op threads). One thread is fastest on a machine shared with other
+    # nodes: extra threads spin while the cores are busy.
     threads: 1
     # Where shed captures are announced. Absolute, so that a pose node under /<cam> reaches
     # the fusion node's /muppet3d/frames_shed.

@@ -32,14 +32,24 @@ KP_SIGMA = 1.0  # keypoint-heatmap Gaussian sigma, in output cells
 
 def letterbox(image: np.ndarray, input_size: tuple[int, int]) -> tuple[np.ndarray, float]:
     """Scale ``image`` to fit ``input_size`` (w, h) keeping its aspect, pad right/bottom with 0."""
+    out, s, _ = fit_into(image, input_size)
+    return out, s
+
+
+def fit_into(
+    image: np.ndarray, input_size: tuple[int, int], pad_value: int = 0, centre: bool = False
+) -> tuple[np.ndarray, float, tuple[int, int]]:
+    """:func:`letterbox` with a pad value, optionally centred (as Ultralytics' letterbox);
+    returns ``(input, scale, (dx, dy))``: input pixel = image pixel * scale + (dx, dy)."""
     w_in, h_in = input_size
     h, w = image.shape[:2]
     s = min(w_in / w, h_in / h)
     nw, nh = min(w_in, round(w * s)), min(h_in, round(h * s))
-    out = np.zeros((h_in, w_in, 3), np.uint8)
+    dx, dy = ((w_in - nw) // 2, (h_in - nh) // 2) if centre else (0, 0)
+    out = np.full((h_in, w_in, 3), pad_value, np.uint8)
     interp = cv2.INTER_AREA if s < 1 else cv2.INTER_LINEAR
-    out[:nh, :nw] = cv2.resize(image, (nw, nh), interpolation=interp)
-    return out, s
+    out[dy : dy + nh, dx : dx + nw] = cv2.resize(image, (nw, nh), interpolation=interp)
+    return out, s, (dx, dy)
 
 
 def normalise(batch_bgr: np.ndarray, device: torch.device) -> torch.Tensor:
@@ -361,8 +371,7 @@ class FastPoseEstimator(PoseEstimator):
         self, images: Sequence[np.ndarray]
     ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
         boxed = [letterbox(im, self.input_size) for im in images]
-        x = normalise(np.stack([b for b, _ in boxed]), self.device)
-        scores, boxes, kps = decode(self.net(x), self.max_animals)
+        scores, boxes, kps = decode(self._maps(np.stack([b for b, _ in boxed])), self.max_animals)
         scores, boxes, kps = scores.cpu().numpy(), boxes.cpu().numpy(), kps.cpu().numpy()
         result = []
         for i, (_, s) in enumerate(boxed):
@@ -371,3 +380,7 @@ class FastPoseEstimator(PoseEstimator):
             k[..., :2] *= STRIDE / s
             result.append((boxes[i][keep].astype(np.float64) * STRIDE / s, scores[i][keep], k))
         return result
+
+    def _maps(self, batch_bgr: np.ndarray) -> dict[str, torch.Tensor]:
+        """The network's maps for a ``(B, H, W, 3)`` letterboxed BGR batch."""
+        return self.net(normalise(batch_bgr, self.device))

@@ -89,6 +89,11 @@ class FastPoseNet(nn.Module):
 
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
         """``x``: ``(B, 3, H, W)`` normalised RGB, H and W multiples of 32."""
+        return split_head(self.head_output(x), self.num_keypoints)
+
+    def head_output(self, x: torch.Tensor) -> torch.Tensor:
+        """The head's ``(B, out_channels, H/4, W/4)`` maps in one tensor (what an ONNX
+        export returns; :func:`split_head` names its parts)."""
         c2 = self.stem(x)
         c3 = self.c3(c2)
         c4 = self.c4(c3)
@@ -97,16 +102,19 @@ class FastPoseNet(nn.Module):
         p = F.interpolate(p, size=c4.shape[-2:], mode="nearest") + self.lat4(c4)
         p = F.interpolate(p, size=c3.shape[-2:], mode="nearest") + self.lat3(c3)
         p = F.interpolate(p, size=c2.shape[-2:], mode="nearest") + self.lat2(c2)
-        out = self.head(self.smooth(p))
-        k = self.num_keypoints
-        return {
-            "center": out[:, 0:1],
-            "center_offset": out[:, 1:3],
-            "size": out[:, 3:5],
-            "kp_offset": out[:, 5 : 5 + 2 * k],
-            "kp_heat": out[:, self.kp_heat_slice],
-            "kp_sub": out[:, 5 + 3 * k : 5 + 5 * k],
-        }
+        return self.head(self.smooth(p))
+
+
+def split_head(out: torch.Tensor, k: int) -> dict[str, torch.Tensor]:
+    """:meth:`FastPoseNet.head_output` of a ``k``-keypoint network, by part."""
+    return {
+        "center": out[:, 0:1],
+        "center_offset": out[:, 1:3],
+        "size": out[:, 3:5],
+        "kp_offset": out[:, 5 : 5 + 2 * k],
+        "kp_heat": out[:, 5 + 2 * k : 5 + 3 * k],
+        "kp_sub": out[:, 5 + 3 * k : 5 + 5 * k],
+    }
 
 
 def for_inference(net: FastPoseNet) -> FastPoseNet:

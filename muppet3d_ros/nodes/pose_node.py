@@ -77,6 +77,7 @@ class PoseNode(Node):
             for name, default in (
                 ("model", "fast"),
                 ("weights", ""),
+                ("backend", "torch"),
                 ("device", "auto"),
                 ("score_threshold", 0.3),
                 ("max_animals", 10),
@@ -105,6 +106,8 @@ class PoseNode(Node):
             self.estimator = load_estimator(
                 p["model"],
                 p["weights"] or None,
+                backend=p["backend"],
+                threads=p["threads"],
                 device=p["device"],
                 score_threshold=p["score_threshold"],
                 max_animals=p["max_animals"],
@@ -161,8 +164,9 @@ class PoseNode(Node):
         self._worker.start()
         est = self.estimator
         self.get_logger().info(
-            f"pose model {p['model']} on {est.device} (score_threshold={est.score_threshold}, "
-            f"max_animals={est.max_animals}, flip_test={est.flip_test}); "
+            f"pose model {p['model']} ({p['backend']}) on {est.device} "
+            f"(score_threshold={est.score_threshold}, max_animals={est.max_animals}, "
+            f"flip_test={est.flip_test}); "
             + ", ".join(
                 f"{s.topic_name} -> {pub.topic_name}"
                 for s, pub in zip(self._inputs, self._outputs.values(), strict=True)
