@@ -39,6 +39,23 @@ def test_free_running_shutters_make_one_set_per_capture():
         assert s is not None and sorted(s.items) == CAMS
 
 
+def test_shutters_further_apart_than_the_slop_are_grouped_once_their_phases_are_learned():
+    q = queue()
+    offsets = [0, 8 * MS, 16 * MS, 24 * MS]  # 24 ms apart, slop 15 ms, 30 fps
+    sets = []
+    for f in range(12):
+        t = f * 33 * MS
+        add_set(q, 1000 * MS + t, now=t, offsets=offsets)
+        while (s := q.take(t + 30 * MS)) is not None:
+            sets.append(s)
+    # The first captures split while the period and phases are unknown; then one
+    # complete set per capture, and no frame is taken for late.
+    assert all(sorted(s.items) == CAMS for s in sets[-8:]), [sorted(s.items) for s in sets]
+    stamps = [1000 * MS + f * 33 * MS for f in range(4, 12)]
+    assert [s.items["cam0"][1] for s in sets[-8:]] == stamps
+    assert q.late == 0
+
+
 def test_an_incomplete_set_waits_then_goes_alone():
     q = queue()
     add_set(q, 1000 * MS, now=0, cams=CAMS[:2])

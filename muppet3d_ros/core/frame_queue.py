@@ -6,8 +6,12 @@ view here and there; leaving out whole captures (the same instant on every
 camera) keeps every set that is processed complete, and a consumer can count
 exactly which instants were skipped.
 
-:class:`FrameSetQueue` groups incoming frames whose stamps lie within ``slop``
-of each other (one per camera) into capture sets. The consumer takes the
+:class:`FrameSetQueue` groups incoming frames (one per camera) into capture
+sets on their capture times, as the fusion's synchroniser does
+(:class:`~muppet3d_ros.core.sync.RigTiming`): each camera's stamps less its
+learned shutter phase, within ``slop`` until the frame period is learned and
+within half a period after, so free-running cameras whose shutters lie further
+apart than ``slop`` still make one set per capture. The consumer takes the
 oldest set that is *ready*: complete, or overtaken by a newer complete set (so
 its missing frames will never come), or older than ``wait`` (a camera that
 dropped a frame must not hold the others). At most ``max_waiting`` ready sets
@@ -22,13 +26,20 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from .sync import RigTiming, capture_window_ns
+
+# A stamp jump this large between cameras is a source switching, not timing.
+MAX_TIMING_JUMP_NS = 1_000_000_000
+
 
 @dataclass
 class CaptureSet:
-    """Frames of one capture: camera -> item (a message), with the stamp that opened the set."""
+    """Frames of one capture: camera -> item (a message), with the stamp that opened the set
+    and the capture time the set is grouped on."""
 
     stamp_ns: int
     first_arrival_ns: int
+    capture_ns: int
     items: dict[str, Any] = field(default_factory=dict)
     stamps: dict[str, int] = field(default_factory=dict)
 
@@ -38,7 +49,8 @@ class FrameSetQueue:
 
     Args:
         cameras: the cameras served; a set holding one frame of each is complete.
-        slop_ns: largest stamp difference between two frames of one capture.
+        slop_ns: largest capture-time difference between two frames of one capture
+            until the frame period is learned, and the smallest after.
         wait_ns: longest wait for the missing frames of an incomplete set.
         max_waiting: ready sets allowed to wait while the consumer is busy.
     """
@@ -55,6 +67,7 @@ class FrameSetQueue:
         self.slop_ns = int(slop_ns)
         self.wait_ns = int(wait_ns)
         self.max_waiting = int(max_waiting)
+        self.timing = RigTiming(self.cameras, MAX_TIMING_JUMP_NS)
         self._sets: list[CaptureSet] = []
         self._taken_ns: int | None = None
         self.late = 0
@@ -71,21 +84,24 @@ class FrameSetQueue:
         A frame of an instant already handed to the consumer (or shed) is counted
         in :attr:`late` and dropped: its set went on without it.
         """
-        if self._taken_ns is not None and stamp_ns <= self._taken_ns + self.slop_ns:
+        self.timing.observe(camera, stamp_ns, now_ns, set())
+        capture = stamp_ns - self.timing.phase_ns.get(camera, 0)
+        window = capture_window_ns(self.timing, self.slop_ns, 0.5)
+        if self._taken_ns is not None and capture <= self._taken_ns + window:
             self.late += 1
             return []
         target = next(
             (
                 s
                 for s in self._sets
-                if abs(s.stamp_ns - stamp_ns) <= self.slop_ns and camera not in s.items
+                if abs(s.capture_ns - capture) <= window and camera not in s.items
             ),
             None,
         )
         if target is None:
-            target = CaptureSet(stamp_ns, now_ns)
+            target = CaptureSet(stamp_ns, now_ns, capture)
             self._sets.append(target)
-            self._sets.sort(key=lambda s: s.stamp_ns)
+            self._sets.sort(key=lambda s: s.capture_ns)
         target.items[camera] = item
         target.stamps[camera] = stamp_ns
         shed: list[CaptureSet] = []
@@ -109,6 +125,6 @@ class FrameSetQueue:
 
     def _pop(self, index: int) -> CaptureSet:
         s = self._sets.pop(index)
-        newest = max(s.stamps.values())
-        self._taken_ns = newest if self._taken_ns is None else max(self._taken_ns, newest)
+        taken = s.capture_ns
+        self._taken_ns = taken if self._taken_ns is None else max(self._taken_ns, taken)
         return s

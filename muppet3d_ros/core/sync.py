@@ -312,6 +312,17 @@ class RigTiming:
         ]
 
 
+def capture_window_ns(timing: RigTiming, slop_ns: int, period_fraction: float) -> int:
+    """Largest capture-time difference between two frames of one capture, given what
+    ``timing`` learned: ``slop_ns`` until the frame period is known, then
+    ``period_fraction`` of the period, never more than half of a measured one."""
+    period = timing.period_ns
+    if period is None:
+        return slop_ns
+    window = max(slop_ns, round(period_fraction * period))
+    return min(window, period // 2) if timing.period_measured else window
+
+
 @dataclass
 class FrameSet:
     """One synchronised set of camera views, one capture of the rig.
@@ -571,11 +582,7 @@ class FrameSynchronizer:
         measured: a wider window would put two captures of a fast camera (a
         100 fps rig and the 10 ms default slop) into one set.
         """
-        period = self.timing.period_ns
-        if period is None:
-            return self.slop_ns
-        window = max(self.slop_ns, round(self.slop_period_fraction * period))
-        return min(window, period // 2) if self.timing.period_measured else window
+        return capture_window_ns(self.timing, self.slop_ns, self.slop_period_fraction)
 
     def buffered(self) -> dict[str, int]:
         """Messages waiting per camera."""
