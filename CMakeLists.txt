@@ -11,6 +11,7 @@ option(MUPPET3D_INTERFACES_ONLY
 find_package(ament_cmake REQUIRED)
 find_package(ament_cmake_python REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
+find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 
@@ -21,10 +22,12 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/AnimalPose3D.msg"
   "msg/AnimalPose3DArray.msg"
   "msg/IdentityBinding.msg"
+  "msg/IdentityEvent.msg"
   "msg/IdentityTable.msg"
+  "msg/PredictedPose3DArray.msg"
   "msg/CameraCalibration.msg"
   "msg/RigCalibration.msg"
-  DEPENDENCIES std_msgs geometry_msgs
+  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )
 
 if(NOT MUPPET3D_INTERFACES_ONLY)

@@ -15,6 +15,7 @@ from muppet3d_ros.bag.reader import BagError, BagReader
 from muppet3d_ros.bag.split_writer import SplitBagWriter
 from muppet3d_ros.bag.typestore import make_typestore
 from muppet3d_ros.bag.writer import BagWriter
+from muppet3d_ros.core.keypoints import PIGEON
 
 TS = make_typestore()
 String = TS.types["std_msgs/msg/String"]
@@ -199,3 +200,52 @@ def test_bags_of_the_earlier_package_name_and_field_set_still_decode(tmp_path: P
     with BagReader(tmp_path / "old") as reader:
         decoded = reader.decode(next(reader.messages()))
     assert decoded.header.stamp.sec == 7 and list(decoded.cameras) == ["cam0"]
+
+
+# AnimalPose3D as recorded before the masks, velocities and head: NaN marks what is missing.
+_MASKLESS_ANIMAL = """int64 id
+uint8 state
+geometry_msgs/Point[] keypoints
+float32[] confidence
+uint8[] num_views
+float32 reprojection_error
+"""
+
+
+def test_poses_recorded_before_the_masks_read_with_nan(tmp_path: Path) -> None:
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from muppet3d_ros.bag.typestore import find_msg_dir
+    from muppet3d_ros.eval.recorded import read_recorded_poses
+
+    old = get_typestore(Stores.ROS2_JAZZY)
+    old.register(get_types_from_msg(_MASKLESS_ANIMAL, "muppet3d_ros/msg/AnimalPose3D"))
+    array = (find_msg_dir() / "AnimalPose3DArray.msg").read_text()
+    old.register(get_types_from_msg(array, "muppet3d_ros/msg/AnimalPose3DArray"))
+    T = old.types
+    keypoints = [T["geometry_msgs/msg/Point"](x=0.1 * i, y=0.0, z=0.2) for i in range(9)]
+    keypoints[4] = T["geometry_msgs/msg/Point"](x=np.nan, y=np.nan, z=np.nan)
+    animal = T["muppet3d_ros/msg/AnimalPose3D"](
+        id=3,
+        state=1,
+        keypoints=keypoints,
+        confidence=np.full(9, 0.5, np.float32),
+        num_views=np.array([3, 2, 2, 3, 0, 4, 4, 2, 2], np.uint8),
+        reprojection_error=np.float32("nan"),
+    )
+    msg = T["muppet3d_ros/msg/AnimalPose3DArray"](
+        header=T["std_msgs/msg/Header"](
+            stamp=T["builtin_interfaces/msg/Time"](sec=7, nanosec=5), frame_id="world"
+        ),
+        keypoint_names=list(PIGEON.keypoints),
+        cameras=["cam0"],
+        animals=[animal],
+        frame_sets_shed=0,
+    )
+    with BagWriter(tmp_path / "old", old) as writer:
+        writer.add_topic("/muppet3d/poses", "muppet3d_ros/msg/AnimalPose3DArray")
+        writer.write("/muppet3d/poses", 1, msg)
+    (poses,) = read_recorded_poses(tmp_path / "old")
+    assert poses.ids.tolist() == [3] and poses.num_views[0].tolist() == [3, 2, 2, 3, 0, 4, 4, 2, 2]
+    assert np.isnan(poses.keypoints[0, 4]).all() and np.isfinite(poses.keypoints[0, 5]).all()
+    assert poses.keypoints[0, 5, 0] == pytest.approx(0.5) and np.isnan(poses.reproj_error[0])

@@ -19,6 +19,7 @@ from muppet3d_ros.io.errors import InputError
 from muppet3d_ros.io.poses import STATE_UNKNOWN, load_poses
 from muppet3d_ros.io.poses_csv import read_poses_csv, write_poses_csv
 from muppet3d_ros.io.poses_nwb import write_poses_nwb
+from muppet3d_ros.messages import AnimalPoses, animal_pose_msgs
 from muppet3d_ros.sim.export import GT_POSES_TOPIC, export
 from muppet3d_ros.sim.scenario import Scenario
 from muppet3d_ros.sim.sequence import generate
@@ -44,23 +45,22 @@ def _mouse_poses_bag(path: Path, frames: int = 4) -> tuple[np.ndarray, list[int]
     kp[1, 0, 4] = np.nan
     stamps = [1_700_000_000_123_456_789 + f * 33_333_333 for f in range(frames)]
     b = MessageBuilder()
-    point, animal = b.T["geometry_msgs/msg/Point"], b.T["muppet3d_ros/msg/AnimalPose3D"]
+    k = skeleton.num_keypoints
     with BagWriter(path, b.ts) as bag:
         bag.add_topic("/muppet3d/poses", "muppet3d_ros/msg/AnimalPose3DArray")
         for f, stamp in enumerate(stamps):
-            animals = [
-                animal(
-                    id=int(7 + a),
-                    state=int(a + 1),
-                    keypoints=[
-                        point(x=float(x), y=float(y), z=float(z)) for x, y, z in kp[f, a][order]
-                    ],
-                    confidence=np.where(np.isnan(kp[f, a, order, 0]), 0, 0.8).astype(np.float32),
-                    num_views=np.full(skeleton.num_keypoints, 3, np.uint8),
-                    reprojection_error=1.0,
-                )
-                for a in range(2)
-            ]
+            poses = AnimalPoses(
+                ids=np.array([7, 8]),
+                state=np.array([1, 2], np.uint8),
+                keypoints=kp[f][:, order],
+                confidence=np.where(np.isnan(kp[f][:, order, 0]), 0, 0.8),
+                num_views=np.full((2, k), 3),
+                reproj_error=np.ones(2),
+                velocity=np.full((2, k, 3), np.nan),
+                position_std=np.full((2, k), np.nan),
+                age_s=np.zeros(2),
+            )
+            animals = animal_pose_msgs(poses, b.pose_types)
             msg = b.T["muppet3d_ros/msg/AnimalPose3DArray"](
                 header=b.header(stamp, "world"),
                 keypoint_names=[skeleton.keypoints[i] for i in order],

@@ -49,7 +49,7 @@ def output() -> FusionOutput:
     )
 
 
-def test_poses_keep_nan_names_states_and_stamp():
+def test_poses_mask_what_is_missing_and_keep_names_states_and_stamp():
     msg = poses_to_msg(output(), "world", ["cam0", "cam1", "cam2"])
     assert msg.header.stamp.sec == 12 and msg.header.stamp.nanosec == 345
     assert msg.header.frame_id == "world"
@@ -66,9 +66,13 @@ def test_poses_keep_nan_names_states_and_stamp():
         AnimalPose3D.STATE_COASTING,
     )
     assert math.isclose(a.keypoints[1].y, 0.04) and math.isclose(a.reprojection_error, 1.25)
-    assert math.isnan(b.keypoints[TAIL].x) and math.isnan(b.keypoints[TAIL].z)
+    assert not b.valid[TAIL] and b.valid[0] and all(a.valid)
+    assert (b.keypoints[TAIL].x, b.keypoints[TAIL].z) == (0.0, 0.0)
     assert b.confidence[TAIL] == 0.0 and b.num_views[TAIL] == 0 and b.num_views[0] == 3
-    assert math.isnan(b.reprojection_error)
+    assert a.has_reprojection_error and not b.has_reprojection_error
+    assert b.reprojection_error == 0.0
+    # No filters in this output: no motion to report, masked as missing.
+    assert all(v.x == 0.0 for v in a.velocities) and all(s == 0.0 for s in a.position_std)
 
 
 def test_identity_table_parallel_to_camera_names():
@@ -79,7 +83,8 @@ def test_identity_table_parallel_to_camera_names():
     assert msg.camera_names == ["cam0", "cam1", "cam2", "cam3"] and msg.events == out.events
     first, second = msg.identities
     assert first.global_id == 3 and list(first.track_ids) == [17, -1, 4, -1]
-    assert first.costs[0] == 1.5 and math.isnan(first.costs[1]) and math.isnan(first.costs[3])
+    assert first.costs[0] == 1.5 and list(first.cost_valid) == [True, False, True, False]
+    assert first.costs[1] == 0.0 and [e.code for e in msg.event_codes] == [0]
     assert math.isclose(first.confidence, 0.8, rel_tol=1e-6)
     assert list(second.track_ids) == [-1, 2, -1, -1]
 

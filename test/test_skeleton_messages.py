@@ -114,7 +114,7 @@ class _Output:
 
 def test_poses_and_markers_carry_the_skeletons_names_edges_and_size() -> None:
     out = _Output()
-    poses = poses_to_msg(out, "world", ["back", "mid"], MOUSE.keypoints)
+    poses = poses_to_msg(out, "world", ["back", "mid"], MOUSE)
     assert list(poses.keypoint_names) == list(MOUSE.keypoints)
     assert all(len(a.keypoints) == MOUSE.num_keypoints for a in poses.animals)
     markers = {(m.ns, m.id): m for m in markers_to_msg(out, "world", skeleton=MOUSE).markers}

@@ -5,7 +5,8 @@ image or :class:`~muppet3d_ros.core.detections.Detections` into the messages
 the simulator's and the importer's bags carry, so both write the same topics
 the same way: ``muppet3d_ros/RigCalibration``, ``tf2_msgs/TFMessage`` (world ->
 every optical frame), ``sensor_msgs/CameraInfo``, ``sensor_msgs/CompressedImage``
-(JPEG), ``sensor_msgs/Image`` (bgr8) and ``muppet3d_ros/Detection2DArray``.
+(JPEG), ``sensor_msgs/Image`` (bgr8), ``muppet3d_ros/Detection2DArray`` and
+``muppet3d_ros/AnimalPose3DArray``.
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ from scipy.spatial.transform import Rotation
 from muppet3d_ros.bag.typestore import make_typestore
 from muppet3d_ros.core.camera import Camera, Rig
 from muppet3d_ros.core.detections import Detections
-from muppet3d_ros.messages import ns_to_stamp
+from muppet3d_ros.core.keypoints import Skeleton
+from muppet3d_ros.messages import AnimalPoses, PoseTypes, animal_pose_msgs, ns_to_stamp
 
 CALIBRATION_TOPIC = "/muppet3d/calibration"
 TF_STATIC_TOPIC = "/tf_static"
@@ -52,6 +54,18 @@ class MessageBuilder:
         self.jpeg_quality = jpeg_quality
         self.ts = typestore if typestore is not None else make_typestore()
         self.T = self.ts.types
+        self.pose_types = PoseTypes(
+            *(
+                self.T[f"{package}/msg/{name}"]
+                for package, name in (
+                    ("muppet3d_ros", "AnimalPose3D"),
+                    ("geometry_msgs", "Point"),
+                    ("geometry_msgs", "Vector3"),
+                    ("geometry_msgs", "Pose"),
+                    ("geometry_msgs", "Quaternion"),
+                )
+            )
+        )
 
     def header(self, stamp_ns: int, frame_id: str) -> Any:
         stamp = ns_to_stamp(stamp_ns, self.T["builtin_interfaces/msg/Time"])
@@ -164,4 +178,22 @@ class MessageBuilder:
             image_height=det.image_size[1],
             keypoint_names=list(det.keypoint_names),
             detections=items,
+        )
+
+    def poses(
+        self,
+        stamp_ns: int,
+        frame_id: str,
+        cameras: list[str],
+        poses: AnimalPoses,
+        skeleton: Skeleton,
+        head: bool = True,
+    ) -> Any:
+        """An AnimalPose3DArray of ``poses`` in ``skeleton``'s order (``head``: with head poses)."""
+        return self.T["muppet3d_ros/msg/AnimalPose3DArray"](
+            header=self.header(stamp_ns, frame_id),
+            keypoint_names=list(skeleton.keypoints),
+            cameras=list(cameras),
+            animals=animal_pose_msgs(poses, self.pose_types, skeleton if head else None),
+            frame_sets_shed=0,
         )

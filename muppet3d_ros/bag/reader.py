@@ -162,7 +162,7 @@ class BagReader:
     def decode(self, message: BagMessage) -> Any:
         """Deserialise one message with the project typestore."""
         store = self._typestore if self._typestore is not None else make_typestore()
-        if message.msgtype in store.fielddefs:
+        if message.msgtype in store.fielddefs and not self._redefined(message, store):
             try:
                 return store.deserialize_cdr(message.data, message.msgtype)
             except SerdeError:
@@ -176,6 +176,24 @@ class BagReader:
                 f"type {message.msgtype} of {message.topic} cannot be decoded with the "
                 f"project's types nor with the bag's own definition: {exc}"
             ) from exc
+
+    def _redefined(self, message: BagMessage, store: Typestore) -> bool:
+        """Whether the bag recorded ``message``'s type with a definition other than ``store``'s.
+
+        Data of another layout can deserialise without an error into wrong
+        values, so the recorded definition's hash decides (cached per topic).
+        """
+        cache = self.__dict__.setdefault("_redefined_topics", {})
+        if message.topic not in cache:
+            info = self.topics[message.topic]
+            recorded = info.rihs01 if info.rihs01.startswith("RIHS01_") else ""
+            if not recorded and info.msgdef and info.msgdef_format == "ros2msg":
+                try:
+                    recorded = self._recorded_store(message).hash_rihs01(message.msgtype)
+                except Exception:  # a definition rosbags cannot parse: try the project's
+                    recorded = ""
+            cache[message.topic] = bool(recorded) and recorded != store.hash_rihs01(message.msgtype)
+        return cache[message.topic]
 
     def _recorded_store(self, message: BagMessage) -> Typestore:
         """A typestore with ``message``'s type as the bag recorded it (cached per topic)."""

@@ -23,6 +23,11 @@ rejected and the keypoint is predicted instead. A keypoint gated
 trusts more than the motion model, is re-initialised at the measurement, so
 the filter cannot lock onto a stale position. Keypoints without a measurement coast
 on the prediction for up to ``max_coast_s``; after that they are NaN.
+
+:meth:`PoseFilterBank.snapshot` copies the filters' state (positions,
+velocities, covariances, when each keypoint was last measured) so that a
+consumer can predict every keypoint to any later instant
+(:mod:`~muppet3d_ros.core.predict`) without stepping the filters.
 """
 
 from __future__ import annotations
@@ -103,6 +108,48 @@ class SmoothingConfig:
         if self.gate_probability == 0:
             return np.inf
         return float(chdtri(3, 1.0 - self.gate_probability))  # chi-square quantile, 3 dof
+
+
+def white_acceleration_noise(dt: float, q: float) -> tuple[float, float, float]:
+    """``Q``'s terms ``(q00, q01, q11)`` over ``dt`` seconds for acceleration variance ``q``."""
+    return q * dt**4 / 4.0, q * dt**3 / 2.0, q * dt * dt
+
+
+def propagated_covariance(
+    P00: np.ndarray,
+    P01: np.ndarray,
+    P11: np.ndarray,
+    dt: np.ndarray | float,
+    q00: np.ndarray | float,
+    q01: np.ndarray | float,
+    q11: np.ndarray | float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``F P F^T + Q`` of the constant-velocity model, term by term."""
+    return (
+        P00 + 2.0 * dt * P01 + dt * dt * P11 + q00,
+        P01 + dt * P11 + q01,
+        P11 + q11,
+    )
+
+
+@dataclass(frozen=True)
+class FilterSnapshot:
+    """The filters of a :class:`PoseFilterBank` at one instant, copied (row ``b``: ``ids[b]``).
+
+    Unknown keypoints hold NaN in ``x``, ``v`` and the covariance terms.
+    """
+
+    ids: np.ndarray  # (B,) identities, ascending
+    stamp_ns: np.ndarray  # (B,) each filter's time
+    x: np.ndarray  # (B, K, 3) positions (m)
+    v: np.ndarray  # (B, K, 3) velocities (m/s)
+    P00: np.ndarray  # (B, K) position variance per axis (m^2)
+    P01: np.ndarray  # (B, K) position-velocity covariance
+    P11: np.ndarray  # (B, K) velocity variance (m^2/s^2)
+    last_measured_ns: np.ndarray  # (B, K) when each keypoint was last measured
+    known: np.ndarray  # (B, K) whether the keypoint has an estimate
+    accel_std: float  # the process noise the filters run with (m/s^2)
+    max_coast_s: float  # a keypoint unmeasured for longer is forgotten
 
 
 class PoseFilterBank:
@@ -304,6 +351,22 @@ class PoseFilterBank:
         self.updated, self.gated = updated, gated
         return self.x.copy()
 
+    def snapshot(self) -> FilterSnapshot:
+        """A copy of every filter's state now (see :class:`FilterSnapshot`)."""
+        return FilterSnapshot(
+            ids=self.ids.copy(),
+            stamp_ns=self.stamp_ns.copy(),
+            x=self.x.copy(),
+            v=self.v.copy(),
+            P00=self.P00.copy(),
+            P01=self.P01.copy(),
+            P11=self.P11.copy(),
+            last_measured_ns=self.last_measured_ns.copy(),
+            known=self.known.copy(),
+            accel_std=self.config.accel_std,
+            max_coast_s=self.config.max_coast_s,
+        )
+
     def _forget(self, which: np.ndarray) -> None:
         # Unknown keypoints hold NaN state, so outputs need no masking.
         self.known &= ~which
@@ -326,10 +389,13 @@ class PoseFilterBank:
             dt = (stamp_ns - prev) * 1e-9
             sel = rows & (self.stamp_ns == prev)
             dts[sel] = dt
-            q00[sel], q01[sel], q11[sel] = q * dt**4 / 4.0, q * dt**3 / 2.0, q * dt * dt
+            q00[sel], q01[sel], q11[sel] = white_acceleration_noise(dt, q)
         dt, m = dts[:, None], rows[:, None]
         P00, P01, P11 = self.P00, self.P01, self.P11
         self.x = np.where(m[..., None], self.x + dt[..., None] * self.v, self.x)
-        self.P00 = np.where(m, P00 + 2.0 * dt * P01 + dt * dt * P11 + q00[:, None], P00)
-        self.P01 = np.where(m, P01 + dt * P11 + q01[:, None], P01)
-        self.P11 = np.where(m, P11 + q11[:, None], P11)
+        n00, n01, n11 = propagated_covariance(
+            P00, P01, P11, dt, q00[:, None], q01[:, None], q11[:, None]
+        )
+        self.P00 = np.where(m, n00, P00)
+        self.P01 = np.where(m, n01, P01)
+        self.P11 = np.where(m, n11, P11)

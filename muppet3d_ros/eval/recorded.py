@@ -9,6 +9,7 @@ import numpy as np
 
 from ..bag.reader import BagReader
 from ..core.keypoints import PIGEON, Skeleton
+from ..messages import animal_poses_from_msgs
 
 POSES_TOPIC = "/muppet3d/poses"
 
@@ -45,26 +46,17 @@ def read_recorded_poses(
         for message in reader.messages(topics=[topic]):
             msg = reader.decode(message)
             index = skeleton.reorder_index(list(msg.keypoint_names))
-            animals = msg.animals
-            kp = np.array(
-                [[(p.x, p.y, p.z) for p in a.keypoints] for a in animals], dtype=np.float64
-            ).reshape(len(animals), K, 3)
-            conf = np.array([a.confidence for a in animals], dtype=np.float64).reshape(
-                len(animals), K
-            )
-            views = np.array([a.num_views for a in animals], dtype=np.int64).reshape(
-                len(animals), K
-            )
+            poses = animal_poses_from_msgs(msg.animals, K, index)
             stamp = msg.header.stamp
             out.append(
                 RecordedPoses(
                     stamp_ns=int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec),
-                    ids=np.array([a.id for a in animals], dtype=np.int64),
-                    keypoints=kp[:, index],
-                    confidence=conf[:, index],
-                    num_views=views[:, index],
-                    state=np.array([a.state for a in animals], dtype=np.uint8),
-                    reproj_error=np.array([a.reprojection_error for a in animals], dtype=float),
+                    ids=poses.ids,
+                    keypoints=poses.keypoints,
+                    confidence=poses.confidence,
+                    num_views=poses.num_views,
+                    state=poses.state,
+                    reproj_error=poses.reproj_error,
                     received_ns=message.stamp_ns,
                     # Absent from poses recorded before the field existed.
                     frame_sets_shed=int(getattr(msg, "frame_sets_shed", 0)),

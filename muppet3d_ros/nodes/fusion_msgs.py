@@ -15,13 +15,22 @@ from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Duration
-from geometry_msgs.msg import Point
+from geometry_msgs.msg import Point, Pose, Quaternion, Vector3
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
-from muppet3d_ros.msg import AnimalPose3D, AnimalPose3DArray, IdentityBinding, IdentityTable
+from muppet3d_ros.msg import (
+    AnimalPose3D,
+    AnimalPose3DArray,
+    IdentityBinding,
+    IdentityEvent,
+    IdentityTable,
+    PredictedPose3DArray,
+)
 
 from ..core.keypoints import PIGEON, Skeleton
+from ..core.predict import Prediction, predict_to
+from ..messages import AnimalPoses, PoseTypes, animal_pose_msgs
 from .common import ns_to_stamp
 
 TRACK_UNBOUND = -1
@@ -36,49 +45,81 @@ def make_header(stamp_ns: int, frame_id: str) -> Header:
     return Header(stamp=ns_to_stamp(stamp_ns), frame_id=frame_id)
 
 
+_POSE_TYPES = PoseTypes(AnimalPose3D, Point, Vector3, Pose, Quaternion)
+
+
+def _animal_poses(output: Any, at: Prediction | None) -> AnimalPoses:
+    """The output's animals; velocities, stds and ages from its filters, or from ``at``."""
+    m = len(np.asarray(output.ids))
+    keypoints = np.asarray(output.keypoints, dtype=np.float64)
+    motion = getattr(output, "motion", None)  # outputs of other sources carry no filters
+    if at is None and motion is not None:
+        at = predict_to(motion, output.stamp_ns)
+    if at is None:  # an output that carries no filters: no motion to report
+        velocity = np.full_like(keypoints, np.nan)
+        std = np.full(keypoints.shape[:2], np.nan)
+        age = np.full(m, np.nan)
+    else:
+        velocity, std, age = at.velocity, at.position_std, at.age_s
+        if at.stamp_ns != output.stamp_ns:
+            keypoints = at.keypoints
+    return AnimalPoses(
+        ids=np.asarray(output.ids),
+        state=np.asarray(output.state),
+        keypoints=keypoints,
+        confidence=output.confidence,
+        num_views=output.num_views,
+        reproj_error=output.reproj_error,
+        velocity=velocity,
+        position_std=std,
+        age_s=age,
+    )
+
+
+def _up(output: Any) -> np.ndarray | None:
+    world = getattr(output, "world", None)
+    return None if world is None else world.up
+
+
 def poses_to_msg(
     output: Any,
     frame_id: str,
     cameras: Sequence[str],
-    keypoint_names: Sequence[str] = PIGEON.keypoints,
+    skeleton: Skeleton = PIGEON,
 ) -> AnimalPose3DArray:
     """The fused animals of one frame set as an ``AnimalPose3DArray``.
 
     Args:
         output: a ``FusionOutput`` (``stamp_ns``, ``ids``, ``keypoints``,
-            ``confidence``, ``num_views``, ``reproj_error``, ``state``).
+            ``confidence``, ``num_views``, ``reproj_error``, ``state``; ``motion``
+            gives the velocities and stds, ``world`` the up axis of the head pose).
         frame_id: the world frame.
         cameras: cameras whose views were in the frame set.
-        keypoint_names: order of the keypoints (the fusion's skeleton's).
+        skeleton: the fusion's skeleton: keypoint order and head.
     """
     msg = AnimalPose3DArray()
     msg.header = make_header(output.stamp_ns, frame_id)
-    msg.keypoint_names = list(keypoint_names)
+    msg.keypoint_names = list(skeleton.keypoints)
     msg.cameras = list(cameras)
-    kps = np.asarray(output.keypoints, dtype=np.float64).tolist()
-    conf = np.nan_to_num(np.asarray(output.confidence, dtype=np.float64), nan=0.0)
-    conf = np.clip(conf, 0.0, 1.0).astype(np.float32)
-    views = np.clip(np.asarray(output.num_views), 0, 255).astype(np.uint8)
-    reproj = np.asarray(output.reproj_error, dtype=np.float32).tolist()
-    msg.animals = [
-        AnimalPose3D(
-            id=int(ident),
-            state=int(state),
-            keypoints=[Point(x=p[0], y=p[1], z=p[2]) for p in kp],
-            confidence=c,
-            num_views=v,
-            reprojection_error=e,
-        )
-        for ident, state, kp, c, v, e in zip(
-            np.asarray(output.ids).tolist(),
-            np.asarray(output.state).tolist(),
-            kps,
-            conf,
-            views,
-            reproj,
-            strict=True,
-        )
-    ]
+    msg.animals = animal_pose_msgs(_animal_poses(output, None), _POSE_TYPES, skeleton, _up(output))
+    return msg
+
+
+def predicted_to_msg(
+    output: Any,
+    stamp_ns: int,
+    horizon_s: float,
+    frame_id: str,
+    skeleton: Skeleton = PIGEON,
+) -> PredictedPose3DArray:
+    """The animals of ``output`` (a ``FusionOutput`` with ``motion``) predicted to ``stamp_ns``."""
+    msg = PredictedPose3DArray()
+    msg.header = make_header(stamp_ns, frame_id)
+    msg.horizon_s = float(horizon_s)
+    msg.source_stamp = ns_to_stamp(output.stamp_ns)
+    msg.keypoint_names = list(skeleton.keypoints)
+    at = predict_to(output.motion, stamp_ns)
+    msg.animals = animal_pose_msgs(_animal_poses(output, at), _POSE_TYPES, skeleton, _up(output))
     return msg
 
 
@@ -89,23 +130,37 @@ def identity_table_to_msg(
     camera_names: Sequence[str],
     events: Sequence[str] = (),
 ) -> IdentityTable:
-    """The identity table as an ``IdentityTable`` (unbound cameras: track -1, cost NaN)."""
+    """The identity table as an ``IdentityTable``.
+
+    Unbound cameras: track -1, cost 0 with ``cost_valid`` false. Each event's
+    kind and identities go beside its text where it is an
+    :class:`~muppet3d_ros.core.identity_events.IdentityEvent` (OTHER, none, for plain text).
+    """
     msg = IdentityTable()
     msg.header = make_header(stamp_ns, frame_id)
     msg.camera_names = list(camera_names)
-    msg.events = list(events)
+    msg.events = [str(e) for e in events]
+    msg.event_codes = [
+        IdentityEvent(
+            code=int(getattr(e, "kind", IdentityEvent.OTHER)),
+            ids=[int(i) for i in getattr(e, "ids", ())],
+        )
+        for e in events
+    ]
     for ident, entry in sorted(table.items()):
         tracks = entry.get("tracks", {})
         costs = entry.get("costs", {})
+        cost = np.array(
+            [float(costs.get(c, np.nan)) if c in tracks else np.nan for c in camera_names]
+        )
+        known = np.isfinite(cost)
         msg.identities.append(
             IdentityBinding(
                 global_id=int(ident),
                 track_ids=[int(tracks.get(c, TRACK_UNBOUND)) for c in camera_names],
-                costs=[
-                    float(costs.get(c, np.nan)) if c in tracks else float("nan")
-                    for c in camera_names
-                ],
-                confidence=float(np.clip(entry.get("confidence", 0.0), 0.0, 1.0)),
+                costs=np.where(known, cost, 0.0).astype(np.float32),
+                cost_valid=known.tolist(),
+                confidence=float(np.nan_to_num(np.clip(entry.get("confidence", 0.0), 0.0, 1.0))),
             )
         )
     return msg

@@ -13,6 +13,11 @@ Topics (relative, so the node can live in a namespace):
     ``<cam>/camera_info`` (sub, ``sensor_msgs/CameraInfo``): only for cameras the
     calibration file gives no ``K``; nothing is fused before every such camera's arrives.
     ``muppet3d/poses`` (pub, ``AnimalPose3DArray``): header stamp = frame-set stamp.
+    ``muppet3d/predicted`` (pub, ``PredictedPose3DArray``, depth 1): every identity of
+    the newest frame set predicted by its filter to the publish time plus
+    ``prediction.horizon_s``, at ``prediction.rate_hz`` whatever the cameras' rate
+    (0: not published). The stamps must be on the node's clock (``use_sim_time``
+    with a bag's ``/clock``): a prediction to a far-off "now" has nothing left.
     ``muppet3d/identities`` (pub, latched ``IdentityTable``): whenever the table changes.
     ``muppet3d/markers`` (pub, ``visualization_msgs/MarkerArray``).
     ``/tf_static`` (pub, latched ``tf2_msgs/TFMessage``): ``<world_frame> ->
@@ -23,7 +28,8 @@ Parameters: ``cameras``, ``calibration``, ``calibration_unit_scale``, ``world_fr
 ``skeleton`` (a shipped skeleton's name or a skeleton YAML path; tracks are reordered
 from the names they carry to it, the poses carry its names and the markers its
 edges), ``mode`` (overrides ``algorithm.identity.mode`` when set), ``publish_tf``,
-``sync.*`` (see :class:`~muppet3d_ros.core.sync.FrameSynchronizer`), ``marker_lifetime_s``,
+``sync.*`` (see :class:`~muppet3d_ros.core.sync.FrameSynchronizer`), ``prediction.*``,
+``marker_lifetime_s``,
 ``tracks_reliability``, ``queue_depth`` and ``algorithm.*`` (every field of
 :class:`~muppet3d_ros.core.fusion.FusionConfig`, e.g. ``algorithm.smoothing.accel_std``;
 ``algorithm.world.up`` and ``algorithm.world.floor_m`` give the world frame's up axis
@@ -54,6 +60,7 @@ from muppet3d_ros.msg import (
     AnimalPose3DArray,
     Detection2DArray,
     IdentityTable,
+    PredictedPose3DArray,
     RigCalibration,
 )
 
@@ -66,7 +73,7 @@ from ..core.calibration import (
 from ..core.calibration_health import calibration_problems
 from ..core.camera import Rig
 from ..core.detections import Detections
-from ..core.fusion import Fusion, FusionConfig, fixed_once_running, flat_fields
+from ..core.fusion import Fusion, FusionConfig, FusionOutput, fixed_once_running, flat_fields
 from ..core.sync import SYNC_DEFAULTS, FrameSet, synchronizer
 from ..messages import detections_from_msg, in_skeleton_order, stamp_to_ns
 from .common import (
@@ -79,7 +86,7 @@ from .common import (
     skeleton_param,
     subscribe,
 )
-from .fusion_msgs import identity_table_to_msg, markers_to_msg, poses_to_msg
+from .fusion_msgs import identity_table_to_msg, markers_to_msg, poses_to_msg, predicted_to_msg
 from .keypoint_order import KeypointOrderCheck
 from .local_link import LocalLink
 from .tf import rig_transforms
@@ -243,6 +250,7 @@ class FusionNode(Node):
         self.calibration_timer = self.create_timer(NO_CALIBRATION_WARN_S, self._warn_no_calibration)
         self._unknown_topics: set[str] = set()
         self.graph_timer = self.create_timer(UNKNOWN_TOPICS_PERIOD_S, self._check_unknown_tracks)
+        self._setup_prediction()
         self.get_logger().info(
             f"fusing {self.tracks_topics} -> {self.poses_pub.topic_name}; "
             f"mode={self.config.identity.mode}, sync {sync}"
@@ -464,6 +472,7 @@ class FusionNode(Node):
     def _publish_reset(self, reason: str) -> None:
         """Say on the latched identity table that every identity ended."""
         assert self.fusion is not None
+        self._newest_output = None  # nothing left to predict
         self.table_pub.publish(
             identity_table_to_msg(
                 self.fusion.identity.table(),
@@ -473,6 +482,39 @@ class FusionNode(Node):
                 [f"{reason}: all identities reset"],
             )
         )
+
+    # --------------------------------------------------------- prediction
+
+    def _setup_prediction(self) -> None:
+        """The predicted stream: its own timer, so its rate is not the cameras'."""
+        p = self._param
+        rate_hz = float(p("prediction.rate_hz", 100.0, "predicted poses per second; 0: none"))
+        self.prediction_horizon_s = float(
+            p("prediction.horizon_s", 0.0, "predict this far past the publish time (s)")
+        )
+        if rate_hz < 0 or not abs(self.prediction_horizon_s) < 1.0:
+            raise StartupError(
+                f"prediction.rate_hz={rate_hz} must be >= 0 and prediction.horizon_s="
+                f"{self.prediction_horizon_s} within (-1, 1) s (a display's latency)"
+            )
+        self._newest_output: FusionOutput | None = None
+        self.predicted_pub = self.create_publisher(PredictedPose3DArray, "muppet3d/predicted", 1)
+        if rate_hz > 0:
+            self.prediction_timer = self.create_timer(1.0 / rate_hz, self._publish_prediction)
+
+    def _publish_prediction(self) -> None:
+        out = self._newest_output
+        if out is None or out.motion is None:
+            return
+        start = time.perf_counter()
+        stamp_ns = self._now_ns() + round(self.prediction_horizon_s * 1e9)
+        self.predicted_pub.publish(
+            predicted_to_msg(
+                out, stamp_ns, self.prediction_horizon_s, self.world_frame, self.skeleton
+            )
+        )
+        self.diagnostics.tick("predicted")
+        self.diagnostics.latency("prediction", time.perf_counter() - start)
 
     # ------------------------------------------------------------ runtime
 
@@ -620,11 +662,12 @@ class FusionNode(Node):
             for problem in out.problems:
                 self.diagnostics.count("fusion/problems")
                 self._warn("fusion", problem)
-            msg = poses_to_msg(out, self.world_frame, list(fs.views), self.skeleton.keypoints)
+            msg = poses_to_msg(out, self.world_frame, list(fs.views), self.skeleton)
             msg.frame_sets_shed = self._shed_since_publish
             self._shed_since_publish = 0
             self._newest_emitted_ns = max(self._newest_emitted_ns, fs.stamp_ns)
             self.poses_pub.publish(msg)
+            self._newest_output = out
             self.markers_pub.publish(
                 markers_to_msg(
                     out, self.world_frame, self.marker_lifetime_s, skeleton=self.skeleton

@@ -61,7 +61,8 @@ from muppet3d_ros.bag.messages import (
 )
 from muppet3d_ros.bag.writer import BagWriter
 from muppet3d_ros.core.calibration import save_calibration
-from muppet3d_ros.core.keypoints import BOTTOM_KEEL, KEYPOINT_NAMES
+from muppet3d_ros.core.keypoints import BOTTOM_KEEL, KEYPOINT_NAMES, PIGEON
+from muppet3d_ros.messages import AnimalPoses
 from muppet3d_ros.sim.noise import DetectionNoise, frame_rng, noisy_detections
 from muppet3d_ros.sim.render import Renderer
 from muppet3d_ros.sim.sequence import SimSequence
@@ -71,28 +72,23 @@ GT_POSES_TOPIC = "/ground_truth/poses"
 
 
 def _gt_poses(msgs: MessageBuilder, seq: SimSequence, t: int) -> Any:
-    """The ground-truth AnimalPose3DArray of frame ``t``."""
-    pt, ap = msgs.T["geometry_msgs/msg/Point"], msgs.T["muppet3d_ros/msg/AnimalPose3D"]
+    """The ground-truth AnimalPose3DArray of frame ``t`` (no filter: no velocity, std or head)."""
     views = (seq.visibility[t] == VISIBLE) & seq.camera_active[t][:, None, None]
-    n_views = views.sum(axis=0).astype(np.uint8)  # (A, 9)
-    animals = [
-        ap(
-            id=int(seq.ids[a]),
-            state=1,
-            keypoints=[pt(x=float(x), y=float(y), z=float(z)) for x, y, z in seq.poses3d[t, a]],
-            confidence=np.ones(len(KEYPOINT_NAMES), np.float32),
-            num_views=n_views[a].copy(),
-            reprojection_error=0.0,
-        )
-        for a in np.flatnonzero(seq.present[t])
-    ]
-    return msgs.T["muppet3d_ros/msg/AnimalPose3DArray"](
-        header=msgs.header(seq.stamps_ns[t], seq.rig.world_frame),
-        keypoint_names=list(KEYPOINT_NAMES),
-        cameras=[c for c, on in zip(seq.rig.names, seq.camera_active[t], strict=True) if on],
-        animals=animals,
-        frame_sets_shed=0,
+    present = np.flatnonzero(seq.present[t])
+    n, k = len(present), len(KEYPOINT_NAMES)
+    poses = AnimalPoses(
+        ids=seq.ids[present],
+        state=np.ones(n, np.uint8),
+        keypoints=seq.poses3d[t, present],
+        confidence=np.ones((n, k)),
+        num_views=views.sum(axis=0)[present],
+        reproj_error=np.zeros(n),
+        velocity=np.full((n, k, 3), np.nan),
+        position_std=np.full((n, k), np.nan),
+        age_s=np.zeros(n),
     )
+    cameras = [c for c, on in zip(seq.rig.names, seq.camera_active[t], strict=True) if on]
+    return msgs.poses(seq.stamps_ns[t], seq.rig.world_frame, cameras, poses, PIGEON, head=False)
 
 
 def write_bag(
