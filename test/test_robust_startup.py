@@ -35,6 +35,39 @@ def test_invalid_calibration_file(tmp_path):
     fails_fast("fusion_node", [*FUSION, "-p", f"calibration:={bad}"], "[ERROR]", str(bad))
 
 
+def test_a_start_up_error_reaches_rosout(tmp_path):
+    from rcl_interfaces.msg import Log
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    bad = tmp_path / "rig.yaml"
+    bad.write_text("world_frame: world\n")
+    rclpy.init()
+    node = rclpy.create_node("startup_rosout_probe")
+    logs: list[Log] = []
+    qos = QoSProfile(
+        depth=1000,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+    node.create_subscription(Log, "/rosout", logs.append, qos)
+    try:
+        proc = start("fusion_node", ["--ros-args", *FUSION, "-p", f"calibration:={bad}"])
+
+        def logged() -> bool:
+            return any(m.name == "fusion_node" and m.level == Log.ERROR for m in logs)
+
+        assert spin_until(node, lambda: logged() or proc.poll() is not None, timeout=60)
+        spin_until(node, logged, timeout=2.0)
+        out, _ = proc.communicate(timeout=30)
+        code = proc.returncode
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    assert code == 2, out
+    errors = [m.msg for m in logs if m.name == "fusion_node" and m.level == Log.ERROR]
+    assert errors and str(bad) in errors[0], (errors, out)
+
+
 def test_calibration_without_cameras(tmp_path):
     empty = tmp_path / "rig.yaml"
     empty.write_text("world_frame: world\n")

@@ -34,6 +34,10 @@ from ..core.keypoints import Skeleton, SkeletonError, load_skeleton, shipped_ske
 FRAMES_SHED_TOPIC = "/muppet3d/frames_shed"
 
 EXIT_STARTUP_ERROR = 2
+# How long a node that cannot start waits for a /rosout listener to match, and
+# then for its error to be delivered, before the process ends (s).
+ROSOUT_LINGER_S = 1.0
+ROSOUT_DELIVERY_S = 0.3
 # Longer than a healthy teardown takes here (well under 1 s), shorter than a
 # launch system's wait before it escalates to SIGTERM/SIGKILL (5 s each).
 TEARDOWN_TIMEOUT_S = 4.0
@@ -71,7 +75,7 @@ def run(node_factory: Callable[[], Node | Sequence[Node]], args: list[str] | Non
         executor = rclpy.get_global_executor()
         built = node_factory()
     except StartupError as exc:
-        print(f"[ERROR] {exc}", file=sys.stderr)
+        _log_startup_error(exc)
         rclpy.try_shutdown()
         return EXIT_STARTUP_ERROR
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -328,6 +332,34 @@ def queue_wait_ns(info: dict) -> int:
     """
     received = info.get("received_timestamp") or 0
     return max(0, time.time_ns() - received) if received > 0 else 0
+
+
+def _log_startup_error(exc: StartupError) -> None:
+    """Log ``exc`` through the logger of the node that raised it, so that it reaches
+    ``/rosout`` (rqt_console, a lab's log recorder) as well as the console.
+
+    The node is the innermost ``self`` of the traceback that is a Node: it was
+    being built, and its rcl node (with its /rosout publisher) still exists.
+    """
+    tb, node = exc.__traceback__, None
+    while tb is not None:
+        candidate = tb.tb_frame.f_locals.get("self")
+        node = candidate if isinstance(candidate, Node) else node
+        tb = tb.tb_next
+    if node is None:
+        print(f"[ERROR] {exc}", file=sys.stderr)
+        return
+    node.get_logger().error(str(exc))
+    # /rosout is reliable and transient-local: a listener that matches before this
+    # process ends still gets the message, one that matches after does not.
+    deadline = time.monotonic() + ROSOUT_LINGER_S
+    try:
+        while not node.count_subscribers("/rosout") and time.monotonic() < deadline:
+            time.sleep(0.05)
+        if node.count_subscribers("/rosout"):
+            time.sleep(ROSOUT_DELIVERY_S)
+    except KeyboardInterrupt:
+        pass  # asked to stop: the error is logged, the exit code still says it
 
 
 def served_cameras(node: Node) -> list[str]:
