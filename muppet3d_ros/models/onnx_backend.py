@@ -43,6 +43,9 @@ def make_session(model: Path | bytes, threads: int = DEFAULT_THREADS, device: st
     options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     options.log_severity_level = 3
+    # Idle pool threads sleep rather than spin: the cores are shared with the trackers,
+    # fusion and the image decoding.
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     available = ort.get_available_providers()
     wants_cuda = device.startswith("cuda") or (
         device == "auto" and "CUDAExecutionProvider" in available
