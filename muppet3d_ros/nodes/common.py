@@ -25,6 +25,7 @@ from rclpy.qos import (
     ReliabilityPolicy,
     qos_profile_sensor_data,
 )
+from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from .. import messages
 from ..core.keypoints import Skeleton, SkeletonError, load_skeleton, shipped_skeletons
@@ -34,6 +35,10 @@ from ..core.keypoints import Skeleton, SkeletonError, load_skeleton, shipped_ske
 FRAMES_SHED_TOPIC = "/muppet3d/frames_shed"
 
 EXIT_STARTUP_ERROR = 2
+#: rclpy's standard QoS parameters (``qos_overrides.<topic>.subscription.reliability``,
+#: ``...publisher.depth``, ...) on the graph's data links, applied over the profile
+#: a node asks for (ROS 2's "QoS overrides" convention, as rosbag2 and ros2 topic honour).
+QOS_OVERRIDES = QoSOverridingOptions.with_default_policies()
 # How long a node that cannot start waits for a /rosout listener to match, and
 # then for its error to be delivered, before the process ends (s).
 ROSOUT_LINGER_S = 1.0
@@ -321,7 +326,9 @@ def subscribe(
         else:
             callback(msg)
 
-    return node.create_subscription(msg_type, topic, handle, qos, event_callbacks=events)
+    return node.create_subscription(
+        msg_type, topic, handle, qos, event_callbacks=events, qos_overriding_options=QOS_OVERRIDES
+    )
 
 
 def queue_wait_ns(info: dict) -> int:

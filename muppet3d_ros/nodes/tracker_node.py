@@ -37,6 +37,7 @@ from ..core.detections import Detections
 from ..core.sort import CameraTracker, SortConfig
 from ..messages import detections_from_msg, in_skeleton_order
 from .common import (
+    QOS_OVERRIDES,
     Diagnostics,
     StartupError,
     qos_from_params,
@@ -90,7 +91,10 @@ class TrackerNode(Node):
         for cam in own:
             prefix = f"/{cam}/" if cam else ""
             self.publishers_by_camera[cam] = self.create_publisher(
-                Detection2DArray, f"{prefix}tracks", out_qos
+                Detection2DArray,
+                f"{prefix}tracks",
+                out_qos,
+                qos_overriding_options=QOS_OVERRIDES,
             )
             self.subscriptions_by_camera[cam] = subscribe(
                 self,
