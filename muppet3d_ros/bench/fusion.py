@@ -29,6 +29,7 @@ from muppet3d_ros.core.fusion import (
 )
 from muppet3d_ros.core.identity import MODES, IdentityConfig
 from muppet3d_ros.core.keypoints import BOTTOM_KEEL
+from muppet3d_ros.core.paper_sort import PaperSort
 from muppet3d_ros.core.sort import Sort, SortConfig
 from muppet3d_ros.core.sync import FrameSet
 from muppet3d_ros.eval.mot import Tracks, evaluate_mot3d
@@ -53,13 +54,18 @@ class SimRun:
     outputs: list[FusionOutput]
     step_ms: np.ndarray
     tracked: list[dict[str, Detections]] = field(repr=False, default_factory=list)
+    # Paper mode: the frame at which upstream's code would have stopped (None: it ran through).
+    upstream_fails_at: int | None = None
 
 
 def tracked_views(
-    seq: SimSequence, noise: DetectionNoise | None = None
+    seq: SimSequence,
+    noise: DetectionNoise | None = None,
+    tracker: Callable[[], Sort | PaperSort] = lambda: Sort(PAPER_SORT),
 ) -> list[dict[str, Detections]]:
-    """Detector output of every frame through one SORT per camera: ``[t] -> {camera: tracked}``."""
-    trackers = [Sort(PAPER_SORT) for _ in seq.rig]
+    """Detector output of every frame through one ``tracker()`` per camera:
+    ``[t] -> {camera: tracked}``."""
+    trackers = [tracker() for _ in seq.rig]
     out = []
     for t in range(seq.n_frames):
         views = {}
@@ -98,7 +104,8 @@ def run_scenario(
         t0 = time.perf_counter()
         outputs.append(fusion.step(frame_set))
         times.append(time.perf_counter() - t0)
-    return SimRun(seq, outputs, np.array(times) * 1e3, tracked)
+    failure = fusion.identity.paper_failure
+    return SimRun(seq, outputs, np.array(times) * 1e3, tracked, failure.frame if failure else None)
 
 
 def predicted_tracks(outputs: list[FusionOutput]) -> Tracks:
@@ -252,15 +259,22 @@ def run_bench(quick: bool) -> list[dict]:
     sc = Scenario(n_animals=10, duration_s=10.0 if quick else 60.0, seed=0)
     seq = generate(sc)
     tracked = tracked_views(seq)
+    # The paper's code is fed the top N of the raw detections through its own SORT.
+    paper_tracked = tracked_views(seq, tracker=lambda: PaperSort(sc.n_animals, PAPER_SORT))
     case = []
     for mode, cfg in modes(sc.n_animals).items():
-        run = run_scenario(sc, cfg, seq=seq, tracked=tracked)
+        run = run_scenario(sc, cfg, seq=seq, tracked=paper_tracked if mode == "paper" else tracked)
+        end = run.upstream_fails_at
         case.append(
             {
                 "case": f"sim 10 birds, {sc.duration_s:g} s, 4 views",
                 "mode": mode,
                 **_percentiles(run.step_ms[10:]),
-                **score_run(run),
+                # Where upstream's code stops, only the frames before are scored (partial).
+                **(score_run(run, slice(0, end)) if end != 0 else {}),
+                **(
+                    {"upstream_fails_at_frame": end, "scores": "partial"} if end is not None else {}
+                ),
             }
         )
     return rows + _relative_to_default(case)

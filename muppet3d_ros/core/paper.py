@@ -88,6 +88,8 @@ from .triangulation import TriangulationResult
 
 #: The keypoint each upstream pipeline matches on, by its script.
 MATCH_KEYPOINTS = {"Eval_KPRCNN": "hd_nose", "TrackingInference": "bp_tail"}
+#: Upstream's world unit (3D-POP's calibrations are in millimetres), per metre.
+UPSTREAM_MM_PER_M = 1000.0
 #: Upstream's ``DminThresh``: 200 mm, in metres.
 CLUSTER_DISTANCE_M = 0.2
 #: Cost upstream never meets: a detection pair sharing no keypoint.
@@ -101,9 +103,12 @@ _JACOBIAN_STEP_M = 1e-6
 
 
 def projection_matrices(rig: Rig) -> np.ndarray:
-    """``(C, 3, 4)`` pixel projection matrices ``K [R | t]`` (``ComputeProjectionMatrix``)."""
+    """``(C, 3, 4)`` pixel projection matrices ``K [R | t]`` (``ComputeProjectionMatrix``),
+    ``t`` in millimetres: :func:`linear_two_view` works in upstream's unit."""
     a = rig.arrays
-    return a.K @ a.extrinsics
+    P = a.K @ a.extrinsics
+    P[..., 3] *= UPSTREAM_MM_PER_M
+    return P
 
 
 def linear_two_view(P_a: np.ndarray, P_b: np.ndarray, uv_a: np.ndarray, uv_b: np.ndarray):
@@ -111,14 +116,19 @@ def linear_two_view(P_a: np.ndarray, P_b: np.ndarray, uv_a: np.ndarray, uv_b: np
 
     The four rows ``x P_3 - P_1``, ``y P_3 - P_2`` of both views, unnormalised,
     and the right singular vector of the smallest singular value; pixels are
-    rounded to float32 first, as upstream hands them to OpenCV.
+    rounded to float32 first, as upstream hands them to OpenCV, and so is the
+    homogeneous result, as OpenCV returns it in the points' type. The
+    unnormalised solution depends on the world unit (for a pair of two
+    animals' detections by tens of millimetres), so the matrices are in
+    upstream's millimetres (:func:`projection_matrices`) and the points are
+    returned in metres.
 
     Args:
         P_a, P_b: ``(..., 3, 4)`` projection matrices (broadcast against the points).
         uv_a, uv_b: ``(..., 2)`` pixels.
 
     Returns:
-        ``(..., 3)`` points; NaN where a pixel is NaN.
+        ``(..., 3)`` points in metres; NaN where a pixel is NaN.
     """
     uv_a = np.asarray(uv_a, dtype=np.float32).astype(np.float64)
     uv_b = np.asarray(uv_b, dtype=np.float32).astype(np.float64)
@@ -128,10 +138,10 @@ def linear_two_view(P_a: np.ndarray, P_b: np.ndarray, uv_a: np.ndarray, uv_b: np
     ok = np.isfinite(A).all(axis=(-2, -1))
     out = np.full((*A.shape[:-2], 3), np.nan)
     if ok.any():
-        X = np.linalg.svd(A[ok])[2][..., -1, :]
+        X = np.linalg.svd(A[ok])[2][..., -1, :].astype(np.float32)
         w = X[..., 3:]
-        # convertPointsFromHomogeneous divides by w, or by 1 where w is 0.
-        out[ok] = X[..., :3] / np.where(w == 0, 1.0, w)
+        # convertPointsFromHomogeneous divides by w, or by 1 where w is 0 (in float32).
+        out[ok] = X[..., :3] / np.where(w == 0, np.float32(1.0), w) / UPSTREAM_MM_PER_M
     return out
 
 

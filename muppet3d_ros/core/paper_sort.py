@@ -35,6 +35,9 @@ from .keypoints import PIGEON, Skeleton
 from .paper import top_detections
 from .sort import CameraTracker, SortConfig, _Track, boxes_to_z, iou_matrix, x_to_boxes
 
+#: torchvision KeypointRCNN's own ``box_score_thresh``: upstream's only score cut.
+RAW_SCORE_FLOOR = 0.05
+
 
 def associate_paper(ious: np.ndarray, threshold: float) -> np.ndarray:
     """SORT's reference assignment: ``(P, 2)`` pairs ``(detection, prediction)``."""

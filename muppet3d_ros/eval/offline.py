@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..core.keypoints import PIGEON, Skeleton
+from ..core.paper import PaperFailure
 from ..offline.pipeline import Pipeline, PipelineConfig, PipelineResult, run_on_bag
 from .bag_truth import place_tracks3d, read_bag_truth, view2d
 from .mot import boxes_xyxy_to_xywh, tracks_from_slots, write_mot2d, write_mot3d
@@ -65,6 +66,34 @@ def with_num_animals(config: PipelineConfig, count: Callable[[], int]) -> Pipeli
     if config.num_animals or config.mode != "paper":
         return config
     return replace(config, num_animals=int(count()))
+
+
+def scored_window(start: int, end: int, frames: int, failure: PaperFailure | None) -> str:
+    """What part of a sequence the scores cover, in words; empty for the whole of it."""
+    parts = []
+    if failure is not None:
+        parts.append(
+            f"upstream's method fails on this sequence at frame {end} ({failure.reason}): "
+            f"the scores are partial, over frames {start}-{end - 1} of {frames} only"
+        )
+    if start:
+        parts.append(
+            f"restarted at frame {start}: frames 0-{start - 1} were left out of the run and "
+            "the scores, as the 3D-MuPPET authors started their sequence 59 at frame 90"
+        )
+    return "; ".join(parts)
+
+
+def frames_of_view(view: View2D, keep: slice) -> View2D:
+    """``view`` on the frames ``keep`` only."""
+    return View2D(
+        view.gt_keypoints[keep],
+        view.gt_boxes[keep],
+        view.gt_ids,
+        view.pred_keypoints[keep],
+        view.pred_boxes[keep],
+        view.pred_track_ids[keep],
+    )
 
 
 def write_outputs(
@@ -117,15 +146,28 @@ def evaluate_bag(
     config: PipelineConfig | None = None,
     estimator: Any = None,
     match: str = "assignment",
+    start_frame: int = 0,
 ) -> dict:
     """Run the pipeline over ``bag`` (its images or its ``detections`` topics) and score it.
 
     The ``paper`` identity mode needs the number of animals; unless ``config``
-    gives it, it is the number of animals in the bag's ground truth.
+    gives it, it is the number of animals in the bag's ground truth. Where
+    paper mode reports that upstream's code would have stopped, only the
+    frames before that one are scored, and the metrics say so
+    (``meta.scored_window``, ``meta.upstream_failure``). ``start_frame`` > 0
+    leaves the frames before it out of the run and the scores (3D-MuPPET's
+    own evaluation starts its sequence 59 at frame 90).
     """
     config = config or PipelineConfig()
     skeleton = config.skeleton
+    stamps = read_bag_truth(bag, (), skeleton).stamps_ns
     config = with_num_animals(config, lambda: len(read_bag_truth(bag, (), skeleton).ids))
+    if start_frame:
+        if not 0 < start_frame < len(stamps):
+            raise ValueError(
+                f"--start-frame {start_frame} is outside the bag's {len(stamps)} frames"
+            )
+        config = replace(config, start_ns=int(stamps[start_frame]))
     result = run_bag_printing_progress(bag, source, config, estimator)
     cameras = list(result.tracks)
     truth = read_bag_truth(bag, cameras, skeleton)
@@ -135,16 +177,28 @@ def evaluate_bag(
     views: dict[str, View2D] = {
         cam: view2d(truth, cam, result.tracks[cam]) for cam in cameras if cam in truth.cameras
     }
+    end = len(stamps)
+    if result.paper_failure_ns is not None:
+        end = int(truth.frame_of(np.array([result.paper_failure_ns]))[0])
+    window = scored_window(start_frame, end, len(stamps), result.paper_failure)
+    keep = slice(start_frame, end)
     return evaluate(
         out,
-        gt3d=truth.poses3d,
+        gt3d=truth.poses3d[keep],
         gt_ids=truth.ids,
-        pred3d=pred3d,
-        pred_ids=pred_ids,
-        views=views,
+        pred3d=pred3d[keep],
+        pred_ids=pred_ids[keep],
+        frames=np.arange(len(stamps))[keep],
+        views={cam: frames_of_view(v, keep) for cam, v in views.items()},
         match=match,
         skeleton=skeleton,
         meta={
+            **({"scored_window": window} if window else {}),
+            **(
+                {"upstream_failure": {"frame": end, "reason": result.paper_failure.reason}}
+                if result.paper_failure
+                else {}
+            ),
             "input": str(bag),
             "source": source,
             "skeleton": skeleton.name,

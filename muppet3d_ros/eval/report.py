@@ -407,6 +407,7 @@ def markdown_report(metrics: Mapping[str, Any], timelines: list[str]) -> str:
     parts = [
         "# Evaluation report",
         "",
+        *([f"**{meta['scored_window']}**", ""] if meta.get("scored_window") else []),
         "Facts: " + ", ".join(f"{k} = {v}" for k, v in meta.items()),
         "",
         f"Paper figures: {PAPER_SOURCE}.",

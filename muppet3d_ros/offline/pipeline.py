@@ -27,6 +27,8 @@ from ..core.detections import Detections
 from ..core.fusion import Fusion, FusionConfig, FusionOutput, flat_fields
 from ..core.images import ImageError, compressed_to_bgr, image_to_bgr
 from ..core.keypoints import PIGEON, Skeleton
+from ..core.paper import PaperFailure
+from ..core.paper_sort import PaperCameraTracker
 from ..core.sort import CameraTracker, SortConfig
 from ..core.sync import synchronizer
 from ..live.graph import share_dir
@@ -67,6 +69,8 @@ class PipelineConfig:
     skeleton: Skeleton = PIGEON  # keypoint layout of every stage
     # Dotted FusionConfig settings over the YAML's, e.g. SIMULATOR_WORLD.
     algorithm: dict[str, Any] = field(default_factory=dict)
+    # Detections stamped before this are left out (the authors' later start of a sequence).
+    start_ns: int = 0
 
     def fusion(self) -> FusionConfig:
         config = FusionConfig.from_yaml(self.fusion_yaml)
@@ -98,6 +102,9 @@ class PipelineResult:
     counters: dict[str, int]
     problems: list[str]
     interrupted: bool = False  # Ctrl-C: the frames before it were processed
+    # Paper mode: where upstream's code would have raised, and the stamp of that frame set.
+    paper_failure: PaperFailure | None = None
+    paper_failure_ns: int | None = None
 
 
 class Pipeline:
@@ -107,10 +114,19 @@ class Pipeline:
         config = config or PipelineConfig()
         self.cameras = list(cameras)
         self.rig = rig.subset(self.cameras)
-        self.trackers = {c: CameraTracker(config.sort(), config.skeleton) for c in self.cameras}
+        fusion = config.fusion()
+        if fusion.identity.mode == "paper":
+            # Fed as upstream: the top N of the raw detections, through its SORT.
+            n = fusion.identity.num_animals
+            self.trackers = {
+                c: PaperCameraTracker(n, config.sort(), config.skeleton) for c in self.cameras
+            }
+        else:
+            self.trackers = {c: CameraTracker(config.sort(), config.skeleton) for c in self.cameras}
+        self.start_ns = config.start_ns
         self.sync = synchronizer(self.cameras, config.sync())
         self.skeleton = config.skeleton
-        self.fusion = Fusion(self.rig, config.fusion(), skeleton=config.skeleton)
+        self.fusion = Fusion(self.rig, fusion, skeleton=config.skeleton)
         self.result = PipelineResult([], {c: [] for c in self.cameras}, {}, [])
         self._clock_ns = 0
 
@@ -122,6 +138,9 @@ class Pipeline:
         if det.camera not in self.trackers:
             self._count("dropped/unknown_camera")
             self.result.problems.append(f"detections of unknown camera {det.camera!r} skipped")
+            return []
+        if det.stamp_ns < self.start_ns:
+            self._count(f"skipped/{det.camera}/before_start")
             return []
         step = self.trackers[det.camera].step(as_transmitted(det))
         for rejection in step.rejected:
@@ -144,6 +163,9 @@ class Pipeline:
         self.result.outputs += outs
         for out in outs:
             self.result.problems += out.problems
+            failure = self.fusion.identity.paper_failure
+            if failure is not None and self.result.paper_failure is None:
+                self.result.paper_failure, self.result.paper_failure_ns = failure, out.stamp_ns
         return outs
 
 

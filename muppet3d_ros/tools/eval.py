@@ -42,6 +42,7 @@ from muppet3d_ros.core.keypoints import (
     shipped_skeleton_with,
     shipped_skeletons,
 )
+from muppet3d_ros.core.paper_sort import RAW_SCORE_FLOOR
 from muppet3d_ros.eval.mot import GATE_3D_M
 from muppet3d_ros.eval.pop3d import Pop3DError, load_sequence
 from muppet3d_ros.eval.reference3d import DEFAULT_UNIT_SCALE, ReferenceFileError, load_reference
@@ -111,6 +112,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--gate-mm", type=float, default=1000 * GATE_3D_M, help="3D tracking gate (mm)"
+    )
+    parser.add_argument(
+        "--start-frame",
+        type=int,
+        default=0,
+        help="bag only: leave the frames before this out of the run and the scores, as the "
+        "3D-MuPPET authors restarted a sequence where their method failed (labelled in the "
+        "report)",
     )
 
 
@@ -222,6 +231,9 @@ def run(args: argparse.Namespace) -> int:
             estimator = load_estimator(
                 args.model, args.weights or None, device=args.device, flip_test=args.flip_test
             )
+            if mode == "paper":
+                # Upstream takes the top N of the model's raw output, not a score cut.
+                estimator.score_threshold = RAW_SCORE_FLOOR
         if _is_bag(args.input) and not _has_truth(args.input):
             from muppet3d_ros.eval.no_truth import describe_bag
 
@@ -240,7 +252,9 @@ def run(args: argparse.Namespace) -> int:
             )
         if _is_bag(args.input):
             config.algorithm = dict(SIMULATOR_WORLD)
-            metrics = evaluate_bag(args.input, args.out, args.source, config, estimator, args.match)
+            metrics = evaluate_bag(
+                args.input, args.out, args.source, config, estimator, args.match, args.start_frame
+            )
         elif args.pred:
             metrics = _score_csv(args)
         else:
@@ -260,8 +274,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"muppet3d eval: {exc}", file=sys.stderr)
         return 2
     o, t = metrics["pose3d"]["overall"], metrics["track3d"]
+    window = metrics["meta"].get("scored_window")
+    if window:
+        print(window)
     print(
-        f"RMSE {1000 * o['rmse']:.1f} mm, median {1000 * o['median']:.1f} mm, "
+        ("PARTIAL: " if "upstream_failure" in metrics["meta"] else "")
+        + f"RMSE {1000 * o['rmse']:.1f} mm, median {1000 * o['median']:.1f} mm, "
         f"PCK05 {100 * o['pck05']:.1f} %, PCK10 {100 * o['pck10']:.1f} %; "
         f"3D MOTA {t['MOTA']:.3f}, IDF1 {t['IDF1']:.3f}, IDS {t['IDS']}, HOTA {t['HOTA']:.3f} "
         f"-> {args.out}/report.md"
