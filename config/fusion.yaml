@@ -28,6 +28,13 @@
     queue_depth: 10
     # Markers vanish this long after their frame set unless refreshed (s).
     marker_lifetime_s: 0.5
+    prediction:
+      # muppet3d/predicted: every identity moved with its body's motion to the publish
+      # time plus horizon_s (a display's own latency), rate_hz times a second (0: off).
+      rate_hz: 100.0
+      horizon_s: 0.0
+      # The body's velocity and turn are fitted over this much recent history (s).
+      window_s: 0.2
     sync:
       # Largest difference between the capture times (stamp less the camera's learned
       # shutter phase) of the views of one frame set (s), until the frame period is

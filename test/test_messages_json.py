@@ -18,6 +18,7 @@ import pytest
 
 from muppet3d_ros.core.identity_events import IdentityEventKind, reset_event
 from muppet3d_ros.core.keypoints import PIGEON, TAIL
+from muppet3d_ros.core.predict import predict_to
 from muppet3d_ros.messages import animal_poses_from_msgs
 from muppet3d_ros.msg import IdentityEvent
 from muppet3d_ros.nodes.fusion_msgs import (
@@ -91,7 +92,8 @@ def test_poses_predicted_table_and_markers_are_strict_json(fused) -> None:
     )
     assert animal["has_reprojection_error"] is False and animal["reprojection_error"] == 0.0
     assert len(animal["valid"]) == PIGEON.num_keypoints
-    ahead = predicted_to_msg(out, out.stamp_ns + 50_000_000, 0.05, "world", PIGEON)
+    at = predict_to(out.motion, out.stamp_ns + 50_000_000)
+    ahead = predicted_to_msg(out, at, 0.05, "world", PIGEON)
     predicted = _strict_json(ahead)
     assert predicted["horizon_s"] == pytest.approx(0.05)
     assert all(a["age_s"] >= 0.05 for a in predicted["animals"])

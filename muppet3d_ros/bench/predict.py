@@ -1,21 +1,25 @@
-"""Prediction to "now": error of the filter's prediction against the simulator's truth.
+"""Prediction to "now": error of the predicted poses against the simulator's truth.
 
 A simulated flock (10 birds, 4 cameras, 30 fps; the detector's noise of
 :mod:`~muppet3d_ros.sim.noise`) is fused frame set by frame set. After each
-frame set at ``t`` the poses are predicted ``h`` ahead
-(:func:`~muppet3d_ros.core.predict.predict_to`) and compared with the truth
-at ``t + h`` (a frame of the sequence: ``h`` in whole frame periods), next to
-the fused pose of ``t`` used as it is (what a consumer without prediction
-draws). Rows: one per horizon, mean and median keypoint error (mm) of both,
-the ratio to the error at 0 ms, and the expected error the message carries
-(its RMS, beside the measured RMS).
+frame set at ``t`` the poses are predicted ``h`` ahead and compared with the
+truth at ``t + h`` (a frame of the sequence: ``h`` in whole frame periods):
+by the body motion (:class:`~muppet3d_ros.core.predict.MotionPredictor`,
+what ``muppet3d/predicted`` carries), by each keypoint's filter velocity
+(:func:`~muppet3d_ros.core.predict.predict_to`), and the fused pose of ``t``
+used as it is (what a consumer without prediction draws). Rows: one per
+horizon, mean keypoint error (mm) of each, split into the body (the rigid part
+that holds the anchor) and the keypoints off it (the head), the ratio to the
+error at 0 ms, and the expected error the message carries (its RMS, beside
+the measured RMS).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..core.predict import predict_to
+from ..core.keypoints import PIGEON
+from ..core.predict import MotionPredictor, body_keypoints, predict_to
 from ..offline.pipeline import SIMULATOR_WORLD, Pipeline, PipelineConfig
 from ..sim.noise import DetectionNoise, noisy_sequence
 from ..sim.scenario import Scenario
@@ -24,6 +28,7 @@ from ..sim.sequence import generate
 HORIZONS_FRAMES = (0, 1, 2, 3)  # 0, 33, 67, 100 ms at 30 fps
 # A fused identity is scored against the animal whose truth it lies within this of (m).
 MATCH_M = 0.1
+KINDS = ("predicted", "filter", "last")
 
 
 def _truth_of(keypoints: np.ndarray, truth: np.ndarray) -> np.ndarray:
@@ -39,21 +44,23 @@ def _truth_of(keypoints: np.ndarray, truth: np.ndarray) -> np.ndarray:
 def prediction_errors(
     duration_s: float, n_animals: int = 10, seed: int = 3
 ) -> dict[int, dict[str, np.ndarray]]:
-    """Per horizon (frames): keypoint errors (m) of the prediction, of the last pose, and the
-    expected errors the prediction gave, over every scored keypoint."""
+    """Per horizon (frames): ``(N, K)`` keypoint errors (m) of each of :data:`KINDS` and the
+    expected errors the prediction gave, NaN where a keypoint is not scored."""
     seq = generate(Scenario(n_animals=n_animals, duration_s=duration_s, seed=seed))
     pipeline = Pipeline(seq.rig, seq.rig.names, PipelineConfig(algorithm=SIMULATOR_WORLD))
-    outputs = [
+    predictor = MotionPredictor(body_keypoints(PIGEON))
+    horizon_max = max(HORIZONS_FRAMES)
+    errors: dict[int, dict[str, list]] = {
+        h: {k: [] for k in (*KINDS, "expected")} for h in HORIZONS_FRAMES
+    }
+    outputs = (
         out
         for views in noisy_sequence(seq, DetectionNoise())
         for det in views
         for out in pipeline.push(det)
-    ] + pipeline.finish()
-    horizon_max = max(HORIZONS_FRAMES)
-    errors: dict[int, dict[str, list]] = {
-        h: {"predicted": [], "last": [], "expected": []} for h in HORIZONS_FRAMES
-    }
+    )
     for out in outputs:
+        predictor.update(out.motion, out.world.up)
         t = int(np.argmin(np.abs(seq.stamps_ns - out.stamp_ns)))
         confirmed = out.state == 1
         # The first second: identities still forming.
@@ -63,40 +70,56 @@ def prediction_errors(
         scored = confirmed & (animal >= 0)
         for h in HORIZONS_FRAMES:
             truth = seq.poses3d[t + h][animal[scored]]
-            pred = predict_to(
-                out.motion, out.stamp_ns + int(seq.stamps_ns[t + h] - seq.stamps_ns[t])
-            )
-            for kind, kp in (("predicted", pred.keypoints), ("last", out.keypoints)):
-                err = np.linalg.norm(kp[scored] - truth, axis=-1)
-                errors[h][kind].append(err[np.isfinite(err)])
-            both = np.isfinite(np.linalg.norm(pred.keypoints[scored] - truth, axis=-1))
-            errors[h]["expected"].append(np.sqrt(3.0) * pred.position_std[scored][both])
-    return {
-        h: {k: np.concatenate(v) if v else np.zeros(0) for k, v in e.items()}
-        for h, e in errors.items()
-    }
+            stamp = out.stamp_ns + int(seq.stamps_ns[t + h] - seq.stamps_ns[t])
+            pred = predictor.predict(stamp)
+            assert pred is not None
+            poses = {
+                "predicted": pred.keypoints,
+                "filter": predict_to(out.motion, stamp).keypoints,
+                "last": out.keypoints,
+            }
+            err = {k: np.linalg.norm(kp[scored] - truth, axis=-1) for k, kp in poses.items()}
+            # Every kind scored on the same keypoints: those all of them place.
+            both = np.logical_and.reduce([np.isfinite(e) for e in err.values()])
+            for k, e in err.items():
+                errors[h][k].append(np.where(both, e, np.nan))
+            expected = np.sqrt(3.0) * pred.position_std[scored]
+            errors[h]["expected"].append(np.where(both, expected, np.nan))
+    return {h: {k: np.concatenate(v) for k, v in e.items()} for h, e in errors.items()}
+
+
+def _mean(e: np.ndarray, cols: np.ndarray | slice = slice(None)) -> float:
+    return float(np.nanmean(e[:, cols]))
 
 
 def run_bench(quick: bool) -> list[dict]:
     duration = 6.0 if quick else 20.0
     errors = prediction_errors(duration)
     fps = Scenario().fps
-    base = float(np.mean(errors[0]["predicted"]))
+    body = np.asarray(body_keypoints(PIGEON))
+    off = np.setdiff1d(np.arange(PIGEON.num_keypoints), body)
+    base = {k: _mean(errors[0][k]) for k in KINDS}
+    base_body, base_off = _mean(errors[0]["predicted"], body), _mean(errors[0]["predicted"], off)
     rows = []
     for h, e in errors.items():
-        pred, last = e["predicted"], e["last"]
+        pred = e["predicted"]
+        measured = pred[np.isfinite(pred)]
         rows.append(
             {
                 "horizon_ms": round(1000 * h / fps),
-                "keypoints": int(pred.size),
-                "predicted_mean_mm": 1000 * float(np.mean(pred)),
-                "predicted_median_mm": 1000 * float(np.median(pred)),
-                "last_pose_mean_mm": 1000 * float(np.mean(last)),
-                "last_pose_median_mm": 1000 * float(np.median(last)),
-                "predicted_vs_0ms": float(np.mean(pred)) / base,
-                "last_pose_vs_0ms": float(np.mean(last)) / base,
-                "predicted_rms_mm": 1000 * float(np.sqrt(np.mean(pred**2))),
-                "expected_rms_mm": 1000 * float(np.sqrt(np.mean(e["expected"] ** 2))),
+                "keypoints": int(measured.size),
+                "predicted_mm": 1000 * _mean(pred),
+                "filter_velocity_mm": 1000 * _mean(e["filter"]),
+                "last_pose_mm": 1000 * _mean(e["last"]),
+                "predicted_vs_0ms": _mean(pred) / base["predicted"],
+                "filter_velocity_vs_0ms": _mean(e["filter"]) / base["filter"],
+                "last_pose_vs_0ms": _mean(e["last"]) / base["last"],
+                "body_mm": 1000 * _mean(pred, body),
+                "body_vs_0ms": _mean(pred, body) / base_body,
+                "head_mm": 1000 * _mean(pred, off),
+                "head_vs_0ms": _mean(pred, off) / base_off,
+                "predicted_rms_mm": 1000 * float(np.sqrt(np.mean(measured**2))),
+                "expected_rms_mm": 1000 * float(np.sqrt(np.nanmean(e["expected"] ** 2))),
             }
         )
     return rows

@@ -107,18 +107,17 @@ def poses_to_msg(
 
 def predicted_to_msg(
     output: Any,
-    stamp_ns: int,
+    at: Prediction,
     horizon_s: float,
     frame_id: str,
     skeleton: Skeleton = PIGEON,
 ) -> PredictedPose3DArray:
-    """The animals of ``output`` (a ``FusionOutput`` with ``motion``) predicted to ``stamp_ns``."""
+    """The animals of ``output`` (a ``FusionOutput``) as ``at`` predicts them, rows as its ids."""
     msg = PredictedPose3DArray()
-    msg.header = make_header(stamp_ns, frame_id)
+    msg.header = make_header(at.stamp_ns, frame_id)
     msg.horizon_s = float(horizon_s)
     msg.source_stamp = ns_to_stamp(output.stamp_ns)
     msg.keypoint_names = list(skeleton.keypoints)
-    at = predict_to(output.motion, stamp_ns)
     msg.animals = animal_pose_msgs(_animal_poses(output, at), _POSE_TYPES, skeleton, _up(output))
     return msg
 

@@ -74,10 +74,12 @@ from ..core.calibration_health import calibration_problems
 from ..core.camera import Rig
 from ..core.detections import Detections
 from ..core.fusion import Fusion, FusionConfig, FusionOutput, fixed_once_running, flat_fields
+from ..core.predict import MotionConfig, MotionPredictor, body_keypoints
 from ..core.sync import SYNC_DEFAULTS, FrameSet, synchronizer
 from ..messages import detections_from_msg, in_skeleton_order, stamp_to_ns
 from .common import (
     FRAMES_SHED_TOPIC,
+    QOS_OVERRIDES,
     Diagnostics,
     StartupError,
     latched_qos,
@@ -192,8 +194,12 @@ class FusionNode(Node):
         self._calibration_msg: RigCalibration | None = None
         self._last_log: dict[str, float] = {}
         self._identity_keys: set[str] = set()
-        self.poses_pub = self.create_publisher(AnimalPose3DArray, "muppet3d/poses", 10)
-        self.markers_pub = self.create_publisher(MarkerArray, "muppet3d/markers", 10)
+        self.poses_pub = self.create_publisher(
+            AnimalPose3DArray, "muppet3d/poses", 10, qos_overriding_options=QOS_OVERRIDES
+        )
+        self.markers_pub = self.create_publisher(
+            MarkerArray, "muppet3d/markers", 10, qos_overriding_options=QOS_OVERRIDES
+        )
         self.table_pub = self.create_publisher(IdentityTable, "muppet3d/identities", latched_qos())
         # tf2's static broadcaster QoS: reliable, transient local, depth 1.
         self.tf_pub = self.create_publisher(TFMessage, "/tf_static", latched_qos())
@@ -473,6 +479,7 @@ class FusionNode(Node):
         """Say on the latched identity table that every identity ended."""
         assert self.fusion is not None
         self._newest_output = None  # nothing left to predict
+        self.motion_predictor.reset()
         self.table_pub.publish(
             identity_table_to_msg(
                 self.fusion.identity.table(),
@@ -497,7 +504,15 @@ class FusionNode(Node):
                 f"prediction.rate_hz={rate_hz} must be >= 0 and prediction.horizon_s="
                 f"{self.prediction_horizon_s} within (-1, 1) s (a display's latency)"
             )
+        window_s = float(
+            p("prediction.window_s", 0.2, "body motion fitted over this much recent history (s)")
+        )
+        if not window_s > 0:
+            raise StartupError(f"prediction.window_s={window_s} must be > 0 (seconds)")
         self._newest_output: FusionOutput | None = None
+        self.motion_predictor = MotionPredictor(
+            body_keypoints(self.skeleton), MotionConfig(window_s=window_s)
+        )
         self.predicted_pub = self.create_publisher(PredictedPose3DArray, "muppet3d/predicted", 1)
         if rate_hz > 0:
             self.prediction_timer = self.create_timer(1.0 / rate_hz, self._publish_prediction)
@@ -508,10 +523,11 @@ class FusionNode(Node):
             return
         start = time.perf_counter()
         stamp_ns = self._now_ns() + round(self.prediction_horizon_s * 1e9)
+        at = self.motion_predictor.predict(stamp_ns)
+        if at is None:
+            return
         self.predicted_pub.publish(
-            predicted_to_msg(
-                out, stamp_ns, self.prediction_horizon_s, self.world_frame, self.skeleton
-            )
+            predicted_to_msg(out, at, self.prediction_horizon_s, self.world_frame, self.skeleton)
         )
         self.diagnostics.tick("predicted")
         self.diagnostics.latency("prediction", time.perf_counter() - start)
@@ -668,6 +684,8 @@ class FusionNode(Node):
             self._newest_emitted_ns = max(self._newest_emitted_ns, fs.stamp_ns)
             self.poses_pub.publish(msg)
             self._newest_output = out
+            if out.motion is not None:
+                self.motion_predictor.update(out.motion, out.world.up)
             self.markers_pub.publish(
                 markers_to_msg(
                     out, self.world_frame, self.marker_lifetime_s, skeleton=self.skeleton
