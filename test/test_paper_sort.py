@@ -106,3 +106,22 @@ def test_eval_labels_partial_scores_and_a_restart():
     both = scored_window(90, 120, 300, failure.failure)
     assert "frames 90-119 of 300 only" in both and "restarted at frame 90" in both
     assert scored_window(0, 300, 300, None) == ""
+
+
+def test_the_offline_pipeline_feeds_paper_mode_as_upstream_and_records_its_failure():
+    from muppet3d_ros.core.paper_sort import PaperCameraTracker
+    from muppet3d_ros.offline.pipeline import Pipeline, PipelineConfig
+
+    pipe = Pipeline(RIG, RIG.names, PipelineConfig(mode="paper", num_animals=3))
+    assert all(isinstance(t, PaperCameraTracker) for t in pipe.trackers.values())
+    seen = {"cam0": [0, 1, 2], "cam1": [0, 1], "cam2": [0], "cam3": []}
+    for stamp in (0, 33_000_000):
+        for det in views_of(seen).values():
+            det.stamp_ns = stamp
+            det.track_ids[:] = TRACK_ID_NONE  # raw detector output
+            pipe.push(det)
+    pipe.finish()
+    result = pipe.result
+    assert result.paper_failure is not None and result.paper_failure.frame == 0
+    assert result.paper_failure_ns == 0
+    assert any("fails on this sequence at frame 0" in p for p in result.problems)
