@@ -156,7 +156,8 @@ def evaluate_bag(
     frames before that one are scored, and the metrics say so
     (``meta.scored_window``, ``meta.upstream_failure``). ``start_frame`` > 0
     leaves the frames before it out of the run and the scores (3D-MuPPET's
-    own evaluation starts its sequence 59 at frame 90).
+    own evaluation starts its sequence 59 at frame 90). With ``config.every`` k > 1
+    the run and the scores take every k-th capture only (a shedding pose node's output).
     """
     config = config or PipelineConfig()
     skeleton = config.skeleton
@@ -181,7 +182,9 @@ def evaluate_bag(
     if result.paper_failure_ns is not None:
         end = int(truth.frame_of(np.array([result.paper_failure_ns]))[0])
     window = scored_window(start_frame, end, len(stamps), result.paper_failure)
-    keep = slice(start_frame, end)
+    # With every k-th capture kept, the scores cover those captures (0, k, 2k, ...) only.
+    every = config.every
+    keep = slice(start_frame + (-start_frame) % every, end, every)
     return evaluate(
         out,
         gt3d=truth.poses3d[keep],
@@ -205,6 +208,7 @@ def evaluate_bag(
             "mode": config.fusion().identity.mode,
             "frames": len(truth.stamps_ns),
             "frame_sets_fused": len(result.outputs),
+            **({"every": every} if every > 1 else {}),
             "outputs_off_frames": off_frames,
             "pipeline_counters": result.counters,
             "interrupted": result.interrupted,

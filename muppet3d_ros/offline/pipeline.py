@@ -71,6 +71,13 @@ class PipelineConfig:
     algorithm: dict[str, Any] = field(default_factory=dict)
     # Detections stamped before this are left out (the authors' later start of a sequence).
     start_ns: int = 0
+    # Keep only every k-th capture of a bag, as a pose node shedding whole captures under
+    # load hands them on: the deterministic stand-in for an overloaded live graph.
+    every: int = 1
+
+    def __post_init__(self) -> None:
+        if self.every < 1:
+            raise ValueError(f"every ({self.every}) must be >= 1: keep every k-th capture")
 
     def fusion(self) -> FusionConfig:
         config = FusionConfig.from_yaml(self.fusion_yaml)
@@ -241,13 +248,15 @@ def run_on_bag(
     batching pose node does. ``progress(done, total)`` is called per instant.
     Keypoints are taken by the names they carry into ``config.skeleton``'s order;
     names that are not its keypoints are a ``ValueError`` naming the topic.
+    With ``config.every`` k > 1 only captures 0, k, 2k, ... of the bag are processed.
     """
     from ..bag.reader import BagReader
     from ..messages import KEYPOINT_NAMES_MISMATCH, detections_from_msg, in_skeleton_order
 
     rig = bag_rig(bag, calibration)
     cameras = list(cameras or rig.names)
-    pipeline = Pipeline(rig, cameras, config)
+    pipeline_config = config or PipelineConfig()
+    pipeline = Pipeline(rig, cameras, pipeline_config)
     skeleton = pipeline.skeleton
 
     def keep(det: Detections, problems: Sequence[Any], topic: str) -> Detections:
@@ -276,6 +285,8 @@ def run_on_bag(
                 raise ValueError(f"bag {bag} has none of the topics {sorted(topics)}")
             total = max(reader.topics[t].message_count for t in present)
             for done, group in enumerate(_frames(reader, topics), start=1):
+                if (done - 1) % pipeline_config.every:
+                    continue
                 if source == "images":
                     views, images = [], []
                     for cam, msg in group:

@@ -121,6 +121,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "3D-MuPPET authors restarted a sequence where their method failed (labelled in the "
         "report)",
     )
+    parser.add_argument(
+        "--every",
+        type=int,
+        default=1,
+        metavar="K",
+        help="bag only: keep every K-th capture and score those, as a pose node shedding "
+        "whole captures under load hands them on (default 1: all)",
+    )
 
 
 def _is_bag(path: Path) -> bool:
@@ -222,7 +230,9 @@ def run(args: argparse.Namespace) -> int:
     mode = DEPRECATED_MODES.get(args.mode, args.mode or "")
     try:
         skeleton = _skeleton(args)
-        config = PipelineConfig(mode=mode, num_animals=args.animals, skeleton=skeleton)
+        config = PipelineConfig(
+            mode=mode, num_animals=args.animals, skeleton=skeleton, every=args.every
+        )
         needs_model = not (args.pred or (_is_bag(args.input) and args.source == "detections"))
         estimator = None
         if needs_model:
