@@ -888,6 +888,7 @@ class IdentityManager:
         if not clusters:
             return new_ids
         near = np.full((len(clusters), len(ids)), np.nan)
+        reach_m = self._reach_m(stamp_ns, ids)
         if len(ids):
             # Where the filter has given up predicting, the last triangulated pose still
             # says where the animal was: re-acquire it there rather than found a duplicate.
@@ -905,7 +906,7 @@ class IdentityManager:
             if len(ids):
                 with np.errstate(invalid="ignore"):
                     m = int(np.nanargmin(np.where(np.isfinite(near[k]), near[k], np.inf)))
-                if near[k, m] < gates.new_identity_min_separation_m:
+                if near[k, m] < gates.new_identity_min_separation_m + reach_m[m]:
                     target = int(ids[m])
                     if views_of[target] >= self.config.min_views_new:
                         continue  # an identity already triangulated: stray detections of it
@@ -985,6 +986,17 @@ class IdentityManager:
         }
         return assigned, new_ids
 
+    def _reach_m(self, stamp_ns: int, ids: np.ndarray) -> np.ndarray:
+        """How far each identity can have gone from its prediction since it was last seen (m).
+
+        At the animal's top speed (``reidentify_max_speed_m_s``) over the real time
+        since, so gates follow the interval between fused frame sets, not a camera rate.
+        """
+        unseen_s = [
+            max(0, stamp_ns - self._identities[i].last_seen_ns) * 1e-9 for i in ids.tolist()
+        ]
+        return self.gates.reidentify_max_speed_m_s * np.array(unseen_s, dtype=np.float64)
+
     def _view_costs(
         self, views: Mapping[str, Detections], predicted: np.ndarray
     ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -1014,6 +1026,8 @@ class IdentityManager:
         assigned: dict[str, dict[int, tuple[int, float]]] = {}
         unexplained: dict[str, np.ndarray] = {}
         view_costs = self._view_costs(views, predicted)
+        # In box sizes, about one body length each.
+        reach_m, body_m = self._reach_m(stamp_ns, ids), self.skeleton.body_length_m
         for name, det in views.items():
             n = len(det)
             binding = self._track_to_id[name]
@@ -1024,7 +1038,7 @@ class IdentityManager:
                 bound_col = np.array([col.get(binding.get(t, -1), -1) for t in tracks])
                 has = bound_col >= 0
                 cost[bound_col[has], np.nonzero(has)[0]] -= cfg.keep_bonus
-                feasible = cost <= cfg.match_gate
+                feasible = cost <= cfg.match_gate + reach_m[:, None] / body_m
                 rows, cols = linear_sum_assignment(np.where(feasible, cost, _INFEASIBLE))
                 ok = feasible[rows, cols]
                 rows, cols = rows[ok], cols[ok]
