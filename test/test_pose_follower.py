@@ -110,6 +110,15 @@ def test_follows_predicted_then_pose_and_handles_events(follower) -> None:
     time.sleep(0.15)  # the predicted stream stops: the newest pose again
     out = send("poses", poses(t0 + 100_000_000, animal(3, 0.55)))
     assert xyz(out) == [0.0, 0.45, 0.1]
+    # A prediction with nothing usable (a far-off "now"): the skipped pose, once.
+    s1 = t0 + 110_000_000
+    send("predicted", predicted(s1 + 50_000_000, s1, animal(3, 0.6)))
+    send("poses", poses(s1, animal(3, 0.52)), expect=False)
+    empty = animal(3, 0.6)
+    empty.has_head = False
+    assert xyz(send("predicted", predicted(s1 + 60_000_000, s1, empty))) == [0.0, 0.48, 0.1]
+    send("predicted", predicted(s1 + 70_000_000, s1, empty), expect=False)
+    time.sleep(0.15)
     # Not enough views, or tentative: not followed.
     send("poses", poses(t0 + 133_000_000, animal(3, 0.5, views=1)), expect=False)
     send("poses", poses(t0 + 166_000_000, animal(3, 0.5, state=0)), expect=False)

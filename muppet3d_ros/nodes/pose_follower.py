@@ -108,6 +108,7 @@ class PoseFollower(Node):
         self.table: IdentityTable | None = None
         self._newest_pose_ns: int | None = None
         self._newest_poses: AnimalPose3DArray | None = None
+        self._drawn_pose_ns: int | None = None  # the newest pose's stamp once published
         self._warned_clock = False
         poses_qos = qos_from_params(self, "poses", "best_effort", depth=1)
         fix = "Set poses_reliability to match the fusion node."
@@ -183,8 +184,9 @@ class PoseFollower(Node):
             return
         if not self._follow(msg, msg.header.stamp, source, "predicted"):
             # Nothing usable predicted (a far-off "now" in a replay): the newest pose.
+            # Once per pose: the predicted stream's rate must not repeat a stale one.
             poses = self._newest_poses
-            if poses is not None and stamp_to_ns(poses.header.stamp) == source:
+            if poses is not None and source == self._newest_pose_ns != self._drawn_pose_ns:
                 self._follow(poses, poses.header.stamp, source, "pose")
 
     # ------------------------------------------------------------- output
@@ -222,6 +224,8 @@ class PoseFollower(Node):
             return False
         out.header.stamp = stamp
         self.pub.publish(out)
+        if kind == "pose":
+            self._drawn_pose_ns = source_ns
         self.diagnostics.tick(f"head_pose/{kind}")
         self.diagnostics.set("following", chosen.id)
         self._measure_latency(source_ns)
