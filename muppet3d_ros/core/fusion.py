@@ -391,11 +391,9 @@ class Fusion:
         # The bank's rows are the identities, ascending, like IdentityManager.ids.
         predicted = self._filters.predict(t)
         predicted_ids = self._filters.ids
+        if self.identity.known_group:  # which retired identity a returning animal is
+            self.identity.remember_bones(predicted_ids, self._skeleton.lengths(predicted_ids))
         assoc = self.identity.associate(t, views, predicted)
-        if assoc.retired_ids:  # a known group tells a returning animal by its bones
-            self.identity.remember_bones(
-                assoc.retired_ids, self._skeleton.lengths(assoc.retired_ids)
-            )
         self._filters.remove(assoc.retired_ids)
         self._filters.add(assoc.new_ids)
         self._skeleton.remove(assoc.retired_ids)

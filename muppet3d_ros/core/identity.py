@@ -43,8 +43,15 @@ has at most N identities, 1..N: once N exist no new one is founded. In
 retired) is given back the retired identity that fits it
 (:func:`~muppet3d_ros.core.reidentify.reidentify`: where it left, how far it
 could have walked since at ``reidentify_max_speed_m_s``, its bone lengths); where
-two fit about as well, an ``AMBIGUOUS`` event names them. A reset starts the
-group's IDs at 1 again.
+two fit about as well, an ``AMBIGUOUS`` event names them. Where more than one
+could be there the choice is provisional: once the animal's bones are learned
+again (:meth:`IdentityManager.remember_bones`, at least half of them), every
+provisional return is decided again jointly on them
+(:func:`~muppet3d_ros.core.reidentify.settle`); an animal found to be another
+retired identity takes it over, with its bindings (a ``RESTORED`` event naming
+the identity and the one it replaces; the replaced one is retired again as it
+was), and where an ambiguity was published a ``RESTORED`` event settles it
+either way. A reset starts the group's IDs at 1 again.
 
 In every mode an identity starts tentative and is confirmed by a frame set in
 which three or more views agree on it (where the rig has three cameras), or by
@@ -67,7 +74,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -77,7 +84,7 @@ from .detections import Detections, box_size
 from .identity_events import IdentityEvent, IdentityEventKind
 from .keypoints import PIGEON, Skeleton
 from .paper import MATCH_KEYPOINTS, PaperFailure, PaperMatcher
-from .reidentify import Departed, Reidentification, reidentify
+from .reidentify import Departed, Reidentification, reidentify, settle
 from .world import WorldFrame
 
 MODES = ("reassociate", "cluster_once", "paper")
@@ -127,6 +134,9 @@ class IdentityConfig:
             Evaluation/Eval_KPRCNN.py (:data:`~muppet3d_ros.core.paper.MATCH_KEYPOINTS`).
         paper_reference_camera: rig index of the camera ``paper`` mode re-matches
             through: 0 as TrackingInference.py, 1 as Eval_KPRCNN.py.
+        paper_link: how ``paper`` mode ties SORT tracks to detections:
+            ``box_sum`` (upstream's nearest box coordinate sums) or ``track_id``
+            (:data:`~muppet3d_ros.core.paper.PAPER_LINKS`).
         min_height_m, max_height_m: a 3D candidate with a keypoint below or
             above these heights above the floor is not an animal: pairing
             two animals' detections across two views the wrong way round puts
@@ -159,6 +169,7 @@ class IdentityConfig:
     reidentify_bone_margin: float = 0.03
     paper_match_keypoint: str = MATCH_KEYPOINTS["TrackingInference"]
     paper_reference_camera: int = 0
+    paper_link: str = "box_sum"
     min_height_m: float = -0.03
     max_height_m: float = 3.0
     min_body_size_m: float = math.nan
@@ -266,8 +277,10 @@ class Association:
         cost_px: ``(C, M)`` reprojection cost in pixels of those detections
             against the prediction, NaN where none or unpredicted.
         new_ids: identities created in this frame set (a known group's restored
-            ones among them: they start afresh).
-        retired_ids: identities retired in this frame set.
+            ones among them, and those a provisional return was found to be:
+            they start afresh).
+        retired_ids: identities retired in this frame set (and those a
+            provisional return was found not to be).
         events: identity-table changes (:class:`~muppet3d_ros.core.identity_events.IdentityEvent`:
             their text, kind and identities).
     """
@@ -551,6 +564,24 @@ class _Identity:
     disagreeing: int = 0
 
 
+@dataclass
+class _Provisional:
+    """A known group's return given one of several retired identities that could be there.
+
+    Attributes:
+        before: the identity's record from before the return (it goes back to it
+            where the animal turns out to be another).
+        candidates: every identity that could be there, itself among them.
+        published: whether the return was published as ambiguous.
+        learned: the bone lengths learned since the return, NaN where not yet.
+    """
+
+    before: Departed
+    candidates: tuple[int, ...]
+    published: bool
+    learned: np.ndarray
+
+
 class IdentityManager:
     """The identity table and its per-frame-set update (see the module docstring).
 
@@ -599,6 +630,7 @@ class IdentityManager:
                 self.gates.cluster_max_distance_m,
                 self.config.paper_reference_camera,
                 self.skeleton,
+                self.config.paper_link,
             )
             if self.config.mode == "paper"
             else None
@@ -607,6 +639,7 @@ class IdentityManager:
         # and every identity's last learned bone lengths.
         self._departed: dict[int, Departed] = {}
         self._bones: dict[int, np.ndarray] = {}
+        self._provisional: dict[int, _Provisional] = {}
         if not hasattr(self, "_next_id") or self.known_group:
             self._next_id = 1
 
@@ -678,24 +711,39 @@ class IdentityManager:
         if not self.known_group:
             return self._new_identity(stamp_ns, reason, events)
         if self._departed:
-            found = reidentify(
-                cluster.pose,
-                stamp_ns,
-                list(self._departed.values()),
-                self.skeleton.bones,
-                self.gates.reidentify_max_speed_m_s,
-                self.gates.new_identity_min_separation_m,
-                self.config.reidentify_bone_margin,
-            )
+            found = self._reidentify(cluster.pose, stamp_ns, list(self._departed.values()))
             if found.ident is not None:
+                # The animal may also be one another provisional return was given:
+                # its candidates include those, for the joint decision.
+                held = [p.before for p in self._provisional.values()]
+                if held:
+                    fits = self._reidentify(cluster.pose, stamp_ns, held).fits
+                    found = replace(found, fits=(*found.fits, *fits))
                 return self._restore(stamp_ns, found, events)
         if self._next_id <= self.config.num_animals:
             return self._new_identity(stamp_ns, reason, events)
         return None
 
+    def _reidentify(
+        self, pose: np.ndarray, stamp_ns: int, departed: list[Departed]
+    ) -> Reidentification:
+        return reidentify(
+            pose,
+            stamp_ns,
+            departed,
+            self.skeleton.bones,
+            self.gates.reidentify_max_speed_m_s,
+            self.gates.new_identity_min_separation_m,
+            self.config.reidentify_bone_margin,
+        )
+
     def _restore(self, stamp_ns: int, found: Reidentification, events: list[IdentityEvent]) -> int:
         ident = int(found.ident)
-        del self._departed[ident]
+        before = self._departed.pop(ident)
+        if len(found.fits) > 1:
+            self._provisional[ident] = _Provisional(
+                before, found.fits, bool(found.rivals), np.full(len(before.bones), np.nan)
+            )
         self._identities[ident] = _Identity(created_ns=stamp_ns, last_seen_ns=stamp_ns)
         self._id_to_track[ident] = {}
         events.append(
@@ -720,7 +768,11 @@ class IdentityManager:
 
     def remember_bones(self, ids: Sequence[int], lengths: np.ndarray) -> None:
         """Keep the learned bone lengths ``(len(ids), B)`` of ``ids`` (NaN: not learned;
-        earlier ones are kept there) for a known group's re-identification."""
+        earlier ones are kept there) for a known group's re-identification.
+
+        The fusion passes every identity's before each :meth:`associate`: a
+        provisional return is decided again once its own are learned.
+        """
         if not self.known_group:
             return
         for ident, new in zip(ids, np.asarray(lengths, dtype=np.float64), strict=True):
@@ -729,6 +781,92 @@ class IdentityManager:
             self._bones[key] = np.where(np.isfinite(new), new, old)
             if key in self._departed:
                 self._departed[key].bones = self._bones[key]
+            if key in self._provisional:
+                self._provisional[key].learned = new
+
+    def _provisional_groups(self) -> list[set[int]]:
+        """The provisional returns in groups linked by shared candidates."""
+        groups: list[set[int]] = []
+        for i, p in self._provisional.items():
+            linked = {i, *(c for c in p.candidates if c in self._provisional)}
+            for c in p.candidates:
+                linked |= {j for j, q in self._provisional.items() if c in q.candidates}
+            joined = [g for g in groups if g & linked]
+            groups = [g for g in groups if not g & linked] + [linked.union(*joined)]
+        return groups
+
+    def _settle(self, events: list[IdentityEvent]) -> dict[int, int]:
+        """Decide again the provisional returns whose bones are learned again.
+
+        Returns which identity each animal found to be another had -> the one it is now.
+        """
+        # Half the bones: enough to compare by their median, and the well-seen half is
+        # learned within about the same frames (a rarely seen keypoint must not hold it up).
+        learned = {
+            i
+            for i, p in self._provisional.items()
+            if np.isfinite(p.learned).sum() >= max(1, len(p.learned) // 2)
+        }
+        # Returns that share candidates are decided together, once all of them can be.
+        ready = {
+            i: self._provisional[i]
+            for group in self._provisional_groups()
+            if group <= learned
+            for i in group
+        }
+        if not ready:
+            return {}
+        records = {**self._departed, **{i: p.before for i, p in ready.items()}}
+        decided = settle(
+            {i: p.learned for i, p in ready.items()},
+            {i: p.candidates for i, p in ready.items()},
+            records,
+            self.config.reidentify_bone_margin,
+        )
+        renamed = {d.provisional: d.ident for d in decided if d.ident != d.provisional}
+        moved = {old: (self._identities.pop(old), self._id_to_track.pop(old)) for old in renamed}
+        for old, new in renamed.items():
+            state, tracks = moved[old]
+            self._identities[new], self._id_to_track[new] = state, tracks
+            for cam, track in tracks.items():
+                self._track_to_id[cam][track] = new
+            self._departed.pop(new, None)
+            learned = ready[old].learned
+            self._bones[new] = np.where(np.isfinite(learned), learned, records[new].bones)
+        for old in set(renamed) - set(renamed.values()):
+            self._departed[old] = ready[old].before
+            self._bones[old] = ready[old].before.bones
+        for d in decided:
+            p = self._provisional.pop(d.provisional)
+            fit = f"its bones, learned again, are {d.mismatch:.1%} off id {d.ident}'s"
+            if d.ident != d.provisional:
+                events.append(
+                    IdentityEvent(
+                        IdentityEventKind.RESTORED,
+                        f"id {d.provisional} is id {d.ident} ({fit}; "
+                        f"id {d.provisional} is retired again)",
+                        (d.ident, d.provisional),
+                    )
+                )
+            elif p.published:
+                events.append(
+                    IdentityEvent(
+                        IdentityEventKind.RESTORED,
+                        f"id {d.ident} stands ({fit})",
+                        (d.ident, d.provisional),
+                    )
+                )
+            if d.rivals and (p.published or d.ident != d.provisional):
+                others = ", ".join(str(i) for i in d.rivals)
+                events.append(
+                    IdentityEvent(
+                        IdentityEventKind.AMBIGUOUS,
+                        f"id {d.ident} is still ambiguous: ids {others} fit its learned "
+                        "bones about as well",
+                        (d.ident, *d.rivals),
+                    )
+                )
+        return renamed
 
     def _retire(
         self,
@@ -741,6 +879,7 @@ class IdentityManager:
             self._unbind(cam, track, "identity retired", events)
         state = self._identities.pop(ident)
         self._id_to_track.pop(ident, None)
+        self._provisional.pop(ident, None)
         if self.known_group:
             self._departed[ident] = Departed(
                 ident,
@@ -774,8 +913,13 @@ class IdentityManager:
                 "pass one per identity of .ids, in that order"
             )
         retired = self._retire_stale(stamp_ns, events) + self._dissolve_disagreeing(events)
-        if retired:
-            predicted = predicted[np.isin(ids_before, self.ids)]
+        renamed = self._settle(events) if self._provisional else {}
+        if retired or renamed:
+            # Each identity left keeps its prediction; one an animal was found to be
+            # takes over that animal's.
+            was = {new: old for old, new in renamed.items()}
+            row = {int(i): m for m, i in enumerate(ids_before)}
+            predicted = predicted[[row[was.get(int(i), int(i))] for i in self.ids]]
         if self.config.mode == "cluster_once":
             assigned, new_ids = self._follow_bindings(stamp_ns, views, predicted, events)
         elif self.config.mode == "paper":
@@ -790,7 +934,9 @@ class IdentityManager:
             for ident, (j, px) in assigned.get(name, {}).items():
                 det_index[c, col[ident]] = j
                 costs[c, col[ident]] = px
-        return Association(ids, det_index, costs, new_ids, retired, events)
+        return Association(
+            ids, det_index, costs, [*renamed.values(), *new_ids], [*retired, *renamed], events
+        )
 
     def observe(
         self,

@@ -8,14 +8,23 @@ closer the animal's bone lengths are to the identity's learned ones. Where
 the best fit does not beat another by a clear bone-length margin, the others
 are returned as rivals: the caller publishes the ambiguity rather than trust
 the choice.
+
+Bone lengths measured in the frame an animal comes back are one frame's
+worth; between birds a few percent apart in size they may point the wrong
+way. Where more than one retired identity could be there, the choice is
+provisional: once the animal's bones are learned again over many frames,
+:func:`settle` decides again, jointly for every provisional return (two
+animals back from overlapping absences share their candidates, and each
+identity goes to one of them only).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
 
 @dataclass
@@ -45,12 +54,32 @@ class Reidentification:
         rivals: identities that fit about as well (the choice is ambiguous when any).
         away_s: how long the chosen identity was unseen.
         moved_m: how far from where it was last seen the animal is now.
+        fits: every identity that could be there, the chosen one among them (the
+            choice is provisional when there are several: see :func:`settle`).
     """
 
     ident: int | None
     rivals: tuple[int, ...] = ()
     away_s: float = float("nan")
     moved_m: float = float("nan")
+    fits: tuple[int, ...] = ()
+
+
+@dataclass(frozen=True)
+class Settlement:
+    """How :func:`settle` decided one provisional return.
+
+    Attributes:
+        provisional: the identity the animal was given when it came back.
+        ident: the identity it is (the same where the first choice stands).
+        mismatch: median relative difference of its learned bones from ``ident``'s.
+        rivals: other candidates whose bones fit about as well (still ambiguous when any).
+    """
+
+    provisional: int
+    ident: int
+    mismatch: float
+    rivals: tuple[int, ...] = ()
 
 
 def bone_lengths(pose: np.ndarray, bones: np.ndarray) -> np.ndarray:
@@ -114,4 +143,55 @@ def reidentify(
         clear = np.zeros(len(fits), bool)
     rivals = tuple(f[0].ident for k, f in enumerate(fits) if k != best and not clear[k])
     d, away, moved, _ = fits[best]
-    return Reidentification(d.ident, rivals, away, moved)
+    return Reidentification(d.ident, rivals, away, moved, tuple(f[0].ident for f in fits))
+
+
+#: Cost of a candidate whose bones cannot be compared: worse than any mismatch
+#: a real fit has, so it is taken only where nothing else is left.
+_UNCOMPARED = 1.0
+
+
+def settle(
+    learned: Mapping[int, np.ndarray],
+    candidates: Mapping[int, Sequence[int]],
+    records: Mapping[int, Departed],
+    bone_margin: float,
+) -> list[Settlement]:
+    """Which identity each provisionally restored animal is, on bones learned since it came back.
+
+    Args:
+        learned: provisional identity -> ``(B,)`` bone lengths learned since its
+            return (NaN where not yet learned).
+        candidates: provisional identity -> the identities that could be there
+            when it came back (:attr:`Reidentification.fits`, itself among them).
+        records: the identities that may be given: the retired ones and each
+            provisional identity's own record from before its return (what it
+            would go back to); a candidate without a record is taken elsewhere.
+        bone_margin: as in :func:`reidentify`: a candidate whose mismatch is
+            less than this more than the chosen one's is a rival.
+
+    The animals are assigned to the candidates jointly (least total median
+    relative bone-length difference, each identity to one animal at most);
+    each can always keep its provisional identity, so every animal gets one.
+    """
+    members = sorted(learned)
+    options = sorted({c for m in members for c in candidates[m] if c in records} | set(members))
+    col = {o: k for k, o in enumerate(options)}
+    mismatch = np.full((len(members), len(options)), np.nan)
+    allowed = np.zeros(mismatch.shape, bool)
+    for r, m in enumerate(members):
+        for c in {*candidates[m], m}:
+            if c in col:
+                allowed[r, col[c]] = True
+                mismatch[r, col[c]] = _mismatch(learned[m], records[c].bones)
+    cost = np.where(allowed, np.where(np.isfinite(mismatch), mismatch, _UNCOMPARED), np.inf)
+    rows, cols = linear_sum_assignment(np.where(np.isfinite(cost), cost, 1e9))
+    out = []
+    for r, k in zip(rows.tolist(), cols.tolist(), strict=True):
+        rivals = tuple(
+            o
+            for j, o in enumerate(options)
+            if j != k and allowed[r, j] and not mismatch[r, j] >= mismatch[r, k] + bone_margin
+        )
+        out.append(Settlement(members[r], options[k], float(mismatch[r, k]), rivals))
+    return out
