@@ -21,7 +21,10 @@ class IdentityEventKind(IntEnum):
     - CREATED: the new identity.
     - RETIRED: the identity, unseen too long.
     - DISSOLVED: the identity, retired because its views kept disagreeing.
-    - RESTORED: the retired identity given back to an animal that reappeared.
+    - RESTORED: the retired identity given back to an animal that reappeared;
+      where it settles a provisional choice (once the animal's bones are
+      learned again), then the identity that choice had given it: the animal
+      takes over the first from the second, or keeps it where both are one.
     - AMBIGUOUS: the identity given back first, then the others that fit about
       as well (the animal may be any of them).
     - BOUND / UNBOUND: the identity a camera's track was bound to / unbound from.
