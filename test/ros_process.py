@@ -16,6 +16,9 @@ from rclpy.node import Node
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
+# Longest wait for a node process to be up and matched: importing torch and loading a
+# model alone takes 10-40 s on a loaded 2-core machine. A condition ends it sooner.
+STARTUP_S = 120.0
 
 
 def start(executable: str, args: Sequence[str] = (), **popen: object) -> subprocess.Popen:

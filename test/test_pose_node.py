@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 from pose_fixtures import synthetic_image
-from ros_process import spin_until, start, stop
+from ros_process import STARTUP_S, spin_until, start, stop
 from sensor_msgs.msg import CompressedImage, Image
 
 from muppet3d_ros.core.keypoints import KEYPOINT_NAMES
@@ -51,7 +51,7 @@ def test_compressed_images_give_detections_with_their_headers(node, weights):
     try:
         pub = node.create_publisher(CompressedImage, "/cam0/image_raw/compressed", 10)
         got = _collect(node, ["/cam0/detections"])["/cam0/detections"]
-        assert spin_until(node, lambda: pub.get_subscription_count() > 0, timeout=30), proc
+        assert spin_until(node, lambda: pub.get_subscription_count() > 0, timeout=STARTUP_S), proc
         rng = np.random.default_rng(0)
         image, _, _ = synthetic_image(rng, 2, (320, 192))
         jpeg = cv2.imencode(".jpg", image)[1].tobytes()

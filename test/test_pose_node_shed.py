@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from pose_fixtures import synthetic_image
-from ros_process import spin_until, start, stop
+from ros_process import STARTUP_S, spin_until, start, stop
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
@@ -39,7 +39,7 @@ def test_pose_node_under_a_camera_namespace_announces_sheds_on_the_absolute_topi
         in_namespace: list[Header] = []
         node.create_subscription(Header, topic, sheds.append, 10)
         node.create_subscription(Header, "/cam3/muppet3d/frames_shed", in_namespace.append, 10)
-        assert spin_until(node, lambda: pub.get_subscription_count() > 0, timeout=30), proc
+        assert spin_until(node, lambda: pub.get_subscription_count() > 0, timeout=STARTUP_S), proc
         image, _, _ = synthetic_image(np.random.default_rng(0), 1, (320, 192))
         k = 0
         # Bursts faster than the model keeps whole captures waiting, so the node sheds

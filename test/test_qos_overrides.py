@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from rclpy.qos import ReliabilityPolicy
 
+from muppet3d_ros.nodes.fusion_node import FusionNode
 from muppet3d_ros.nodes.tracker_node import TrackerNode
 
 
@@ -28,3 +29,18 @@ def test_qos_overrides_reach_a_trackers_input_and_output(in_process):
     assert sub.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
     assert pub.qos_profile.reliability == ReliabilityPolicy.RELIABLE  # as tracker.yaml asks
     assert tracker.publishers_by_camera["cam0"].qos_profile.depth == 3
+
+
+def test_qos_overrides_reach_the_fusions_poses(in_process):
+    _, probe, spin = in_process(
+        FusionNode,
+        "--params-file",
+        "config/fusion.yaml",
+        "-p",
+        "calibration:=config/calibration_example.yaml",
+        "-p",
+        "qos_overrides./muppet3d/poses.publisher.reliability:=best_effort",
+    )
+    assert spin(lambda: probe.get_publishers_info_by_topic("/muppet3d/poses"))
+    (pub,) = probe.get_publishers_info_by_topic("/muppet3d/poses")
+    assert pub.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT

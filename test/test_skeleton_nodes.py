@@ -16,7 +16,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Point, PoseStamped
 from realdata_bags import MOUSE, MOUSE_CAMERAS, mouse_views
-from ros_process import node_diagnostics, spin_until, start, stop
+from ros_process import STARTUP_S, node_diagnostics, spin_until, start, stop
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
@@ -245,7 +245,7 @@ def test_tracker_node_rejects_and_reports_another_skeletons_names(node):
     node.create_subscription(Detection2DArray, "/back/tracks", tracks.append, 10)
     proc = start("tracker_node", ["--ros-args", "-r", "__ns:=/back", "-p", "skeleton:=mouse"])
     try:
-        assert spin_until(node, lambda: pub.get_subscription_count() > 0, timeout=30)
+        assert spin_until(node, lambda: pub.get_subscription_count() > 0, timeout=STARTUP_S)
         assert spin_until(node, lambda: int(values.get("publishers/back/detections", 0)), 30)
         _, frames = mouse_views(1)
         det = frames[0]["back"]

@@ -10,7 +10,7 @@ import rclpy
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import qos_profile_sensor_data
-from ros_process import matched_both_ways, node_diagnostics, spin_until, start, stop
+from ros_process import STARTUP_S, matched_both_ways, node_diagnostics, spin_until, start, stop
 
 from muppet3d_ros.core.keypoints import KEYPOINT_NAMES
 from muppet3d_ros.msg import Detection2D, Detection2DArray, Keypoint2D
@@ -76,9 +76,9 @@ def test_tracker_node_tracks_keeps_headers_survives_bad_input_and_exits_cleanly(
         "tracker_node", ["--ros-args", "-r", f"__ns:={NS}", "--params-file", "config/tracker.yaml"]
     )
     try:
-        assert spin_until(node, lambda: matched_both_ways(counters, [pub], [sub]), timeout=30), (
-            f"tracker node never matched: {counters}"
-        )
+        assert spin_until(
+            node, lambda: matched_both_ways(counters, [pub], [sub]), timeout=STARTUP_S
+        ), f"tracker node never matched: {counters}"
         sent = []
         for k in range(8):
             msg = message(k, [detection(100.0 + 5 * k, 100.0), detection(400.0 - 5 * k, 300.0)])
@@ -148,9 +148,9 @@ def test_messages_overwritten_in_a_stalled_node_are_counted(node) -> None:
         ["--ros-args", "-r", f"__ns:={NS}", "-p", "queue_depth:=5"],
     )
     try:
-        assert spin_until(node, lambda: matched_both_ways(counters, [pub], [sub]), timeout=30), (
-            f"tracker node never matched: {counters}"
-        )
+        assert spin_until(
+            node, lambda: matched_both_ways(counters, [pub], [sub]), timeout=STARTUP_S
+        ), f"tracker node never matched: {counters}"
         pub.publish(message(0, [detection(100.0, 100.0)]))
         assert spin_until(node, lambda: len(received) == 1, timeout=10)
         proc.send_signal(signal.SIGSTOP)  # the node stalls; its queue holds 5
@@ -184,9 +184,9 @@ def test_one_tracker_node_serves_several_cameras(node) -> None:
     ]
     proc = start("tracker_node", ["--ros-args", "-p", "cameras:=[cam0, cam1]"])
     try:
-        assert spin_until(node, lambda: matched_both_ways(counters, pubs, subs), timeout=30), (
-            f"tracker node never matched: {counters}"
-        )
+        assert spin_until(
+            node, lambda: matched_both_ways(counters, pubs, subs), timeout=STARTUP_S
+        ), f"tracker node never matched: {counters}"
         for k in range(5):
             # Different scenes per camera: each camera's SORT must keep its own tracks.
             pubs[0].publish(message(k, [detection(100.0 + 5 * k, 100.0)]))

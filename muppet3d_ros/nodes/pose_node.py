@@ -51,6 +51,7 @@ from ..models.base import WeightsError
 from ..models.factory import KINDS, load_estimator
 from .common import (
     FRAMES_SHED_TOPIC,
+    QOS_OVERRIDES,
     Diagnostics,
     StartupError,
     qos_from_params,
@@ -137,7 +138,10 @@ class PoseNode(Node):
             prefix = f"/{cam.strip('/')}/" if cam else ""
             name = cam.strip("/") or self.get_namespace().strip("/").split("/")[-1]
             self._outputs[name] = self.create_publisher(
-                Detection2DArray, f"{prefix}detections", out_qos
+                Detection2DArray,
+                f"{prefix}detections",
+                out_qos,
+                qos_overriding_options=QOS_OVERRIDES,
             )
             self._inputs.append(
                 subscribe(
