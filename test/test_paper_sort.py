@@ -70,6 +70,42 @@ def test_withheld_detections_reach_the_matching_without_a_track_id():
         out = tracker.update(frame([box_at(10.0 + t)]))
     out = tracker.update(frame([box_at(14.0), box_at(600.0)]))  # a new track after warm-up
     assert len(out) == 2 and out.track_ids[1] == TRACK_ID_NONE and out.track_ids[0] > 0
+    # The reported track hands on its filtered box (lagging the moving box), the withheld none.
+    assert np.isnan(out.track_boxes[1]).all()
+    assert 10.0 < out.track_boxes[0, 0] < 14.0
+    assert np.allclose(out.track_boxes[0, 1:], box_at(14.0)[1:], atol=0.5)
+
+
+def linked(link: str, filtered: dict[int, list[float]]) -> tuple[dict, dict]:
+    """Frame 0 of three birds in every camera, cam0's tracks' filtered boxes as given:
+    cam0's detection and track of each bird (known by its detection in cam1, exact there)."""
+    views = views_of({cam: [0, 1, 2] for cam in RIG.names})
+    for track, box in filtered.items():
+        views["cam0"].track_boxes[track] = box
+    matcher = PaperMatcher(3, link=link)
+    rows = matcher.step(RIG, views)
+    bird = dict(rows["cam1"])
+    assert sorted(bird.values()) == [0, 1, 2]
+    return (
+        {bird[g]: j for g, j in rows["cam0"].items()},
+        {bird[g]: t for g, t in matcher.bound["cam0"].items()},
+    )
+
+
+def test_box_sum_links_take_the_nearest_sum_and_may_grab_a_neighbours_box():
+    boxes = views_of({"cam0": [0, 1, 2]})["cam0"].boxes
+    sums = boxes.sum(axis=1)  # 939.2, 1068.7, 1240.9
+    # Bird 0's filtered box has drifted 60 % of the way to bird 1's box sum: bird 0's
+    # detection still finds its own track (nearest track sum), and that track then finds
+    # bird 1's detection (nearest detection sum), as upstream ties them.
+    drifted = boxes[0] + 0.6 * (sums[1] - sums[0]) / 4
+    assert linked("box_sum", {0: drifted}) == ({0: 1, 1: 1, 2: 2}, {0: 0, 1: 1, 2: 2})
+    assert linked("track_id", {0: drifted}) == ({0: 0, 1: 1, 2: 2}, {0: 0, 1: 1, 2: 2})
+    # Equal distances go to the newest track (upstream lists SORT's tracks newest first):
+    # detection 0 (sum rounded 939) is 5 from tracks 0 and 2 and takes track 2; bird 2's
+    # detection is nearest track 1, so two birds share track 1 and bird 1's detection.
+    tie = {0: [0, 0, 0, 934.0], 1: [0, 0, 0, 1069.0], 2: [0, 0, 0, 944.0]}
+    assert linked("box_sum", tie) == ({0: 0, 1: 1, 2: 1}, {0: 2, 1: 1, 2: 1})
 
 
 def test_upstream_failures_are_reported_with_frame_and_reason_and_the_run_stops():

@@ -27,6 +27,9 @@ class Detections:
         frame_id: optical frame of the camera.
         image_size: ``(width, height)`` of the source image in pixels.
         keypoint_names: the keypoints' order (the default skeleton's by default).
+        track_boxes: ``(N, 4)`` the box of each detection's track as the tracker's
+            filter holds it after this frame, NaN where the tracker gives none (all
+            but the paper mode's tracker, :mod:`~muppet3d_ros.core.paper_sort`).
     """
 
     boxes: np.ndarray
@@ -39,6 +42,7 @@ class Detections:
     frame_id: str = ""
     image_size: tuple[int, int] = (0, 0)
     keypoint_names: tuple[str, ...] = KEYPOINT_NAMES
+    track_boxes: np.ndarray = field(default=None)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         self.boxes = np.asarray(self.boxes, dtype=np.float64).reshape(-1, 4)
@@ -53,6 +57,9 @@ class Detections:
         if self.confirmed is None:
             self.confirmed = np.zeros(n, dtype=bool)
         self.confirmed = np.asarray(self.confirmed, dtype=bool).reshape(n)
+        if self.track_boxes is None:
+            self.track_boxes = np.full((n, 4), np.nan)
+        self.track_boxes = np.asarray(self.track_boxes, dtype=np.float64).reshape(n, 4)
 
     def __len__(self) -> int:
         return len(self.boxes)
@@ -93,6 +100,7 @@ class Detections:
             frame_id=self.frame_id,
             image_size=self.image_size,
             keypoint_names=self.keypoint_names,
+            track_boxes=self.track_boxes[mask],
         )
 
 

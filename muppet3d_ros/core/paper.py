@@ -46,11 +46,16 @@ is the tail (``bp_tail``). :data:`MATCH_KEYPOINTS` names both.
 
 Where this differs from upstream, and why:
 
-- Upstream ties SORT tracks back to detections by the nearest sum of box
-  coordinates; our trackers (:mod:`~muppet3d_ros.core.paper_sort` in paper
-  mode) put the track ID on each detection, so the detection's own ID is
-  used. A detection whose track SORT withholds in this frame is not bound;
-  upstream would tie it to the reported track of nearest box sum.
+- Tracks and detections are tied as upstream ties them (``link="box_sum"``,
+  the default): a detection's track is the reported track whose box (SORT's
+  filtered one, :attr:`~muppet3d_ros.core.detections.Detections.track_boxes`)
+  has the coordinate sum nearest the detection's rounded sum, and a track's
+  detection the one whose sum is nearest the track's rounded sum, so a track
+  may take a neighbour's box, or two global indices one track. Where a
+  tracker hands on no filtered boxes (our :class:`~muppet3d_ros.core.sort.Sort`
+  behind the live tracker node), each detection's own box stands for its
+  track's. ``link="track_id"`` is our deliberate alternative: the track ID on
+  each detection, so a detection whose track SORT withholds is not bound.
 - Where upstream raises, :class:`PaperMatcher` records a :class:`PaperFailure`
   (frame and reason) and binds nothing from then on, as upstream's run ends
   there: no camera pair with equal counts in the first frame, or in a later
@@ -88,6 +93,8 @@ from .triangulation import TriangulationResult
 
 #: The keypoint each upstream pipeline matches on, by its script.
 MATCH_KEYPOINTS = {"Eval_KPRCNN": "hd_nose", "TrackingInference": "bp_tail"}
+#: How :class:`PaperMatcher` ties SORT tracks to detections (module docstring).
+PAPER_LINKS = ("box_sum", "track_id")
 #: Upstream's world unit (3D-POP's calibrations are in millimetres), per metre.
 UPSTREAM_MM_PER_M = 1000.0
 #: Upstream's ``DminThresh``: 200 mm, in metres.
@@ -264,6 +271,75 @@ class PaperFailure:
         return f"upstream's method fails on this sequence at frame {self.frame}: {self.reason}"
 
 
+class _Links:
+    """One frame's ties between each camera's reported SORT tracks and its top-N detections.
+
+    Upstream's lists: the top-N detections in input order and their box
+    coordinate sums; the reported tracks newest first (descending ID, see
+    :mod:`~muppet3d_ros.core.paper_sort`) and the sums of their filtered boxes.
+    Nearest sums are taken with upstream's ``list.index(min(...))``: the first
+    of equal distances in those orders.
+    """
+
+    def __init__(self, views: Mapping[str, Detections], names: Sequence[str], n: int, link: str):
+        self.link = link
+        self.top: dict[str, np.ndarray] = {}
+        self.det_tracks: dict[str, np.ndarray] = {}
+        self.det_sums: dict[str, np.ndarray] = {}
+        self.ids: dict[str, np.ndarray] = {}
+        self.track_sums: dict[str, np.ndarray] = {}
+        for name in names:
+            det = views.get(name) or Detections.empty()
+            top = top_detections(det, n)
+            boxes, tracks = det.boxes[top], det.track_ids[top]
+            filtered = det.track_boxes[top]
+            # A tracker without filtered boxes: the detection's own box is its track's.
+            filtered = np.where(np.isfinite(filtered).all(axis=1, keepdims=True), filtered, boxes)
+            reported = np.flatnonzero(tracks >= 0)
+            reported = reported[np.argsort(-tracks[reported], kind="stable")]
+            self.top[name] = top
+            self.det_tracks[name] = tracks
+            self.det_sums[name] = boxes.sum(axis=1)
+            self.ids[name] = tracks[reported]
+            self.track_sums[name] = filtered[reported].sum(axis=1)
+
+    def reported(self, camera: str) -> int:
+        """How many tracks SORT reports (``len(TrackingOutList[x])``)."""
+        return len(self.ids[camera])
+
+    def track_of(self, camera: str, j: int) -> int | None:
+        """The track of detection ``j``; upstream raises where the camera reports no track."""
+        if not self.reported(camera):
+            raise _UpstreamRaisesError(
+                f"camera {camera} has a detection in a cluster but SORT reports no track"
+            )
+        if self.link == "track_id":
+            t = int(self.det_tracks[camera][j])
+            return t if t >= 0 else None
+        gap = np.abs(self.track_sums[camera] - np.round(self.det_sums[camera][j]))
+        return int(self.ids[camera][np.argmin(gap)])
+
+    def track_sum(self, camera: str, track: int) -> float | None:
+        """The box coordinate sum ``track`` is known by; None where it is not reported."""
+        if self.link == "track_id":
+            hit = np.flatnonzero(self.det_tracks[camera] == track)
+            return float(self.det_sums[camera][hit[0]]) if hit.size else None
+        hit = np.flatnonzero(self.ids[camera] == track)
+        return float(self.track_sums[camera][hit[0]]) if hit.size else None
+
+    def detection_of(self, camera: str, track: int) -> int | None:
+        """The index into the camera's view of ``track``'s detection (None: upstream's
+        "skipped a cam": the track is not reported, or the camera detected nothing)."""
+        total = self.track_sum(camera, track)
+        if total is None:
+            return None
+        if self.link == "track_id":
+            j = int(np.flatnonzero(self.det_tracks[camera] == track)[0])
+        else:
+            j = int(np.argmin(np.abs(self.det_sums[camera] - np.round(total))))
+        return int(self.top[camera][j])
+
+
 class PaperMatcher:
     """Upstream's per-frame binding of global indices to SORT tracks (module docstring).
 
@@ -271,7 +347,8 @@ class PaperMatcher:
     whether the first matching ran (``Rematched``) and whether all
     ``cameras x N`` bindings exist (``AllMatched``). Where upstream raises,
     :attr:`failure` is set and every later frame binds nothing, as upstream's
-    run ends there.
+    run ends there. ``link`` (:data:`PAPER_LINKS`): how tracks and detections
+    are tied, upstream's nearest box sums or our track IDs.
     """
 
     def __init__(
@@ -281,14 +358,21 @@ class PaperMatcher:
         max_distance_m: float = CLUSTER_DISTANCE_M,
         reference_camera: int = 0,
         skeleton: Skeleton = PIGEON,
+        link: str = "box_sum",
     ):
         if num_animals < 1:
             raise ValueError(f"the paper's matching needs the number of animals, got {num_animals}")
+        if link not in PAPER_LINKS:
+            raise ValueError(
+                f"paper_link {link!r} is unknown; choose one of {PAPER_LINKS} "
+                "(box_sum: upstream's nearest box sums; track_id: the detections' track IDs)"
+            )
         self.num_animals = num_animals
         self.keypoint = keypoint
         self.max_distance_m = max_distance_m
         self.reference_camera = reference_camera
         self.skeleton = skeleton
+        self.link = link
         skeleton.require(keypoint, "the paper's matching keypoint")
         self.reset()
 
@@ -314,8 +398,9 @@ class PaperMatcher:
         for n in names:
             self.bound.setdefault(n, {})
         if self.failure is None:
+            links = _Links(views, names, self.num_animals, self.link)
             try:
-                top, tracks = self._match(rig, views)
+                self._match(rig, views, links)
             except _UpstreamRaisesError as exc:
                 self.failure = PaperFailure(self.frame, str(exc))
         if self.failure is not None:
@@ -324,24 +409,19 @@ class PaperMatcher:
         for n in names:
             rows = {}
             for g, t in self.bound[n].items():
-                hit = np.flatnonzero(tracks[n] == t)
-                if hit.size:  # upstream: "skipped a cam"
-                    rows[g] = int(top[n][hit[0]])
+                j = links.detection_of(n, t)
+                if j is not None:
+                    rows[g] = j
             out[n] = rows
         return out
 
-    def _match(self, rig: Rig, views: Mapping[str, Detections]):
+    def _match(self, rig: Rig, views: Mapping[str, Detections], links: _Links) -> None:
         """The matching blocks of one frame; raises where upstream raises."""
         names = rig.names
-        top = {
-            n: top_detections(views[n], self.num_animals) if n in views else np.zeros(0, np.intp)
-            for n in names
-        }
-        tracks = {n: views[n].track_ids[top[n]] if n in views else top[n] for n in names}
         clusters: list[dict[str, int]] | None = None
 
         def matched() -> list[dict[str, int]]:
-            kp = {n: views[n].keypoints[top[n]] for n in names if n in views}
+            kp = {n: views[n].keypoints[links.top[n]] for n in names if n in views}
             return match_views(rig, kp, self.keypoint, self.max_distance_m, self.skeleton)
 
         if not self.rematched:
@@ -354,7 +434,7 @@ class PaperMatcher:
             for n in names:
                 for g, cl in enumerate(clusters):
                     if n in cl:
-                        t = self._track_of(n, tracks, cl[n])
+                        t = links.track_of(n, cl[n])
                         if t is not None:
                             self.bound[n][g] = t
             self._count_bindings(names)
@@ -366,21 +446,10 @@ class PaperMatcher:
                     "not every track is bound yet and no two cameras have the same number "
                     "of detections, so its re-matching finds no clusters"
                 )
-            self._rematch(rig, views, top, tracks, clusters)
+            self._rematch(rig, links, clusters)
             self._count_bindings(names)
-        return top, tracks
 
-    @staticmethod
-    def _track_of(camera: str, tracks: Mapping[str, np.ndarray], j: int) -> int | None:
-        """The track of detection ``j``; upstream raises where the camera reports no track."""
-        if not (tracks[camera] >= 0).any():
-            raise _UpstreamRaisesError(
-                f"camera {camera} has a detection in a cluster but SORT reports no track"
-            )
-        t = int(tracks[camera][j])
-        return t if t >= 0 else None
-
-    def _rematch(self, rig, views, top, tracks, clusters) -> None:
+    def _rematch(self, rig: Rig, links: _Links, clusters: list[dict[str, int]]) -> None:
         """The ``AllMatched == False`` block: bind unbound tracks through the reference camera."""
         names = rig.names
         if self.reference_camera >= len(names):
@@ -388,14 +457,14 @@ class PaperMatcher:
                 f"the reference camera (index {self.reference_camera}) is not in the rig {names}"
             )
         ref = names[self.reference_camera]
-        ref_sums = views[ref].boxes[top[ref]].sum(axis=1) if ref in views else np.zeros(0)
+        ref_sums = links.det_sums[ref]
         for n in names:
             bound = self.bound[n]
-            tracked = int((tracks[n] >= 0).sum())  # len(TrackingOutList[x])
+            tracked = links.reported(n)  # len(TrackingOutList[x])
             for k, cl in enumerate(clusters):
                 if n not in cl:
                     continue
-                t = self._track_of(n, tracks, cl[n])
+                t = links.track_of(n, cl[n])
                 if t is None or t in bound.values():
                     continue
                 hits = []
@@ -406,8 +475,8 @@ class PaperMatcher:
                             f"camera {n} has an unbound track in a cluster and the reference "
                             f"camera {ref} has no track bound to global index {g}"
                         )
-                    row = np.flatnonzero(tracks[ref] == ref_track)
-                    if not len(row):
+                    ref_sum = links.track_sum(ref, ref_track)
+                    if ref_sum is None:
                         raise _UpstreamRaisesError(
                             f"the reference camera {ref}'s track for global index {g} is not "
                             "in its SORT output in this frame"
@@ -419,7 +488,7 @@ class PaperMatcher:
                             f"camera {n} reports {tracked} tracks, the reference camera {ref} "
                             f"only {len(ref_sums)} detections"
                         )
-                    local = int(np.argmin(np.abs(ref_sums[:tracked] - ref_sums[row[0]])))
+                    local = int(np.argmin(np.abs(ref_sums[:tracked] - ref_sum)))
                     owner = next((x for x, c in enumerate(clusters) if c.get(ref) == local), None)
                     if owner is None:
                         raise _UpstreamRaisesError(

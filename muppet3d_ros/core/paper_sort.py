@@ -18,11 +18,16 @@ same with these rules of that SORT, which differ from
   maximum-total-IoU assignment over all pairs, whose pairs under the threshold
   are then dropped (not excluded beforehand, as ours does).
 
-Deliberately kept from our tracker: the track ID is put on the detection the
-track was matched to, where upstream takes SORT's filtered boxes and ties each
-back to the detection with the nearest sum of box coordinates. Every
-detection of the top ``N`` is passed on (the matching uses all of them);
-those whose track is withheld carry :data:`~muppet3d_ros.core.detections.TRACK_ID_NONE`.
+The output is the top ``N`` detections (the matching uses all of them), each
+with its track's ID where upstream's SORT reports that track in this frame,
+and in :attr:`~muppet3d_ros.core.detections.Detections.track_boxes` the box
+SORT reports for it (the filter's state after this frame's update, what
+upstream's ``update`` returns); the matching ties tracks and detections
+through those boxes as upstream does (``paper_link`` in
+:class:`~muppet3d_ros.core.paper.PaperMatcher`). Detections whose track is
+withheld carry :data:`~muppet3d_ros.core.detections.TRACK_ID_NONE` and NaN.
+Upstream lists the reported tracks newest first; their IDs increase with
+their birth here too, so that order is the descending ID.
 """
 
 from __future__ import annotations
@@ -76,11 +81,13 @@ class PaperSort:
         self.frame_count = 0
 
     def update(self, det: Detections) -> Detections:
-        """One frame: the top ``num_animals`` of ``det``, in input order, with track IDs set
-        where upstream's SORT reports the track in this frame (``confirmed`` there)."""
+        """One frame: the top ``num_animals`` of ``det``, in input order, with track IDs
+        and filtered boxes set where upstream's SORT reports the track in this frame
+        (``confirmed`` there)."""
         out = det.select(top_detections(det, self.num_animals))
         out.track_ids = np.full(len(out), TRACK_ID_NONE, dtype=np.int64)
         out.confirmed = np.zeros(len(out), dtype=bool)
+        out.track_boxes = np.full((len(out), 4), np.nan)
         if not len(out):
             return out
         cfg = self.config
@@ -106,6 +113,7 @@ class PaperSort:
             if warm_up or track.hit_streak >= cfg.min_hits:
                 out.track_ids[d] = track.id
                 out.confirmed[d] = True
+                out.track_boxes[d] = x_to_boxes(track.kf.x.T)[0]
         self._tracks = [t for t in self._tracks if t.time_since_update <= cfg.max_age]
         return out
 
