@@ -39,13 +39,14 @@ def _frame_sets(bag: Path) -> tuple[list[str], list[list[bytes]]]:
 
 def _run(spec: NodeSpec, cams: list[str], sets: list[list[bytes]], workdir: Path) -> dict:
     import rclpy
+    from builtin_interfaces.msg import Time
     from rclpy.qos import QoSProfile, qos_profile_sensor_data
     from sensor_msgs.msg import CompressedImage
     from std_msgs.msg import Header
 
     from muppet3d_ros.msg import Detection2DArray
 
-    from ..nodes.common import ns_to_stamp
+    from ..messages import ns_to_stamp
 
     env = {
         "ROS_DOMAIN_ID": str(random.Random(os.getpid()).randint(161, 200)),
@@ -78,7 +79,7 @@ def _run(spec: NodeSpec, cams: list[str], sets: list[list[bytes]], workdir: Path
             raise RuntimeError(f"pose node did not start; logs in {graph.log_dir}")
         time.sleep(2.0)  # discovery
         for t in range(10):  # warm-up sets, not counted
-            _publish(pubs, sets[t], ns_to_stamp(time.time_ns()), Header, CompressedImage)
+            _publish(pubs, sets[t], ns_to_stamp(time.time_ns(), Time), Header, CompressedImage)
             executor.spin_once(timeout_sec=0.2)
         end = time.monotonic() + 1.0
         while time.monotonic() < end:
@@ -90,7 +91,7 @@ def _run(spec: NodeSpec, cams: list[str], sets: list[list[bytes]], workdir: Path
         for t, views in enumerate(frames):
             while time.monotonic() < t0 + t / RATE_HZ:
                 executor.spin_once(timeout_sec=max(0.0, t0 + t / RATE_HZ - time.monotonic()))
-            _publish(pubs, views, ns_to_stamp(time.time_ns()), Header, CompressedImage)
+            _publish(pubs, views, ns_to_stamp(time.time_ns(), Time), Header, CompressedImage)
         duration = time.monotonic() - t0
         end = time.monotonic() + 1.0
         while time.monotonic() < end:
