@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import Point, PoseStamped
+from geometry_msgs.msg import Point, Pose, PoseStamped
 from realdata_bags import MOUSE, MOUSE_CAMERAS, mouse_views
 from ros_process import STARTUP_S, node_diagnostics, spin_until, start, stop
 from std_msgs.msg import Header
@@ -198,12 +198,16 @@ def test_pose_follower_follows_a_mouse_head_by_the_names_the_poses_carry(in_proc
     kp["Ear_L"], kp["Ear_R"] = np.array([0.1, 0.21, 0.05]), np.array([0.1, 0.19, 0.05])
     msg = AnimalPose3DArray(keypoint_names=list(SHUFFLED))
     msg.header.stamp = follower.get_clock().now().to_msg()
+    n = len(SHUFFLED)
+    # The fusion's head pose, and the head keypoints' views and confidences found by name.
+    head = Pose(position=Point(x=0.1, y=0.2, z=0.05))
     msg.animals = [
         AnimalPose3D(
             id=1,
             state=AnimalPose3D.STATE_CONFIRMED,
             keypoints=[Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in
                        (kp[n] for n in SHUFFLED)],
+            confidence=[1.0] * n, num_views=[3] * n, valid=[True] * n, has_head=True, head=head,
         )
     ]  # fmt: skip
     follower.on_poses(msg)

@@ -193,16 +193,20 @@ class PoseFollower(Node):
 
     def _candidate(self, animal: AnimalPose3D, order: np.ndarray) -> Candidate:
         idx = order[self._head_idx]
-        conf = np.asarray(animal.confidence, dtype=np.float64)
-        views = np.asarray(animal.num_views, dtype=np.int64)
-        valid = np.asarray(animal.valid, dtype=bool)
-        ok = valid[idx] if len(valid) == len(conf) else np.ones(len(idx), bool)
+        n = len(animal.keypoints)
+
+        def per_keypoint(values: Any, dtype: type, missing: Any) -> np.ndarray:
+            # A message without the array (or of another length) tells nothing of it.
+            arr = np.asarray(values, dtype=dtype)
+            return arr[idx] if len(arr) == n else np.full(len(idx), missing, dtype)
+
+        ok = per_keypoint(animal.valid, bool, True)
         return head_candidate(
             animal.id,
             animal.state,
             animal.has_head,
-            views[idx] if len(views) == len(conf) else np.zeros(0, np.int64),
-            np.where(ok, conf[idx], 0.0),
+            per_keypoint(animal.num_views, np.int64, 0),
+            np.where(ok, per_keypoint(animal.confidence, np.float64, 0.0), 0.0),
             animal.age_s,
         )
 
