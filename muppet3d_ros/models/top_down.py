@@ -22,10 +22,10 @@ import cv2
 import numpy as np
 
 from ..core.keypoints import Skeleton
-from .base import PoseEstimator, WeightsError, as_skeleton, resolve_device
+from .base import PoseEstimator, WeightsError
 from .model_card import Stage
 from .onnx_backend import DEFAULT_THREADS, make_session, run_session
-from .yolo_layout import Raw, card_for, decode_yolo, letterboxed, to_image
+from .yolo_layout import Raw, adopt_card, decode_yolo, letterboxed, to_image
 
 
 def crop_windows(boxes: np.ndarray, crop_size: tuple[int, int], padding: float) -> np.ndarray:
@@ -87,11 +87,7 @@ class TopDownEstimator(PoseEstimator):
         threads: int = DEFAULT_THREADS,
     ) -> None:
         super().__init__(score_threshold, max_animals, flip_test)
-        card = card_for(weights, "top_down")
-        self.device = resolve_device(device)
-        self.keypoint_names = card.keypoint_names
-        self.skeleton = as_skeleton(skeleton, card.skeleton)
-        self.check_keypoint_order(f"model card {str(card.path)!r}")
+        card = adopt_card(self, weights, "top_down", device, skeleton)
         self.detector, self.crop = card.stages["detector"], card.stages["crop"]
         self.output = self.crop.options.get("output", "heatmap")
         if self.output not in ("heatmap", "simcc"):

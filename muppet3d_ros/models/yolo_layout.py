@@ -82,12 +82,25 @@ def to_image(raw: Raw, scale: float, offset: tuple[int, int]) -> Raw:
     return (boxes - np.tile(d, 2)) / scale, scores, kp
 
 
-def card_for(weights: str | Path, layout: str) -> ModelCard:
+def adopt_card(
+    estimator: PoseEstimator,
+    weights: str | Path,
+    layout: str,
+    device: str,
+    skeleton: Skeleton | str | Path | None,
+) -> ModelCard:
+    """``weights``' model card, which must be of ``layout``; ``estimator`` takes its
+    device, its keypoint names and its skeleton (or ``skeleton``), checked against
+    each other."""
     card = load_card(weights)
     if card.layout != layout:
         raise WeightsError(
             f"model card {str(card.path)!r} has layout {card.layout!r}, not {layout!r}"
         )
+    estimator.device = resolve_device(device)
+    estimator.keypoint_names = card.keypoint_names
+    estimator.skeleton = as_skeleton(skeleton, card.skeleton)
+    estimator.check_keypoint_order(f"model card {str(card.path)!r}")
     return card
 
 
@@ -105,11 +118,7 @@ class YoloPoseEstimator(PoseEstimator):
         threads: int = DEFAULT_THREADS,
     ) -> None:
         super().__init__(score_threshold, max_animals, flip_test)
-        card = card_for(weights, "yolo_pose")
-        self.device = resolve_device(device)
-        self.keypoint_names = card.keypoint_names
-        self.skeleton = as_skeleton(skeleton, card.skeleton)
-        self.check_keypoint_order(f"model card {str(card.path)!r}")
+        card = adopt_card(self, weights, "yolo_pose", device, skeleton)
         self.stage = card.stages["model"]
         self.classes = int(self.stage.options.get("classes", 1))
         self.session = make_session(self.stage.onnx, threads, str(self.device))
