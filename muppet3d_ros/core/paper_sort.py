@@ -38,7 +38,7 @@ from scipy.optimize import linear_sum_assignment
 from .detections import TRACK_ID_NONE, Detections
 from .keypoints import PIGEON, Skeleton
 from .paper import top_detections
-from .sort import CameraTracker, SortConfig, _Track, boxes_to_z, iou_matrix, x_to_boxes
+from .sort import CameraTracker, Sort, SortConfig, x_to_boxes
 
 #: torchvision KeypointRCNN's own ``box_score_thresh``: upstream's only score cut.
 RAW_SCORE_FLOOR = 0.05
@@ -56,12 +56,12 @@ def associate_paper(ious: np.ndarray, threshold: float) -> np.ndarray:
     return np.stack([rows[keep], cols[keep]], axis=1)
 
 
-class PaperSort:
+class PaperSort(Sort):
     """Upstream's SORT on the top ``num_animals`` detections of each frame (module docstring).
 
-    Has :class:`~muppet3d_ros.core.sort.Sort`'s interface (``config``,
-    ``update``, ``reset``), so a :class:`PaperCameraTracker` runs it behind the
-    same validation and stamp checks.
+    A :class:`~muppet3d_ros.core.sort.Sort` with upstream's pairing and reporting,
+    so a :class:`PaperCameraTracker` runs it behind the same validation and stamp
+    checks.
     """
 
     def __init__(self, num_animals: int, config: SortConfig | None = None) -> None:
@@ -69,16 +69,8 @@ class PaperSort:
             raise ValueError(
                 f"the paper's tracking keeps the top N detections: N >= 1, not {num_animals}"
             )
+        super().__init__(config)
         self.num_animals = num_animals
-        self.config = config or SortConfig()
-        self._tracks: list[_Track] = []
-        self._next_id = 1
-        self.frame_count = 0
-
-    def reset(self) -> None:
-        """Forget all tracks and restart the frame count; IDs keep increasing."""
-        self._tracks = []
-        self.frame_count = 0
 
     def update(self, det: Detections) -> Detections:
         """One frame: the top ``num_animals`` of ``det``, in input order, with track IDs
@@ -91,22 +83,7 @@ class PaperSort:
         if not len(out):
             return out
         cfg = self.config
-        self.frame_count += 1
-        predicted = np.array([t.predict() for t in self._tracks]).reshape(-1, 7)
-        alive = np.isfinite(predicted[:, :4]).all(axis=1)
-        if not alive.all():
-            self._tracks = [t for t, ok in zip(self._tracks, alive, strict=True) if ok]
-            predicted = predicted[alive]
-        z = boxes_to_z(out.boxes)
-        pairs = associate_paper(iou_matrix(out.boxes, x_to_boxes(predicted)), cfg.iou_threshold)
-        track_of = np.full(len(out), -1, dtype=np.intp)
-        track_of[pairs[:, 0]] = pairs[:, 1]
-        for d, t in pairs:
-            self._tracks[t].update(z[d], cfg.min_hits)
-        for d in np.flatnonzero(track_of < 0):
-            track_of[d] = len(self._tracks)
-            self._tracks.append(_Track(z[d], self._next_id, cfg.min_hits))
-            self._next_id += 1
+        track_of = self._step(out.boxes, associate_paper)
         warm_up = self.frame_count <= cfg.min_hits
         for d, t in enumerate(track_of):
             track = self._tracks[t]

@@ -41,6 +41,7 @@ are skipped, the velocity state is simply per processed frame.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -191,6 +192,31 @@ class Sort:
         self._tracks = []
         self.frame_count = 0
 
+    def _step(
+        self, boxes: np.ndarray, pair: Callable[[np.ndarray, float], np.ndarray]
+    ) -> np.ndarray:
+        """One frame: every track predicted (those gone non-finite dropped), ``boxes``
+        paired with them by ``pair`` on IoU, the pairs updated and a track started for
+        every unpaired box; returns each box's track index."""
+        cfg = self.config
+        self.frame_count += 1
+        predicted = np.array([t.predict() for t in self._tracks]).reshape(-1, 7)
+        alive = np.isfinite(predicted[:, :4]).all(axis=1)
+        if not alive.all():
+            self._tracks = [t for t, ok in zip(self._tracks, alive, strict=True) if ok]
+            predicted = predicted[alive]
+        z = boxes_to_z(boxes)
+        pairs = pair(iou_matrix(boxes, x_to_boxes(predicted)), cfg.iou_threshold)
+        track_of = np.full(len(boxes), -1, dtype=np.intp)
+        track_of[pairs[:, 0]] = pairs[:, 1]
+        for d, t in pairs:
+            self._tracks[t].update(z[d], cfg.min_hits)
+        for d in np.flatnonzero(track_of < 0):
+            track_of[d] = len(self._tracks)
+            self._tracks.append(_Track(z[d], self._next_id, cfg.min_hits))
+            self._next_id += 1
+        return track_of
+
     def update(self, det: Detections) -> Detections:
         """Track one frame of valid detections (see :func:`validate_detections`).
 
@@ -200,24 +226,7 @@ class Sort:
         passed through untouched.
         """
         cfg = self.config
-        self.frame_count += 1
-        predicted = np.array([t.predict() for t in self._tracks]).reshape(-1, 7)
-        alive = np.isfinite(predicted[:, :4]).all(axis=1)
-        if not alive.all():
-            self._tracks = [t for t, ok in zip(self._tracks, alive, strict=True) if ok]
-            predicted = predicted[alive]
-
-        z = boxes_to_z(det.boxes)
-        pairs = associate(iou_matrix(det.boxes, x_to_boxes(predicted)), cfg.iou_threshold)
-        track_of = np.full(len(det), -1, dtype=np.intp)
-        track_of[pairs[:, 0]] = pairs[:, 1]
-        for d, t in pairs:
-            self._tracks[t].update(z[d], cfg.min_hits)
-        for d in np.flatnonzero(track_of < 0):
-            track_of[d] = len(self._tracks)
-            self._tracks.append(_Track(z[d], self._next_id, cfg.min_hits))
-            self._next_id += 1
-
+        track_of = self._step(det.boxes, associate)
         ids = np.array([self._tracks[t].id for t in track_of], dtype=np.int64)
         warm_up = self.frame_count <= cfg.min_hits
         confirmed = np.array([self._tracks[t].confirmed or warm_up for t in track_of], dtype=bool)
