@@ -162,6 +162,8 @@
         gate_reset_after: 5
         # Longest prediction without a measurement before a keypoint is dropped (s).
         max_coast_s: 1.0
+        # Time over which a keypoint's velocity is forgotten (s; .inf: constant velocity).
+        velocity_memory_s: 0.05
       skeleton:
         # Learned bone lengths (core/skeleton.py SkeletonConfig) check keypoints
         # triangulated from few views and place those that disagree.

@@ -45,8 +45,9 @@ def keypoint_rmse(seq, frames, every: int) -> float:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="time-scaled identity gates bring every 4th capture from 3.1x to 2.4x the full "
-    "rate's RMSE here; the rest comes from coasting on velocities learned from two-view points",
+    reason="time-scaled identity gates and a velocity learned from three-view points only and "
+    "forgotten over 50 ms bring every 4th capture to 2.2x the full rate's RMSE here; the rest "
+    "is two-view points the filter cannot gate over 133 ms and identities coasting a whole set",
 )
 def test_every_fourth_capture_keeps_rmse_within_1_5x_of_full_rate(ten_birds) -> None:
     seq, frames = ten_birds

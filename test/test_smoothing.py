@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from filterpy.common import Q_discrete_white_noise
@@ -21,8 +23,11 @@ def truth(t_s: np.ndarray) -> np.ndarray:
     return base[None] + t_s[:, None, None] * vel
 
 
-def test_matches_filterpy_kalman_filter_per_channel():
-    cfg = SmoothingConfig(accel_std=5.0, measurement_std=0.02, gate_probability=0.0)
+@pytest.mark.parametrize("memory_s", [math.inf, 0.05])
+def test_matches_filterpy_kalman_filter_per_channel(memory_s):
+    cfg = SmoothingConfig(
+        accel_std=5.0, measurement_std=0.02, gate_probability=0.0, velocity_memory_s=memory_s
+    )
     rng = np.random.default_rng(1)
     stamps = np.cumsum(rng.integers(20_000_000, 50_000_000, size=30))  # irregular dt
     z = truth(stamps * 1e-9) + rng.normal(0, 0.02, (30, K, 3))
@@ -38,7 +43,10 @@ def test_matches_filterpy_kalman_filter_per_channel():
     ref = [z[0, k, a]]
     for i in range(1, 30):
         dt = (stamps[i] - stamps[i - 1]) * 1e-9
-        kf.F = np.array([[1.0, dt], [0.0, 1.0]])
+        # Constant velocity, or a velocity forgotten over memory_s.
+        decay = math.exp(-dt / memory_s)
+        reach = dt if math.isinf(memory_s) else memory_s * (1.0 - decay)
+        kf.F = np.array([[1.0, reach], [0.0, decay]])
         kf.Q = Q_discrete_white_noise(dim=2, dt=dt, var=cfg.accel_std**2)
         kf.predict()
         kf.update(z[i, k, a], R=(0.02 / conf[i, k]) ** 2)
@@ -47,7 +55,7 @@ def test_matches_filterpy_kalman_filter_per_channel():
 
 
 def test_constant_velocity_truth_recovered():
-    cfg = SmoothingConfig(measurement_std=0.01, accel_std=0.3)
+    cfg = SmoothingConfig(measurement_std=0.01, accel_std=0.3, velocity_memory_s=math.inf)
     rng = np.random.default_rng(2)
     stamps = np.arange(120) * FPS_NS
     gt = truth(stamps * 1e-9)
@@ -65,7 +73,9 @@ def test_constant_velocity_truth_recovered():
 
 
 def test_coasting_then_lost_with_bounded_growth():
-    cfg = SmoothingConfig(measurement_std=0.005, accel_std=2.0, max_coast_s=0.5)
+    cfg = SmoothingConfig(
+        measurement_std=0.005, accel_std=2.0, max_coast_s=0.5, velocity_memory_s=math.inf
+    )
     stamps = np.arange(60) * FPS_NS
     gt = truth(stamps * 1e-9)
     pf = PoseFilter(cfg)

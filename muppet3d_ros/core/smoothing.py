@@ -9,6 +9,15 @@ piecewise-constant white acceleration noise of
     Q = s_a^2 [[dt^4/4, dt^3/2], [dt^3/2, dt^2]]     s_a: acceleration std (m/s^2)
     R = (s_z / c)^2       s_z: measurement std (m), c: triangulation confidence
 
+An animal's keypoints do not keep a velocity for long (a head bobs, pecks,
+turns), so the velocity is forgotten over ``velocity_memory_s`` (tau): a
+prediction over ``dt`` moves by ``v tau (1 - exp(-dt/tau))`` and the velocity
+decays by ``exp(-dt/tau)``, i.e. ``F = [[1, tau (1 - e)], [0, e]]``, ``e =
+exp(-dt/tau)``. At 30 Hz this is nearly the constant-velocity filter; across
+the long gaps between frame sets of an overloaded graph it keeps a velocity
+learned in one interval from carrying the keypoint off in the next. With
+``velocity_memory_s = inf`` it is exactly the textbook filter above.
+
 The three axes of a keypoint share ``F``, ``Q`` and ``R``, so they share the
 covariance: one 2x2 covariance per keypoint, the filter for all K x 3 channels
 runs as a few numpy operations (a 54-state filterpy ``KalmanFilter`` gives the
@@ -64,6 +73,8 @@ class SmoothingConfig:
             disables gating.
         gate_reset_after: consecutive gated measurements that re-initialise a
             keypoint at the measurement.
+        velocity_memory_s: time constant over which a keypoint's velocity is
+            forgotten (s); ``inf``: constant velocity.
         max_coast_s: longest prediction without a measurement before a keypoint
             (and, with no keypoint left, the identity) is lost.
     """
@@ -75,9 +86,16 @@ class SmoothingConfig:
     gate_probability: float = 0.9999
     gate_reset_after: int = 5
     max_coast_s: float = 1.0
+    velocity_memory_s: float = 0.05
 
     def __post_init__(self) -> None:
-        for name in ("accel_std", "measurement_std", "init_velocity_std", "max_coast_s"):
+        for name in (
+            "accel_std",
+            "measurement_std",
+            "init_velocity_std",
+            "max_coast_s",
+            "velocity_memory_s",
+        ):
             if not getattr(self, name) > 0:
                 raise ValueError(f"SmoothingConfig.{name} must be > 0, got {getattr(self, name)}")
         if not 0 < self.min_confidence <= 1:
@@ -123,13 +141,30 @@ def propagated_covariance(
     q00: np.ndarray | float,
     q01: np.ndarray | float,
     q11: np.ndarray | float,
+    decay: np.ndarray | float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``F P F^T + Q`` of the constant-velocity model, term by term."""
+    """``F P F^T + Q`` with ``F = [[1, dt], [0, decay]]``, term by term.
+
+    ``decay`` 1 is the constant-velocity model; with a forgotten velocity
+    ``dt`` is the distance factor ``tau (1 - decay)`` (see the module docstring).
+    """
     return (
         P00 + 2.0 * dt * P01 + dt * dt * P11 + q00,
-        P01 + dt * P11 + q01,
-        P11 + q11,
+        decay * (P01 + dt * P11) + q01,
+        decay * decay * P11 + q11,
     )
+
+
+def velocity_transition(dt: np.ndarray | float, memory_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(distance factor, velocity decay)`` over ``dt`` for a velocity forgotten over ``memory_s``.
+
+    A prediction moves a keypoint by ``v`` times the first and multiplies ``v`` by the second.
+    """
+    dt = np.asarray(dt, dtype=np.float64)
+    if np.isinf(memory_s):
+        return dt, np.ones_like(dt)
+    decay = np.exp(-dt / memory_s)
+    return memory_s * (1.0 - decay), decay
 
 
 @dataclass(frozen=True)
@@ -291,7 +326,11 @@ class PoseFilterBank:
             trusted: ``(B, K)`` measurements more certain than the motion model
                 (three views agreeing): where the gate rejects one, the filter,
                 not the measurement, has gone wrong (a wrong point taught it a
-                velocity), so the keypoint restarts there at once.
+                velocity), so the keypoint restarts there at once. Only trusted
+                measurements teach the velocity (two views can share one wrong
+                point, and across a long interval its offset would become a
+                velocity the keypoint then coasts on); the others update the
+                position. ``None``: every measurement is trusted that far.
 
         Returns:
             ``(B, K, 3)`` filtered keypoints; per-keypoint flags are in
@@ -325,10 +364,12 @@ class PoseFilterBank:
         gated &= ~restart
         fuse &= ~gated & ~restart
         start = (has_z & ~self.known) | restart
+        # With K1 = 0 the update of P below is Joseph's form of that suboptimal gain.
+        teach = fuse if trusted is None else fuse & np.asarray(trusted, bool).reshape(b, k)
 
         if fuse.any():
             K0 = np.where(fuse, self.P00 / S, 0.0)
-            K1 = np.where(fuse, self.P01 / S, 0.0)
+            K1 = np.where(teach, self.P01 / S, 0.0)
             yf = np.where(fuse[..., None], y, 0.0)
             # With K0 = K1 = 0 where not fused these leave x, v and P unchanged there.
             self.x = self.x + K0[..., None] * yf
@@ -390,11 +431,13 @@ class PoseFilterBank:
             sel = rows & (self.stamp_ns == prev)
             dts[sel] = dt
             q00[sel], q01[sel], q11[sel] = white_acceleration_noise(dt, q)
-        dt, m = dts[:, None], rows[:, None]
+        reach, decay = velocity_transition(dts[:, None], self.config.velocity_memory_s)
+        m = rows[:, None]
         P00, P01, P11 = self.P00, self.P01, self.P11
-        self.x = np.where(m[..., None], self.x + dt[..., None] * self.v, self.x)
+        self.x = np.where(m[..., None], self.x + reach[..., None] * self.v, self.x)
+        self.v = np.where(m[..., None], decay[..., None] * self.v, self.v)
         n00, n01, n11 = propagated_covariance(
-            P00, P01, P11, dt, q00[:, None], q01[:, None], q11[:, None]
+            P00, P01, P11, reach, q00[:, None], q01[:, None], q11[:, None], decay
         )
         self.P00 = np.where(m, n00, P00)
         self.P01 = np.where(m, n01, P01)
