@@ -252,6 +252,7 @@ class FusionNode(Node):
         self._stalled = False
         self._last_read_ns = 0
         self._last_arrival_ns = 0
+        self._last_waited_ns = 0
         self._started = time.monotonic()
         self.calibration_timer = self.create_timer(NO_CALIBRATION_WARN_S, self._warn_no_calibration)
         self._unknown_topics: set[str] = set()
@@ -519,7 +520,11 @@ class FusionNode(Node):
 
     def _publish_prediction(self) -> None:
         out = self._newest_output
-        if out is None or out.motion is None:
+        if out is None or out.motion is None or not self.predicted_pub.get_subscription_count():
+            return  # a prediction costs a few ms: none for nobody
+        if self._behind_input():
+            # Input waits in the queue: the cameras' frame sets come first.
+            self.diagnostics.count("predicted/deferred")
             return
         start = time.perf_counter()
         stamp_ns = self._now_ns() + round(self.prediction_horizon_s * 1e9)
@@ -610,6 +615,7 @@ class FusionNode(Node):
         self._publish(frame_sets)
         self._last_read_ns = time.monotonic_ns()
         self._last_arrival_ns = arrival_ns
+        self._last_waited_ns = waited_ns
 
     def _check_image_size(self, cam: str, size: tuple[int, int]) -> None:
         """Count, warn about once per change and report images not of the calibrated size.
@@ -651,6 +657,12 @@ class FusionNode(Node):
             self._publish(self.sync.poll(self._sync_now_ns()))
         self._report_sync()
 
+    def _behind_input(self) -> bool:
+        """Whether input may be waiting unread: the node could not run for a while, or
+        the input it read last had waited in the queue longer than a poll period."""
+        recent = time.monotonic_ns() - self._last_read_ns < self._poll_period_ns
+        return self._stalled or (recent and self._last_waited_ns > self._poll_period_ns)
+
     def _sync_now_ns(self) -> int:
         """The synchroniser's clock: when the input arrived, not when this node got to it.
 
@@ -684,7 +696,8 @@ class FusionNode(Node):
             self._newest_emitted_ns = max(self._newest_emitted_ns, fs.stamp_ns)
             self.poses_pub.publish(msg)
             self._newest_output = out
-            if out.motion is not None:
+            # Learning the motion costs more than the fusion step: only for a listener.
+            if out.motion is not None and self.predicted_pub.get_subscription_count():
                 self.motion_predictor.update(out.motion, out.world.up)
             self.markers_pub.publish(
                 markers_to_msg(
