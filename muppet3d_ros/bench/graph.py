@@ -10,11 +10,14 @@ offline pipeline over the same frames, as fast as the machine allows.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import random
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -25,6 +28,42 @@ from ..offline.pipeline import Pipeline
 from ..sim.noise import noisy_sequence
 from ..sim.scenario import Scenario
 from ..sim.sequence import generate
+
+
+@contextlib.contextmanager
+def ros_probe(env: dict[str, str], name: str) -> Iterator[tuple[Any, Any]]:
+    """A node ``name`` of its own rclpy context, with ``env`` (the graph's domain) set
+    while it lives -> ``(node, executor)``; the environment is restored after."""
+    import rclpy
+
+    previous = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node(name, context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        yield node, executor
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+        for k, v in previous.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def spin_until(executor: Any, deadline: float) -> None:
+    """Spin ``executor`` until ``time.monotonic()`` reaches ``deadline``."""
+    while (left := deadline - time.monotonic()) > 0:
+        executor.spin_once(timeout_sec=min(left, 0.05))
+
+
+def spin_for(executor: Any, seconds: float) -> None:
+    """Spin ``executor`` for ``seconds`` of wall time."""
+    spin_until(executor, time.monotonic() + seconds)
 
 
 def _percentiles(samples: list[float]) -> dict[str, float]:
@@ -51,7 +90,6 @@ def _latency_run(
     seq, frames, source: str, rate_hz: float, workdir: Path, jpegs=None
 ) -> dict[str, float]:
     """Publish ``frames`` at ``rate_hz`` into a fresh graph; latency of what comes out."""
-    import rclpy
     from rclpy.qos import QoSProfile, qos_profile_sensor_data
     from sensor_msgs.msg import CompressedImage
     from std_msgs.msg import Header
@@ -76,59 +114,46 @@ def _latency_run(
     ]
     graph = LocalGraph(workdir / f"logs_{source}_{rate_hz:g}", env)
     graph.start_all(specs)
-    previous = {k: os.environ.get(k) for k in env}
-    os.environ.update(env)
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node("latency_bench", context=context)
-    executor = rclpy.executors.SingleThreadedExecutor(context=context)
-    executor.add_node(node)
     latencies: list[float] = []
-    node.create_subscription(
-        AnimalPose3DArray,
-        "/muppet3d/poses",
-        lambda m: latencies.append((time.time_ns() - stamp_to_ns(m.header.stamp)) * 1e-9),
-        QoSProfile(depth=100),
-    )
-    if source == "images":
-        pubs = {
-            c: node.create_publisher(
-                CompressedImage, f"/{c}/image_raw/compressed", qos_profile_sensor_data
-            )
-            for c in cameras
-        }
-    else:
-        pubs = {c: node.create_publisher(Detection2DArray, f"/{c}/detections", 10) for c in cameras}
     try:
-        missing = graph.wait_joined([s.fqn for s in specs], timeout=90)
-        if missing:
-            raise RuntimeError(f"graph nodes did not start: {missing}; logs in {graph.log_dir}")
-        time.sleep(2.0)  # discovery between the stand-in camera and the graph
-        period = 1.0 / rate_hz
-        t0 = time.monotonic()
-        for t, views in enumerate(frames):
-            while time.monotonic() < t0 + t * period:
-                executor.spin_once(timeout_sec=max(0.0, t0 + t * period - time.monotonic()))
-            stamp = ns_to_stamp(time.time_ns())
-            for c, cam in enumerate(cameras):
-                header = Header(stamp=stamp, frame_id=seq.rig[c].frame_id)
-                if source == "images":
-                    msg = CompressedImage(header=header, format="jpeg", data=jpegs[t][c])
-                else:
-                    msg = detections_to_msg(views[c], header)
-                pubs[cam].publish(msg)
-        end = time.monotonic() + 3.0
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
-    finally:
-        node.destroy_node()
-        rclpy.shutdown(context=context)
-        graph.stop_all()
-        for k, v in previous.items():
-            if v is None:
-                os.environ.pop(k, None)
+        with ros_probe(env, "latency_bench") as (node, executor):
+            node.create_subscription(
+                AnimalPose3DArray,
+                "/muppet3d/poses",
+                lambda m: latencies.append((time.time_ns() - stamp_to_ns(m.header.stamp)) * 1e-9),
+                QoSProfile(depth=100),
+            )
+            if source == "images":
+                pubs = {
+                    c: node.create_publisher(
+                        CompressedImage, f"/{c}/image_raw/compressed", qos_profile_sensor_data
+                    )
+                    for c in cameras
+                }
             else:
-                os.environ[k] = v
+                pubs = {
+                    c: node.create_publisher(Detection2DArray, f"/{c}/detections", 10)
+                    for c in cameras
+                }
+            missing = graph.wait_joined([s.fqn for s in specs], timeout=90)
+            if missing:
+                raise RuntimeError(f"graph nodes did not start: {missing}; logs in {graph.log_dir}")
+            time.sleep(2.0)  # discovery between the stand-in camera and the graph
+            period = 1.0 / rate_hz
+            t0 = time.monotonic()
+            for t, views in enumerate(frames):
+                spin_until(executor, t0 + t * period)
+                stamp = ns_to_stamp(time.time_ns())
+                for c, cam in enumerate(cameras):
+                    header = Header(stamp=stamp, frame_id=seq.rig[c].frame_id)
+                    if source == "images":
+                        msg = CompressedImage(header=header, format="jpeg", data=jpegs[t][c])
+                    else:
+                        msg = detections_to_msg(views[c], header)
+                    pubs[cam].publish(msg)
+            spin_for(executor, 3.0)
+    finally:
+        graph.stop_all()
     return {
         **_percentiles(latencies[5:]),  # the first sets wait out discovery and start-up
         "frames_in": len(frames),

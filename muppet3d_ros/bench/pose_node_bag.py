@@ -22,6 +22,7 @@ from ..bag.reader import BagReader
 from ..live.graph import LocalGraph, NodeSpec
 from ..models.factory import default_weights
 from ..models.onnx_export import export_layout
+from .graph import ros_probe, spin_for, spin_until
 
 SAMPLE_BAG = Path(__file__).resolve().parents[2] / "bags" / "sample" / "bag"
 RATE_HZ = 30.0
@@ -38,7 +39,6 @@ def _frame_sets(bag: Path) -> tuple[list[str], list[list[bytes]]]:
 
 
 def _run(spec: NodeSpec, cams: list[str], sets: list[list[bytes]], workdir: Path) -> dict:
-    import rclpy
     from builtin_interfaces.msg import Time
     from rclpy.qos import QoSProfile, qos_profile_sensor_data
     from sensor_msgs.msg import CompressedImage
@@ -54,57 +54,41 @@ def _run(spec: NodeSpec, cams: list[str], sets: list[list[bytes]], workdir: Path
     }
     graph = LocalGraph(workdir / "logs", env)
     graph.start_all([spec])
-    previous = {k: os.environ.get(k) for k in env}
-    os.environ.update(env)
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node("pose_node_bench", context=context)
-    executor = rclpy.executors.SingleThreadedExecutor(context=context)
-    executor.add_node(node)
     received = {c: 0 for c in cams}
-    for c in cams:
-        node.create_subscription(
-            Detection2DArray,
-            f"/{c}/detections",
-            lambda _m, c=c: received.__setitem__(c, received[c] + 1),
-            QoSProfile(depth=100),
-        )
-    pubs = [
-        node.create_publisher(CompressedImage, image_topic(c, raw=False), qos_profile_sensor_data)
-        for c in cams
-    ]
     try:
-        missing = graph.wait_joined([spec.fqn], timeout=120)
-        if missing:
-            raise RuntimeError(f"pose node did not start; logs in {graph.log_dir}")
-        time.sleep(2.0)  # discovery
-        for t in range(10):  # warm-up sets, not counted
-            _publish(pubs, sets[t], ns_to_stamp(time.time_ns(), Time), Header, CompressedImage)
-            executor.spin_once(timeout_sec=0.2)
-        end = time.monotonic() + 1.0
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
-        for c in cams:
-            received[c] = 0
-        frames = sets * 2
-        t0 = time.monotonic()
-        for t, views in enumerate(frames):
-            while time.monotonic() < t0 + t / RATE_HZ:
-                executor.spin_once(timeout_sec=max(0.0, t0 + t / RATE_HZ - time.monotonic()))
-            _publish(pubs, views, ns_to_stamp(time.time_ns(), Time), Header, CompressedImage)
-        duration = time.monotonic() - t0
-        end = time.monotonic() + 1.0
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
+        with ros_probe(env, "pose_node_bench") as (node, executor):
+            for c in cams:
+                node.create_subscription(
+                    Detection2DArray,
+                    f"/{c}/detections",
+                    lambda _m, c=c: received.__setitem__(c, received[c] + 1),
+                    QoSProfile(depth=100),
+                )
+            pubs = [
+                node.create_publisher(
+                    CompressedImage, image_topic(c, raw=False), qos_profile_sensor_data
+                )
+                for c in cams
+            ]
+            missing = graph.wait_joined([spec.fqn], timeout=120)
+            if missing:
+                raise RuntimeError(f"pose node did not start; logs in {graph.log_dir}")
+            time.sleep(2.0)  # discovery
+            for t in range(10):  # warm-up sets, not counted
+                _publish(pubs, sets[t], ns_to_stamp(time.time_ns(), Time), Header, CompressedImage)
+                executor.spin_once(timeout_sec=0.2)
+            spin_for(executor, 1.0)
+            for c in cams:
+                received[c] = 0
+            frames = sets * 2
+            t0 = time.monotonic()
+            for t, views in enumerate(frames):
+                spin_until(executor, t0 + t / RATE_HZ)
+                _publish(pubs, views, ns_to_stamp(time.time_ns(), Time), Header, CompressedImage)
+            duration = time.monotonic() - t0
+            spin_for(executor, 1.0)
     finally:
-        node.destroy_node()
-        rclpy.shutdown(context=context)
         graph.stop_all()
-        for k, v in previous.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
     delivered = min(received.values())
     return {
         "sets_in": len(frames),
