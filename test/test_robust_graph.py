@@ -148,14 +148,22 @@ def steady_ids(records) -> frozenset[int]:
     return frozenset(i for i, n in held.items() if 2 * n >= len(records))
 
 
-def timeline(records, seq) -> str:
-    """Changes of (confirmed ids, cameras) over stamp time, for failure messages."""
+def timeline(records, seq, before: dict | None = None, after: dict | None = None) -> str:
+    """Changes of (confirmed ids, cameras) over stamp time, for failure messages; with
+    ``before`` and ``after``, the fusion node's synchroniser counters that moved."""
     lines, last = [], None
     for p in records:
         now = (sorted(p.confirmed()), sorted(p.cameras))
         if now != last:
             lines.append(f"{(p.stamp_ns - seq.scenario.start_ns) * 1e-9:6.2f} s {now}")
             last = now
+    if before is not None and after is not None:
+        moved = {
+            k: delta(before, after, FUSION, k)
+            for k in after.get(FUSION, {})
+            if k.startswith("sync/") and delta(before, after, FUSION, k)
+        }
+        lines.append(f"fusion counters that moved: {moved}")
     return "\n".join(lines)
 
 
@@ -173,7 +181,7 @@ def test_camera_dropout_keeps_identities(graph, tmp_path):
     during = [p for p in recs if at(seq, 3.0) <= p.stamp_ns < at(seq, 7.0)]
     assert during and all("cam1" not in p.cameras for p in during)
     rec = all_seen_again(recs, at(seq, 7.0), ids, lambda p: "cam1" in p.cameras)
-    assert rec <= 1.0, timeline(recs, seq)
+    assert rec <= 1.0, timeline(recs, seq, before, after)
     assert steady_ids([p for p in recs if p.stamp_ns >= at(seq, 7.5)]) == ids  # same global ids
     assert delta(before, after, FUSION, "sync/went_stale") >= 1
     # the fusion node's diagnostics carry per-camera staleness and per-identity state

@@ -397,3 +397,38 @@ def test_free_running_shutters_make_one_set_per_capture():
     # The phases do most of the work: a fixed 10 ms window on capture times holds too.
     fixed, out = sets(slop_period_fraction=0.0)
     assert len(out) == 300 and fixed.window_ns == 10 * MS
+
+
+def test_a_backlog_read_after_a_fresh_camera_is_not_stale():
+    """A node reading its queues in turn reads a camera that just came back at once,
+    and the others' backlog behind it: pushes then come out of arrival order. The
+    backlogged cameras are alive (they are being read), and the fresh camera's
+    frames wait for theirs instead of making windows of their own."""
+    sync = make(max_buffer=60)  # the fusion node's default: 2 s at 30 fps
+    frame = 33 * MS
+    behind = 36 * frame  # backlog longer than stale_timeout (500 ms)
+    out = []
+    for f in range(60):
+        read_at = 2000 * MS + f * frame
+        clock = read_at - behind  # the arrival the backlogged queues were read up to
+        out += sync.push(det("cam1", read_at), now_ns=clock, arrival_ns=read_at)
+        for cam in ("cam0", "cam2", "cam3"):
+            out += sync.push(det(cam, clock), now_ns=clock)
+        out += sync.poll(now_ns=clock + 10 * MS)
+    assert sync.counters["went_stale"] == 0
+    assert sync.counters["dropped_incomplete"] == 0
+    with_cam1 = [fs for fs in out if "cam1" in fs.views]
+    assert with_cam1 and all(fs.complete for fs in with_cam1)
+
+
+def test_pushes_out_of_arrival_order_keep_every_camera_live():
+    """Judged on each message's own arrival, the backlogged cameras would look silent
+    for the backlog's length every time the fresh camera is read."""
+    sync = make()
+    behind = 1200 * MS
+    for f in range(60):
+        read_at = 2000 * MS + f * 33 * MS
+        sync.push(det("cam1", read_at), now_ns=read_at)
+        for cam in ("cam0", "cam2", "cam3"):
+            sync.push(det(cam, read_at - behind), now_ns=read_at - behind)
+    assert sync.counters["went_stale"] == 0

@@ -30,6 +30,10 @@ stalls on a missing input, and it learns the rig's timing from the stream itself
   least ``min_views`` of them.
 * **Stale cameras.** A camera that has sent nothing for ``stale_timeout`` is
   *stale* and no longer holds the others back; it rejoins with its next message.
+  A camera counts as heard from at the newest arrival pushed so far, not at its
+  own message's: a node reading its queues in turn reads a camera that just came
+  back at once and the others' backlog behind it, and those cameras, being
+  read, are not silent.
 * **Clock offsets, from stamps.** A message delivered late can only look older
   than the other cameras' messages delivered with it, never newer. So a camera
   whose stamps run *ahead* of the newest stamps the other cameras have delivered
@@ -458,7 +462,9 @@ class FrameSynchronizer:
 
     def _clear(self) -> None:
         self._buffers: dict[str, list[_Pending]] = {c: [] for c in self.cameras}
-        self._last_arrival: dict[str, int | None] = dict.fromkeys(self.cameras)
+        # Newest arrival pushed, and its value when each camera was last pushed.
+        self._clock_ns: int | None = None
+        self._heard_ns: dict[str, int | None] = dict.fromkeys(self.cameras)
         self._stale: dict[str, bool] = dict.fromkeys(self.cameras, False)
         # Capture times at or before the horizon belong to windows already emitted.
         self._horizon_ns: int | None = None
@@ -472,8 +478,17 @@ class FrameSynchronizer:
 
     # ------------------------------------------------------------------ input
 
-    def push(self, det: Detections, now_ns: int) -> list[FrameSet]:
-        """Buffer one camera message; return the frame sets it completes, in stamp order."""
+    def push(self, det: Detections, now_ns: int, arrival_ns: int | None = None) -> list[FrameSet]:
+        """Buffer one camera message; return the frame sets it completes, in stamp order.
+
+        ``now_ns`` is the clock deadlines and staleness are judged on; ``arrival_ns``
+        (default: ``now_ns``) is when the message arrived, which its window's wait and
+        the camera's arrival lag are measured from. A node that reads its queues in
+        turn passes a clock no later than the arrival its slowest queue was read up
+        to (:class:`~muppet3d_ros.core.input_clock.InputClock`), so a camera read
+        ahead of the others' backlog does not time their views out.
+        """
+        arrival = now_ns if arrival_ns is None else int(arrival_ns)
         self._start(now_ns)
         self.counters["received"] += 1
         cam, stamp = det.camera, int(det.stamp_ns)
@@ -490,20 +505,20 @@ class FrameSynchronizer:
             self._reset(cam, stamp)
         elif newest is not None and stamp > newest[0] + self.reset_jump_ns:
             self.timing.forget(cam)  # a new source (the next bag): its history starts here
-        arrivals = [t for t in self._last_arrival.values() if t is not None]
-        if not arrivals or now_ns - max(arrivals) > self.stale_timeout_ns:
+        if self._clock_ns is None or now_ns - self._clock_ns > self.stale_timeout_ns:
             # Every camera was silent (start-up, a paused source): none of them is
             # stale, so the first one back waits for the others up to the deadline.
             self._grace_until_ns = now_ns + self.deadline_ns
             self._stale = dict.fromkeys(self.cameras, False)
+        self._clock_ns = now_ns if self._clock_ns is None else max(self._clock_ns, now_ns)
         # A late message still shows the camera is alive.
-        self._last_arrival[cam] = now_ns
+        self._heard_ns[cam] = self._clock_ns
         if self._stale[cam]:
             self._stale[cam] = False
             self._count("rejoined", f"camera {cam} publishes again and rejoins the sync")
         # Late and offset messages teach the timing too: that is how a late camera
         # comes to be waited for and an offset one is taken back.
-        self.timing.observe(cam, stamp, now_ns, {c for c, off in self._offset.items() if off})
+        self.timing.observe(cam, stamp, arrival, {c for c, off in self._offset.items() if off})
         self._check_clock(cam)
         self._lag_ns = self.timing.lags_ns(c for c in self.cameras if not self._offset[c])
         if self._offset[cam]:
@@ -524,7 +539,7 @@ class FrameSynchronizer:
         if buf and pos > 0 and buf[pos - 1].stamp_ns == stamp:
             self._count("dropped_duplicate", f"dropped second {cam} message with stamp {stamp}")
             return []
-        buf.insert(pos, _Pending(stamp, now_ns, det))
+        buf.insert(pos, _Pending(stamp, arrival, det))
         if len(buf) > self.max_buffer:
             old = buf.pop(0)
             self._count(
@@ -557,8 +572,7 @@ class FrameSynchronizer:
     def staleness_s(self, now_ns: int) -> dict[str, float]:
         """Seconds since each camera's last message, late ones included (inf if none yet)."""
         return {
-            c: float("inf") if t is None else (now_ns - t) * 1e-9
-            for c, t in self._last_arrival.items()
+            c: float("inf") if t is None else (now_ns - t) * 1e-9 for c, t in self._heard_ns.items()
         }
 
     def arrival_lag_s(self) -> dict[str, float]:
@@ -644,7 +658,7 @@ class FrameSynchronizer:
         if now_ns < self._grace_until_ns:
             return
         for c in self.cameras:
-            last = self._last_arrival[c]
+            last = self._heard_ns[c]
             since = self._start_ns if last is None else last
             if not self._stale[c] and now_ns - since > self.stale_timeout_ns:
                 self._stale[c] = True

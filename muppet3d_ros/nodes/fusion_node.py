@@ -74,6 +74,7 @@ from ..core.calibration_health import calibration_problems
 from ..core.camera import Rig
 from ..core.detections import Detections
 from ..core.fusion import Fusion, FusionConfig, FusionOutput, fixed_once_running, flat_fields
+from ..core.input_clock import InputClock
 from ..core.predict import MotionConfig, MotionPredictor, body_keypoints
 from ..core.sync import SYNC_DEFAULTS, FrameSet, synchronizer
 from ..messages import detections_from_msg, in_skeleton_order, stamp_to_ns
@@ -245,14 +246,7 @@ class FusionNode(Node):
             self, Header, FRAMES_SHED_TOPIC, self._on_frames_shed, qos, "", self.diagnostics
         )
         self.timer = self.create_timer(poll_period_s, self._on_timer)
-        self._poll_period_ns = round(poll_period_s * 1e9)
-        # When the last poll ran and the last input was read (monotonic), and when that
-        # input arrived (node clock): see _sync_now_ns.
-        self._last_timer_ns = time.monotonic_ns()
-        self._stalled = False
-        self._last_read_ns = 0
-        self._last_arrival_ns = 0
-        self._last_waited_ns = 0
+        self.input_clock = InputClock(round(poll_period_s * 1e9))
         self._started = time.monotonic()
         self.calibration_timer = self.create_timer(NO_CALIBRATION_WARN_S, self._warn_no_calibration)
         self._unknown_topics: set[str] = set()
@@ -522,7 +516,7 @@ class FusionNode(Node):
         out = self._newest_output
         if out is None or out.motion is None or not self.predicted_pub.get_subscription_count():
             return  # a prediction costs a few ms: none for nobody
-        if self._behind_input():
+        if self.input_clock.behind(time.monotonic_ns()):
             # Input waits in the queue: the cameras' frame sets come first.
             self.diagnostics.count("predicted/deferred")
             return
@@ -606,16 +600,14 @@ class FusionNode(Node):
         # This node's own backlog, apart from upstream latency.
         self.diagnostics.latency("queue_wait", waited_ns * 1e-9)
         resets = self.sync.counters["resets"]
-        frame_sets = self.sync.push(det, arrival_ns)
+        self.input_clock.read(cam, arrival_ns, waited_ns, time.monotonic_ns())
+        frame_sets = self.sync.push(det, self._sync_now_ns(), arrival_ns)
         if self.sync.counters["resets"] != resets:
             # The source restarted (a bag loop): identities and filters start afresh too.
             self.fusion.reset()
             self.get_logger().info("stamps jumped back: synchroniser and fusion reset")
             self._publish_reset("stamps jumped back")
         self._publish(frame_sets)
-        self._last_read_ns = time.monotonic_ns()
-        self._last_arrival_ns = arrival_ns
-        self._last_waited_ns = waited_ns
 
     def _check_image_size(self, cam: str, size: tuple[int, int]) -> None:
         """Count, warn about once per change and report images not of the calibrated size.
@@ -650,35 +642,15 @@ class FusionNode(Node):
         )
 
     def _on_timer(self) -> None:
-        now = time.monotonic_ns()
-        self._stalled = now - self._last_timer_ns > 2 * self._poll_period_ns
-        self._last_timer_ns = now
+        self.input_clock.tick(time.monotonic_ns())
         if self.fusion is not None:
             self._publish(self.sync.poll(self._sync_now_ns()))
         self._report_sync()
 
-    def _behind_input(self) -> bool:
-        """Whether input may be waiting unread: the node could not run for a while, or
-        the input it read last had waited in the queue longer than a poll period."""
-        recent = time.monotonic_ns() - self._last_read_ns < self._poll_period_ns
-        return self._stalled or (recent and self._last_waited_ns > self._poll_period_ns)
-
     def _sync_now_ns(self) -> int:
-        """The synchroniser's clock: when the input arrived, not when this node got to it.
-
-        A message arrives when the middleware received it, however long it then
-        waited in this node's queue: this node's backlog is not a camera arriving
-        late. The executor runs due timers before queued messages, so while there may
-        be input waiting unread (the timer came late: the node could not run; or the
-        last input read had waited), the clock stands at the last input's arrival;
-        deadlines and staleness judged on the wall clock then would give up on a
-        camera whose message is already here.
-        """
-        now = self._now_ns()
-        reading = time.monotonic_ns() - self._last_read_ns < self._poll_period_ns
-        if self._last_read_ns and (self._stalled or reading):
-            return min(now, self._last_arrival_ns)
-        return now
+        """The synchroniser's clock: when the input arrived, not when this node got to
+        it (see :mod:`muppet3d_ros.core.input_clock`)."""
+        return self.input_clock.now_ns(self._now_ns(), time.monotonic_ns())
 
     def _publish(self, frame_sets: list[FrameSet]) -> None:
         assert self.fusion is not None
@@ -699,11 +671,12 @@ class FusionNode(Node):
             # Learning the motion costs more than the fusion step: only for a listener.
             if out.motion is not None and self.predicted_pub.get_subscription_count():
                 self.motion_predictor.update(out.motion, out.world.up)
-            self.markers_pub.publish(
-                markers_to_msg(
-                    out, self.world_frame, self.marker_lifetime_s, skeleton=self.skeleton
+            if self.markers_pub.get_subscription_count():  # ~10 ms a set: for a viewer only
+                self.markers_pub.publish(
+                    markers_to_msg(
+                        out, self.world_frame, self.marker_lifetime_s, skeleton=self.skeleton
+                    )
                 )
-            )
             if out.table_changed:
                 self.table_pub.publish(
                     identity_table_to_msg(
