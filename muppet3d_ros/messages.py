@@ -24,7 +24,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .core.detections import Detections
-from .core.head import HeadPose, head_pose
+from .core.head import HeadPose, head_poses
 from .core.keypoints import PIGEON, Skeleton, SkeletonError
 from .core.predict import expected_error_m
 
@@ -205,10 +205,12 @@ def animal_pose_msgs(
     views = np.clip(np.asarray(poses.num_views).reshape(m, k), 0, np.iinfo(np.uint16).max)
     reproj = _quantity(poses.reproj_error, (m,))
     age = np.nan_to_num(_quantity(poses.age_s, (m,)), nan=0.0)
-    head = skeleton is not None and skeleton.head is not None
+    if skeleton is not None and skeleton.head is not None:
+        heads = head_poses(kp, skeleton, up)
+    else:
+        heads = [None] * m
     out = []
-    for a in range(m):
-        pose = head_pose(kp[a], skeleton, up) if head else None
+    for a, pose in enumerate(heads):
         out.append(
             types.animal(
                 id=int(poses.ids[a]),

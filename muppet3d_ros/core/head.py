@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from .keypoints import PIGEON, Skeleton, SkeletonError
 
@@ -26,27 +27,18 @@ class HeadPose:
     quaternion: np.ndarray  # (4,) x, y, z, w
 
 
-def _unit(v: np.ndarray) -> np.ndarray | None:
-    n = float(np.linalg.norm(v))
-    return v / n if np.isfinite(n) and n > 1e-9 else None
+def _units(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of ``v`` scaled to unit length, and which rows could be (finite, not zero)."""
+    n = np.linalg.norm(v, axis=-1)
+    ok = np.isfinite(n) & (n > 1e-9)
+    return v / np.where(ok, n, 1.0)[..., None], ok
 
 
 def rotation_to_quaternion(R: np.ndarray) -> np.ndarray:
-    """Rotation matrix to unit quaternion ``(x, y, z, w)`` (Shepperd's method)."""
-    tr = np.trace(R)
-    if tr > 0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q = [(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, s / 4]
-    else:
-        i = int(np.argmax(np.diag(R)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k])
-        q = [0.0, 0.0, 0.0, (R[k, j] - R[j, k]) / s]
-        q[i] = s / 4
-        q[j] = (R[j, i] + R[i, j]) / s
-        q[k] = (R[k, i] + R[i, k]) / s
-    q = np.asarray(q, dtype=np.float64)
-    return q / np.linalg.norm(q)
+    """Rotation matrices ``(..., 3, 3)`` to unit quaternions ``(..., 4)``, ``(x, y, z, w)``."""
+    R = np.asarray(R, dtype=np.float64)
+    quat = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_quat()
+    return quat.reshape(R.shape[:-2] + (4,))
 
 
 def head_pose(
@@ -60,34 +52,43 @@ def head_pose(
     the mean of the head keypoints present. Raises
     :class:`~muppet3d_ros.core.keypoints.SkeletonError` when the skeleton declares no head.
     """
-    if skeleton.head is None:
+    return head_poses(np.asarray(keypoints, dtype=np.float64)[None], skeleton, up)[0]
+
+
+def head_poses(
+    keypoints: np.ndarray, skeleton: Skeleton = PIGEON, up: np.ndarray | None = None
+) -> list[HeadPose | None]:
+    """:func:`head_pose` of every animal of ``(M, K, 3)`` keypoints, in one pass."""
+    h = skeleton.head
+    if h is None:
         raise SkeletonError(
             f"skeleton {skeleton.name!r} declares no head (its file's 'head:' entry); "
             "a head pose needs at least its front and back keypoints"
         )
+    kp = np.asarray(keypoints, dtype=np.float64)
+    up = _Z_UP if up is None else np.asarray(up, dtype=np.float64)
     with np.errstate(all="ignore"):  # non-finite input ends in None, not in a warning
-        up = _Z_UP if up is None else np.asarray(up, dtype=np.float64)
-        return _head_pose(np.asarray(keypoints, dtype=np.float64), skeleton, up)
+        forward, seen = _units(kp[:, h.front] - kp[:, list(h.back)].mean(axis=1))
+        head = kp[:, list(h.indices)]
+        present = np.isfinite(head).all(axis=2)
+        position = np.where(present[..., None], head, 0.0).sum(axis=1) / np.maximum(
+            present.sum(axis=1), 1
+        )[:, None]
+        if h.left is None or h.right is None:
+            lateral = np.full_like(forward, np.nan)
+        else:
+            lateral = kp[:, h.left] - kp[:, h.right]
+        left, rolled = _units(lateral - forward * (lateral * forward).sum(axis=1, keepdims=True))
+        # Eyes missing: keep the head level (no roll); looking straight up or down: +y.
+        level, leveled = _units(np.cross(up, forward))
+        left = np.where(rolled[:, None], left, np.where(leveled[:, None], level, _Y))
+        R = np.stack([forward, left, np.cross(forward, left)], axis=2)
+    quats = rotation_to_quaternion(np.where(seen[:, None, None], R, np.eye(3)))
+    return [
+        HeadPose(position[a], forward[a], R[a], quats[a]) if seen[a] else None
+        for a in range(len(kp))
+    ]
 
 
 _Z_UP = np.array([0.0, 0.0, 1.0])
-
-
-def _head_pose(kp: np.ndarray, skeleton: Skeleton, up: np.ndarray) -> HeadPose | None:
-    h = skeleton.head
-    assert h is not None
-    forward = _unit(kp[h.front] - kp[list(h.back)].mean(axis=0))
-    if forward is None:
-        return None
-    head = kp[list(h.indices)]
-    position = np.nanmean(head[np.isfinite(head).all(axis=1)], axis=0)
-    no_pair = h.left is None or h.right is None
-    lateral = np.full(3, np.nan) if no_pair else kp[h.left] - kp[h.right]
-    left = _unit(lateral - forward * float(lateral @ forward))
-    if left is None:  # eyes missing: keep the head level (no roll)
-        left = _unit(np.cross(up, forward))
-        if left is None:  # looking straight up or down
-            left = np.array([0.0, 1.0, 0.0])
-    up = np.cross(forward, left)
-    R = np.column_stack([forward, left, up])
-    return HeadPose(position, forward, R, rotation_to_quaternion(R))
+_Y = np.array([0.0, 1.0, 0.0])
