@@ -38,7 +38,7 @@ def rotation_to_quaternion(R: np.ndarray) -> np.ndarray:
     """Rotation matrices ``(..., 3, 3)`` to unit quaternions ``(..., 4)``, ``(x, y, z, w)``."""
     R = np.asarray(R, dtype=np.float64)
     quat = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_quat()
-    return quat.reshape(R.shape[:-2] + (4,))
+    return quat.reshape((*R.shape[:-2], 4))
 
 
 def head_pose(
