@@ -71,9 +71,10 @@ def head_poses(
         forward, seen = _units(kp[:, h.front] - kp[:, list(h.back)].mean(axis=1))
         head = kp[:, list(h.indices)]
         present = np.isfinite(head).all(axis=2)
-        position = np.where(present[..., None], head, 0.0).sum(axis=1) / np.maximum(
-            present.sum(axis=1), 1
-        )[:, None]
+        position = (
+            np.where(present[..., None], head, 0.0).sum(axis=1)
+            / np.maximum(present.sum(axis=1), 1)[:, None]
+        )
         if h.left is None or h.right is None:
             lateral = np.full_like(forward, np.nan)
         else:
