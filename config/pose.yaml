@@ -9,7 +9,7 @@
     # 'fast' (our compact network, CPU-friendly), 'keypoint_rcnn' (the paper's model) or
     # 'onnx' (a lab's own export: weights = its model card, see muppet3d_ros/models/model_card.py).
     model: fast
-    # What runs the fast model: torch, or onnxruntime (about 3x the images/s on CPU).
+    # What runs the fast model: torch, or onnxruntime (`muppet3d bench pose` measures both).
     backend: torch
     # Checkpoint path; empty = the fast model's shipped weights. keypoint_rcnn needs a path
     # (an upstream 3D-MuPPET checkpoint).

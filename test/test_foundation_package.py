@@ -191,3 +191,8 @@ def test_first_install_on_a_full_disk_stops_before_pip_and_says_what_to_free(
     assert "not enough free disk" in run.stderr and "free: 2000 MB" in run.stderr, run.stderr
     assert "installing pinned dependencies" not in run.stdout
     assert not (tmp_path / ".venv").exists()  # the next run checks again
+
+
+def test_the_readme_stays_short():
+    lines = (ROOT / "README.md").read_text().splitlines()
+    assert len(lines) < 200, f"README.md has {len(lines)} lines; move details to docs/"

@@ -236,3 +236,18 @@ def test_no_import_cycle_at_module_level() -> None:
             graph[i.source].add(i.target)
     cycle = _cycle(graph)
     assert cycle is None, "modules that need each other to load: " + " -> ".join(cycle or [])
+
+
+#: Longest function the thin node adapters may hold (lines, decorators excluded).
+NODE_FUNCTION_LINES = 80
+
+
+def test_node_functions_stay_short() -> None:
+    long = []
+    for path in sorted((PACKAGE_DIR / "nodes").glob("*.py")):
+        for fn in ast.walk(ast.parse(path.read_text())):
+            if isinstance(fn, ast.FunctionDef | ast.AsyncFunctionDef):
+                lines = fn.end_lineno - fn.lineno + 1
+                if lines > NODE_FUNCTION_LINES:
+                    long.append(f"{path.name}:{fn.lineno} {fn.name} ({lines} lines)")
+    assert not long, f"functions over {NODE_FUNCTION_LINES} lines in nodes/: {long}"

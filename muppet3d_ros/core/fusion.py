@@ -52,7 +52,25 @@ MIN_SHUTTER_OFFSET_S = 0.0005
 
 @dataclass
 class TriangulationConfig:
-    """The keyword arguments of :func:`~muppet3d_ros.core.triangulation.triangulate`."""
+    """The keyword arguments of :func:`~muppet3d_ros.core.triangulation.triangulate`.
+
+    Attributes:
+        min_views: fewest views a keypoint needs (>= 2); fewer leave it missing.
+        reproj_gate_px: reprojection error (pixels of a ``gate_reference_width``-wide
+            image) above which a view is an outlier.
+        min_confidence: keypoint confidence below which a view is not used.
+        refine: a few Gauss-Newton steps on the weighted reprojection error.
+        weight_floor: lowest weight of a used view, in [0, 1]; 0 weighs by the raw
+            confidence.
+        gate_reference_width: each camera's gates scale with its image width over
+            this; 0 keeps them in pixels.
+        outlier_scale: a view is an outlier while its error exceeds this many times
+            the frame's median error (of keypoints seen three times or more).
+        min_gate_px: lowest outlier bound (pixels of a ``gate_reference_width``-wide
+            image), so near-perfect views are not shed for a pixel of noise.
+        learn_weights: weigh views by how well their confidences predicted their
+            residuals, not by the raw confidence alone.
+    """
 
     min_views: int = 2
     reproj_gate_px: float = DEFAULT_REPROJ_GATE_PX

@@ -146,6 +146,11 @@ class IdentityConfig:
         min_body_size_m, max_body_size_m: the largest distance between a 3D
             candidate's keypoints must lie within these (a wrong pairing shrinks
             or stretches the animal); NaN: the skeleton's size priors.
+        max_view_disagreement: reprojection error, in box sizes, above which an
+            identity's triangulated views disagree (two animals' detections
+            paired the wrong way round).
+        dissolve_frames: frame sets in a row of such disagreement after which the
+            identity is dissolved and its detections clustered again.
 
     Lengths (``*_m``) are for a pigeon-sized animal; :class:`AnimalGates`
     multiplies them by the skeleton's :attr:`~muppet3d_ros.core.keypoints.Skeleton.scale`

@@ -71,6 +71,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from .config_docs import attribute_docs
 from .detections import Detections
 
 # Samples kept per statistic (per camera, per pair of cameras).
@@ -770,6 +771,16 @@ SYNC_DEFAULTS = {
     "slop_period_fraction": 0.5,
     "max_clock_offset_s": 0.2,
 }
+
+
+def sync_docs() -> dict[str, str]:
+    """Description of each ``sync.*`` parameter, from :class:`FrameSynchronizer`'s arguments."""
+    args = attribute_docs(FrameSynchronizer, "Args")
+    out = {}
+    for key in SYNC_DEFAULTS:
+        ns = key.removesuffix("_s") + "_ns"
+        out[key] = f"{args[ns]} (seconds)" if ns in args else args[key]
+    return out
 
 
 def synchronizer(cameras: Sequence[str], params: dict[str, Any]) -> FrameSynchronizer:

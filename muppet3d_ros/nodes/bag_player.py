@@ -50,8 +50,29 @@ from muppet3d_ros.nodes.common import (
     FRAMES_SHED_TOPIC,
     Diagnostics,
     StartupError,
+    declare_fixed,
     ns_to_stamp,
     run,
+)
+
+_LIST = Parameter.Type.STRING_ARRAY
+# (name, default, description) of the player's parameters (see the module docstring).
+PARAMETERS: tuple[tuple[str, Any, str], ...] = (
+    ("bag", "", "rosbag2 directory or .mcap file"),
+    ("rate", 1.0, "speed factor of the recorded timing"),
+    ("loop", False, "start again at the end"),
+    ("start_offset", 0.0, "seconds of the bag skipped at the start"),
+    ("topics", _LIST, "topics to play; empty: all"),
+    ("exclude", _LIST, "topics not to play"),
+    ("remap", _LIST, "'from:=to' entries: play a recorded topic under another name"),
+    ("publish_clock", False, "publish /clock, for use_sim_time nodes"),
+    ("wait_for_subscribers", 0, "matched subscriptions each non-latched topic waits for"),
+    ("wait_timeout", 10.0, "longest wait (s) for those subscriptions and nodes"),
+    ("wait_for_nodes", _LIST, "nodes whose diagnostics must show every played topic matched"),
+    ("paced", False, "keep at most max_in_flight frame sets ahead of the graph's output"),
+    ("max_in_flight", 2, "frame sets played ahead of the output while paced"),
+    ("pace_topic", "/muppet3d/poses", "the output that acknowledges frame sets while paced"),
+    ("pace_timeout", 5.0, "longest wait (s) for one frame set's acknowledgement"),
 )
 
 # Each timer callback publishes what falls due within this window, sleeping
@@ -70,36 +91,58 @@ class BagPlayer(Node):
     def __init__(self, **node_options: Any) -> None:
         # node_options (namespace, cli_args, ...) place the node in a shared process.
         super().__init__("bag_player", **node_options)
-        bag = self.declare_parameter("bag", "").value
-        rate = float(self.declare_parameter("rate", 1.0).value)
-        self._loop = bool(self.declare_parameter("loop", False).value)
-        offset = float(self.declare_parameter("start_offset", 0.0).value)
-        include = string_list(self.declare_parameter("topics", Parameter.Type.STRING_ARRAY).value)
-        exclude = string_list(self.declare_parameter("exclude", Parameter.Type.STRING_ARRAY).value)
-        remap = string_list(self.declare_parameter("remap", Parameter.Type.STRING_ARRAY).value)
-        self._publish_clock = bool(self.declare_parameter("publish_clock", False).value)
-        self._wait_n = int(self.declare_parameter("wait_for_subscribers", 0).value)
-        self._wait_timeout = float(self.declare_parameter("wait_timeout", 10.0).value)
-        wait_nodes = self.declare_parameter("wait_for_nodes", Parameter.Type.STRING_ARRAY).value
-        self._reports: dict[str, dict[str, str] | None] = dict.fromkeys(string_list(wait_nodes))
-        paced = bool(self.declare_parameter("paced", False).value)
-        max_in_flight = int(self.declare_parameter("max_in_flight", 2).value)
-        pace_topic = self.declare_parameter("pace_topic", "/muppet3d/poses").value
-        pace_timeout = float(self.declare_parameter("pace_timeout", 5.0).value)
+        p = declare_fixed(self, PARAMETERS)
+        bag, rate, offset = p["bag"], float(p["rate"]), float(p["start_offset"])
+        include, exclude = string_list(p["topics"]), string_list(p["exclude"])
+        self._loop = bool(p["loop"])
+        self._publish_clock = bool(p["publish_clock"])
+        self._wait_n = int(p["wait_for_subscribers"])
+        self._wait_timeout = float(p["wait_timeout"])
+        self._reports: dict[str, dict[str, str] | None] = dict.fromkeys(
+            string_list(p["wait_for_nodes"])
+        )
         if not bag:
             raise StartupError("parameter 'bag' is empty; pass -p bag:=<rosbag2 dir or .mcap>")
         try:
             self._reader = BagReader(bag)
             self._topics = self._reader.select(include, exclude)
             self._timeline = Timeline.for_bag(self._reader, offset, rate)
-            remaps = parse_remaps(remap)
+            remaps = parse_remaps(string_list(p["remap"]))
         except (BagError, ValueError) as exc:
             raise StartupError(str(exc)) from exc
         if not self._topics:
             raise StartupError(
                 f"no topics to play from {bag} (topics={include}, exclude={exclude})"
             )
-        self._pubs = {}
+        skipped = self._create_publishers(bag, remaps)
+        self._latched = [t for t in self._topics if is_latched(self._reader.topics[t].qos)]
+        self._clock_pub = (
+            self.create_publisher(Clock, "/clock", 10) if self._publish_clock else None
+        )
+        # Latched ones too: a node that has not matched the calibration yet drops what it fuses.
+        self._played_as = {remaps.get(t, t) for t in self._topics}
+        if self._reports:
+            self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
+        self._diag = Diagnostics(self)
+        self._pacer: Pacer | None = None
+        if p["paced"]:
+            self._setup_pacing(int(p["max_in_flight"]), p["pace_topic"], float(p["pace_timeout"]))
+        if skipped:
+            self._diag.set("skipped_topics/uninstalled_type", ",".join(skipped))
+        self._count = 0
+        self._loops = 0
+        self._wait_until = time.monotonic() + self._wait_timeout
+        self._started = False
+        self._pending: BagMessage | None = None
+        self._messages = iter(())
+        self._t0 = 0.0
+        self._blocked_since: float | None = None
+        self._last_progress = 0.0
+        self._timer = self.create_timer(_HORIZON_S / 2, self._tick)
+
+    def _create_publishers(self, bag: str, remaps: dict[str, str]) -> list[str]:
+        """A publisher per selected topic with its recorded QoS; the topics skipped back."""
+        self._pubs: dict[str, Any] = {}
         skipped = []
         for topic in self._topics:
             info = self._reader.topics[topic]
@@ -126,42 +169,22 @@ class BagPlayer(Node):
             raise StartupError(
                 f"none of the selected topics of {bag} has an installed message type: {skipped}"
             )
-        self._latched = [t for t in self._topics if is_latched(self._reader.topics[t].qos)]
-        self._clock_pub = (
-            self.create_publisher(Clock, "/clock", 10) if self._publish_clock else None
+        return skipped
+
+    def _setup_pacing(self, max_in_flight: int, pace_topic: str, pace_timeout: float) -> None:
+        try:
+            self._pacer = Pacer(max_in_flight, round(pace_timeout * 1e9))
+        except ValueError as exc:
+            raise StartupError(f"bag_player parameters: {exc}") from exc
+        self._paced_topics = {
+            t for t in self._topics if self._reader.topics[t].msgtype in STAMPED_FRAME_TYPES
+        }
+        for topic, cls in ((pace_topic, AnimalPose3DArray), (FRAMES_SHED_TOPIC, Header)):
+            self.create_subscription(cls, topic, self._on_ack, QoSProfile(depth=100), raw=True)
+        self.get_logger().info(
+            f"paced: at most {max_in_flight} frame sets of {sorted(self._paced_topics)} "
+            f"ahead of {pace_topic}"
         )
-        # Latched ones too: a node that has not matched the calibration yet drops what it fuses.
-        self._played_as = {remaps.get(t, t) for t in self._topics}
-        if self._reports:
-            self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
-        self._diag = Diagnostics(self)
-        self._pacer: Pacer | None = None
-        if paced:
-            try:
-                self._pacer = Pacer(max_in_flight, round(pace_timeout * 1e9))
-            except ValueError as exc:
-                raise StartupError(f"bag_player parameters: {exc}") from exc
-            self._paced_topics = {
-                t for t in self._topics if self._reader.topics[t].msgtype in STAMPED_FRAME_TYPES
-            }
-            for topic, cls in ((pace_topic, AnimalPose3DArray), (FRAMES_SHED_TOPIC, Header)):
-                self.create_subscription(cls, topic, self._on_ack, QoSProfile(depth=100), raw=True)
-            self.get_logger().info(
-                f"paced: at most {max_in_flight} frame sets of {sorted(self._paced_topics)} "
-                f"ahead of {pace_topic}"
-            )
-        if skipped:
-            self._diag.set("skipped_topics/uninstalled_type", ",".join(skipped))
-        self._count = 0
-        self._loops = 0
-        self._wait_until = time.monotonic() + self._wait_timeout
-        self._started = False
-        self._pending: BagMessage | None = None
-        self._messages = iter(())
-        self._t0 = 0.0
-        self._blocked_since: float | None = None
-        self._last_progress = 0.0
-        self._timer = self.create_timer(_HORIZON_S / 2, self._tick)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:

@@ -33,10 +33,24 @@ from muppet3d_ros.bag.rclpy_interop import (
 )
 from muppet3d_ros.bag.split_writer import SplitBagWriter
 from muppet3d_ros.bag.typestore import make_typestore
-from muppet3d_ros.nodes.common import Diagnostics, StartupError, run
+from muppet3d_ros.nodes.common import Diagnostics, StartupError, declare_fixed, run
 
 # The graph's own plumbing; recorded only when listed in ``topics`` explicitly.
 _DEFAULT_EXCLUDE = ("/rosout", "/parameter_events")
+
+
+_LIST = Parameter.Type.STRING_ARRAY
+# (name, default, description) of the recorder's parameters (see the module docstring).
+PARAMETERS: tuple[tuple[str, Any, str], ...] = (
+    ("output", "", "bag directory to create; empty: bag_<date>_<time>"),
+    ("topics", _LIST, "topics to record; empty: every topic discovered"),
+    ("exclude", _LIST, "topics not to record; unset: /rosout and /parameter_events"),
+    ("discovery_period", 1.0, "seconds between scans of the graph for new topics"),
+    ("queue_depth", 1000, "subscription queue depth per topic"),
+    ("max_bag_size", 0, "bytes per file before the bag splits; 0: one file"),
+    ("max_bag_duration", 0.0, "seconds per file before the bag splits; 0: one file"),
+    ("counts_file", "", "JSON summary of the messages per topic; empty: <output>/counts.json"),
+)
 
 
 class BagRecorder(Node):
@@ -48,18 +62,15 @@ class BagRecorder(Node):
     def __init__(self, **node_options: Any) -> None:
         # node_options (namespace, cli_args, ...) place the node in a shared process.
         super().__init__("bag_recorder", **node_options)
-        default_out = time.strftime("bag_%Y%m%d_%H%M%S")
-        output = Path(self.declare_parameter("output", default_out).value or default_out)
-        self._wanted = string_list(
-            self.declare_parameter("topics", Parameter.Type.STRING_ARRAY).value
-        )
-        exclude = self.declare_parameter("exclude", Parameter.Type.STRING_ARRAY).value
+        p = declare_fixed(self, PARAMETERS)
+        output = Path(p["output"] or time.strftime("bag_%Y%m%d_%H%M%S"))
+        self._wanted = string_list(p["topics"])
+        exclude = p["exclude"]
         self._exclude = set(_DEFAULT_EXCLUDE if exclude is None else string_list(exclude))
-        period = float(self.declare_parameter("discovery_period", 1.0).value)
-        self._depth = int(self.declare_parameter("queue_depth", 1000).value)
-        max_size = int(self.declare_parameter("max_bag_size", 0).value)
-        max_duration = float(self.declare_parameter("max_bag_duration", 0.0).value)
-        counts_file = self.declare_parameter("counts_file", "").value
+        period = float(p["discovery_period"])
+        self._depth = int(p["queue_depth"])
+        max_size, max_duration = int(p["max_bag_size"]), float(p["max_bag_duration"])
+        counts_file = p["counts_file"]
         self._counts_file = Path(counts_file) if counts_file else output / "counts.json"
         if output.exists():
             raise StartupError(f"output {output} exists already; choose a new -p output:=<dir>")

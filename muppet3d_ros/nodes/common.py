@@ -9,6 +9,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 import rclpy
@@ -367,6 +368,19 @@ def _log_startup_error(exc: StartupError) -> None:
             time.sleep(ROSOUT_DELIVERY_S)
     except KeyboardInterrupt:
         pass  # asked to stop: the error is logged, the exit code still says it
+
+
+def declare_fixed(node: Node, table: Sequence[tuple[str, Any, str]]) -> dict[str, Any]:
+    """Declare ``(name, default, description)`` parameters, read-only; their values by name.
+
+    A default of ``Parameter.Type.STRING_ARRAY`` declares a string list without one.
+    """
+    return {
+        name: node.declare_parameter(
+            name, default, ParameterDescriptor(description=text, read_only=True)
+        ).value
+        for name, default, text in table
+    }
 
 
 def served_cameras(node: Node) -> list[str]:

@@ -72,11 +72,12 @@ from ..core.calibration import (
 )
 from ..core.calibration_health import calibration_problems
 from ..core.camera import Rig
+from ..core.config_docs import flat_docs
 from ..core.detections import Detections
 from ..core.fusion import Fusion, FusionConfig, FusionOutput, fixed_once_running, flat_fields
 from ..core.input_clock import InputClock
 from ..core.predict import MotionConfig, MotionPredictor, body_keypoints
-from ..core.sync import SYNC_DEFAULTS, FrameSet, synchronizer
+from ..core.sync import SYNC_DEFAULTS, FrameSet, sync_docs, synchronizer
 from ..messages import detections_from_msg, in_skeleton_order, stamp_to_ns
 from .common import (
     FRAMES_SHED_TOPIC,
@@ -155,8 +156,6 @@ class FusionNode(Node):
         )
         self._unit_scale = unit_scale if unit_scale > 0 else None
         self.world_frame = p("world_frame", "world", "frame of the published poses")
-        mode = p("mode", "", "identity mode: reassociate, cluster_once, paper; empty: algorithm's")
-        sync = {k: p(f"sync.{k}", v, "frame synchroniser") for k, v in SYNC_DEFAULTS.items()}
         poll_period_s = float(p("sync.poll_period_s", 0.010, "deadline check period (s)"))
         self.marker_lifetime_s = float(
             p("marker_lifetime_s", 0.5, "marker lifetime (s)", read_only=False)
@@ -164,23 +163,7 @@ class FusionNode(Node):
         publish_tf = bool(p("publish_tf", True, "cameras' frames on /tf_static"))
         self.skeleton = skeleton_param(self)
         depth = int(p("queue_depth", 10, "subscription queue depth per camera"))
-
-        defaults = flat_fields(FusionConfig())
-        algorithm = {
-            name: self._coerce(
-                p(f"algorithm.{name}", value, "fusion algorithm", fixed_once_running(name)),
-                value,
-            )
-            for name, value in defaults.items()
-        }
-        self._defaults = defaults
-        if mode:
-            algorithm["identity.mode"] = mode
-        try:
-            self.config = FusionConfig.from_dict(algorithm)
-            self.sync = synchronizer(self.cameras, sync)
-        except ValueError as exc:
-            raise StartupError(f"fusion_node parameters: {exc}") from exc
+        sync = self._declare_algorithm()
 
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.diagnostics = Diagnostics(self, task="fusion")
@@ -195,18 +178,7 @@ class FusionNode(Node):
         self._calibration_msg: RigCalibration | None = None
         self._last_log: dict[str, float] = {}
         self._identity_keys: set[str] = set()
-        self.poses_pub = self.create_publisher(
-            AnimalPose3DArray, "muppet3d/poses", 10, qos_overriding_options=QOS_OVERRIDES
-        )
-        self.markers_pub = self.create_publisher(
-            MarkerArray, "muppet3d/markers", 10, qos_overriding_options=QOS_OVERRIDES
-        )
-        self.table_pub = self.create_publisher(IdentityTable, "muppet3d/identities", latched_qos())
-        # tf2's static broadcaster QoS: reliable, transient local, depth 1.
-        self.tf_pub = self.create_publisher(TFMessage, "/tf_static", latched_qos())
-        if not publish_tf:
-            self.destroy_publisher(self.tf_pub)
-            self.tf_pub = None
+        self._create_outputs(publish_tf)
         self._partial: PartialCalibration | None = None
         self._infos: dict[str, CameraInfo] = {}
         self.info_subs: dict[str, Any] = {}
@@ -224,6 +196,54 @@ class FusionNode(Node):
             self.get_logger().info(
                 f"waiting for the rig calibration on {self.calibration_sub.topic_name}"
             )
+        self._create_inputs(depth, poll_period_s)
+        self._setup_prediction()
+        self.get_logger().info(
+            f"fusing {self.tracks_topics} -> {self.poses_pub.topic_name}; "
+            f"mode={self.config.identity.mode}, sync {sync}"
+        )
+
+    def _declare_algorithm(self) -> dict[str, Any]:
+        """Declare the ``mode``, ``sync.*`` and ``algorithm.*`` parameters and build the
+        fusion's configuration and synchroniser from them; the sync parameters back."""
+        p = self._param
+        mode = p("mode", "", "identity mode: reassociate, cluster_once, paper; empty: algorithm's")
+        texts = sync_docs()
+        sync = {k: p(f"sync.{k}", v, texts[k]) for k, v in SYNC_DEFAULTS.items()}
+        defaults = flat_fields(FusionConfig())
+        docs = flat_docs(FusionConfig())
+        algorithm = {
+            name: self._coerce(
+                p(f"algorithm.{name}", value, docs[name], fixed_once_running(name)), value
+            )
+            for name, value in defaults.items()
+        }
+        self._defaults = defaults
+        if mode:
+            algorithm["identity.mode"] = mode
+        try:
+            self.config = FusionConfig.from_dict(algorithm)
+            self.sync = synchronizer(self.cameras, sync)
+        except ValueError as exc:
+            raise StartupError(f"fusion_node parameters: {exc}") from exc
+        return sync
+
+    def _create_outputs(self, publish_tf: bool) -> None:
+        self.poses_pub = self.create_publisher(
+            AnimalPose3DArray, "muppet3d/poses", 10, qos_overriding_options=QOS_OVERRIDES
+        )
+        self.markers_pub = self.create_publisher(
+            MarkerArray, "muppet3d/markers", 10, qos_overriding_options=QOS_OVERRIDES
+        )
+        self.table_pub = self.create_publisher(IdentityTable, "muppet3d/identities", latched_qos())
+        # tf2's static broadcaster QoS: reliable, transient local, depth 1.
+        self.tf_pub = self.create_publisher(TFMessage, "/tf_static", latched_qos())
+        if not publish_tf:
+            self.destroy_publisher(self.tf_pub)
+            self.tf_pub = None
+
+    def _create_inputs(self, depth: int, poll_period_s: float) -> None:
+        """The cameras' tracks, the shed captures, and the timers that poll and check them."""
         qos = qos_from_params(self, "tracks", "reliable", depth)
         self.subs = [
             subscribe(
@@ -251,11 +271,6 @@ class FusionNode(Node):
         self.calibration_timer = self.create_timer(NO_CALIBRATION_WARN_S, self._warn_no_calibration)
         self._unknown_topics: set[str] = set()
         self.graph_timer = self.create_timer(UNKNOWN_TOPICS_PERIOD_S, self._check_unknown_tracks)
-        self._setup_prediction()
-        self.get_logger().info(
-            f"fusing {self.tracks_topics} -> {self.poses_pub.topic_name}; "
-            f"mode={self.config.identity.mode}, sync {sync}"
-        )
 
     # ------------------------------------------------------------- set-up
 

@@ -50,6 +50,7 @@ from tf2_msgs.msg import TFMessage
 
 from muppet3d_ros.msg import AnimalPose3D, AnimalPose3DArray, IdentityTable, PredictedPose3DArray
 
+from ..core.config_docs import flat_docs
 from ..core.follow import Candidate, FollowConfig, Follower, head_candidate
 from ..core.keypoints import SkeletonError
 from ..core.transforms import TransformBuffer
@@ -77,9 +78,26 @@ class PoseFollower(Node):
             description="identity to follow; -1: the lowest confirmed one (settable at run time)",
             integer_range=[IntegerRange(from_value=-1, to_value=2**31 - 1, step=1)],
         )
-        declare = self.declare_parameter
-        follow_id = int(declare("follow_id", -1, follow).value)
-        self.display_frame = str(declare("display_frame", "").value)
+        docs = flat_docs(FollowConfig())
+
+        def declare(name: str, default: Any) -> Any:
+            text = f"{docs[name]} (read-only)"
+            return self.declare_parameter(
+                name, default, ParameterDescriptor(description=text, read_only=True)
+            )
+
+        follow_id = int(self.declare_parameter("follow_id", -1, follow).value)
+        self.display_frame = str(
+            self.declare_parameter(
+                "display_frame",
+                "",
+                ParameterDescriptor(
+                    description="frame the head pose is published in, through tf; empty: the "
+                    "poses' own frame",
+                    read_only=True,
+                ),
+            ).value
+        )
         self.skeleton = skeleton_param(self)
         if self.skeleton.head is None:
             raise StartupError(

@@ -36,7 +36,6 @@ from collections.abc import Callable
 from typing import Any
 
 import torch
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Header
@@ -54,6 +53,7 @@ from .common import (
     QOS_OVERRIDES,
     Diagnostics,
     StartupError,
+    declare_fixed,
     qos_from_params,
     run,
     served_cameras,
@@ -66,45 +66,72 @@ LOG_THROTTLE_S = 5.0
 #: Where shed captures are announced: the fusion node's topic, whatever the pose node's namespace.
 
 
+# (name, default, description) of the pose node's parameters, all fixed at start-up.
+PARAMETERS: tuple[tuple[str, Any, str], ...] = (
+    ("model", "fast", f"pose model: one of {list(KINDS)}"),
+    ("weights", "", "weights file or ONNX model card; empty: the shipped weights"),
+    ("backend", "torch", "inference backend of the fast model: torch or onnxruntime"),
+    ("device", "auto", "auto, cpu or cuda[:N]"),
+    ("score_threshold", 0.3, "detections scoring less are dropped"),
+    ("max_animals", 10, "most detections kept per image, best first"),
+    ("flip_test", False, "average with the mirrored image's keypoints (twice the cost)"),
+    ("compressed", True, "subscribe to image_raw/compressed (JPEG) instead of image_raw"),
+    ("batch_wait_s", 0.02, "longest wait (s) for a capture's other cameras before a batch"),
+    ("frame_set_slop_s", 0.015, "capture-time difference (s) within one batch until learned"),
+    ("max_waiting_sets", 1, "ready captures waiting for a busy model; the oldest is shed whole"),
+    ("threads", 1, "torch/ONNX Runtime intra-op threads; 0: the library's default"),
+    ("shed_topic", FRAMES_SHED_TOPIC, "where the stamps of shed captures are published"),
+)
+
+
 class PoseNode(Node):
     """Thin adapter around a :class:`~muppet3d_ros.models.base.PoseEstimator`."""
 
     def __init__(self, **node_options: Any) -> None:
         # node_options (namespace, cli_args, ...) place the node in a shared process.
         super().__init__("pose_node", **node_options)
-        ro = ParameterDescriptor(read_only=True)
-        p = {
-            name: self.declare_parameter(name, default, ro).value
-            for name, default in (
-                ("model", "fast"),
-                ("weights", ""),
-                ("backend", "torch"),
-                ("device", "auto"),
-                ("score_threshold", 0.3),
-                ("max_animals", 10),
-                ("flip_test", False),
-                ("compressed", True),
-                ("batch_wait_s", 0.02),
-                ("frame_set_slop_s", 0.015),
-                ("max_waiting_sets", 1),
-                ("threads", 1),
-                ("shed_topic", FRAMES_SHED_TOPIC),
-            )
-        }
+        p = declare_fixed(self, PARAMETERS)
         own = served_cameras(self)
         if p["threads"] > 0:
             # Measured on a shared 2-core machine: 1 thread 85 images/s, 2 threads 27
             # (extra threads spin when the cores are busy); 0 keeps torch's default.
             torch.set_num_threads(int(p["threads"]))
+        self.skeleton = skeleton_param(self)
+        self.estimator = self._load_model(p)
+        self.diagnostics = Diagnostics(self)
+        self._create_topics(own, p)
+        try:
+            self._queue = FrameSetQueue(
+                list(self._outputs),
+                slop_ns=int(float(p["frame_set_slop_s"]) * 1e9),
+                wait_ns=int(float(p["batch_wait_s"]) * 1e9),
+                max_waiting=int(p["max_waiting_sets"]),
+            )
+        except ValueError as exc:
+            raise StartupError(f"pose_node parameters: {exc}") from exc
+        self._stop = threading.Event()
+        self._worker = threading.Thread(target=self._serve, name="pose_inference", daemon=True)
+        self._worker.start()
+        est = self.estimator
+        self.get_logger().info(
+            f"pose model {p['model']} ({p['backend']}) on {est.device} "
+            f"(score_threshold={est.score_threshold}, max_animals={est.max_animals}, "
+            f"flip_test={est.flip_test}); "
+            + ", ".join(
+                f"{s.topic_name} -> {pub.topic_name}"
+                for s, pub in zip(self._inputs, self._outputs.values(), strict=True)
+            )
+        )
+
+    def _load_model(self, p: dict[str, Any]) -> Any:
         if p["model"] not in KINDS:
             raise StartupError(
                 f"parameter model={p['model']!r} is not one of {list(KINDS)}; e.g. -p model:=fast"
             )
-        self.skeleton = skeleton_param(self)
         try:
             # The model's detections come in the skeleton's order; weights trained
             # for other keypoints are refused here, naming the file.
-            self.estimator = load_estimator(
+            return load_estimator(
                 p["model"],
                 p["weights"] or None,
                 backend=p["backend"],
@@ -120,7 +147,9 @@ class PoseNode(Node):
                 f"pose model {p['model']!r} (weights {p['weights'] or 'shipped'!r}, skeleton "
                 f"{self.skeleton.name!r}): {exc}"
             ) from exc
-        self.diagnostics = Diagnostics(self)
+
+    def _create_topics(self, own: list[str], p: dict[str, Any]) -> None:
+        """Per served camera, its image subscription and detections publisher."""
         # Deep enough that frames of one capture (one per camera) are never
         # overwritten before the callback sees them; the queue below sheds.
         in_qos = qos_from_params(self, "input", "sensor_data", depth=4)
@@ -154,28 +183,6 @@ class PoseNode(Node):
                     self.diagnostics,
                 )
             )
-        try:
-            self._queue = FrameSetQueue(
-                list(self._outputs),
-                slop_ns=int(float(p["frame_set_slop_s"]) * 1e9),
-                wait_ns=int(float(p["batch_wait_s"]) * 1e9),
-                max_waiting=int(p["max_waiting_sets"]),
-            )
-        except ValueError as exc:
-            raise StartupError(f"pose_node parameters: {exc}") from exc
-        self._stop = threading.Event()
-        self._worker = threading.Thread(target=self._serve, name="pose_inference", daemon=True)
-        self._worker.start()
-        est = self.estimator
-        self.get_logger().info(
-            f"pose model {p['model']} ({p['backend']}) on {est.device} "
-            f"(score_threshold={est.score_threshold}, max_animals={est.max_animals}, "
-            f"flip_test={est.flip_test}); "
-            + ", ".join(
-                f"{s.topic_name} -> {pub.topic_name}"
-                for s, pub in zip(self._inputs, self._outputs.values(), strict=True)
-            )
-        )
 
     def hand_over(self, camera: str, sink: Callable[[Detections, Header], None]) -> None:
         """Give ``camera``'s detections to ``sink`` in this process instead of serialising them.

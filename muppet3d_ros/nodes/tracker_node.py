@@ -33,6 +33,7 @@ from std_msgs.msg import Header
 
 from muppet3d_ros.msg import Detection2DArray
 
+from ..core.config_docs import flat_docs
 from ..core.detections import Detections
 from ..core.sort import CameraTracker, SortConfig
 from ..messages import detections_from_msg, in_skeleton_order
@@ -59,9 +60,10 @@ class TrackerNode(Node):
         # node_options (namespace, cli_args, ...) place the node in a shared process.
         super().__init__("tracker_node", **node_options)
         defaults = SortConfig()
+        docs = flat_docs(defaults)
         for name, value in asdict(defaults).items():
             # One descriptor each: rclpy records the parameter's type in it.
-            live = ParameterDescriptor(description="SORT setting; may be changed at run time")
+            live = ParameterDescriptor(description=f"SORT: {docs[name]} (settable at run time)")
             self.declare_parameter(name, value, live)
         depth = self.declare_parameter(
             "queue_depth",
