@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 
 from ..core.calibration import save_calibration
-from ..live.graph import LocalGraph, node_specs
+from ..live.graph import LocalGraph, NodeSpec, node_specs
 from ..offline.pipeline import Pipeline
 from ..sim.noise import noisy_sequence
 from ..sim.scenario import Scenario
@@ -90,11 +90,12 @@ def _latency_run(
     seq, frames, source: str, rate_hz: float, workdir: Path, jpegs=None
 ) -> dict[str, float]:
     """Publish ``frames`` at ``rate_hz`` into a fresh graph; latency of what comes out."""
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.qos import QoSProfile, qos_profile_sensor_data
     from sensor_msgs.msg import CompressedImage
     from std_msgs.msg import Header
 
-    from muppet3d_ros.msg import AnimalPose3DArray, Detection2DArray
+    from muppet3d_ros.msg import AnimalPose3DArray, Detection2DArray, PredictedPose3DArray
 
     from ..messages import stamp_to_ns
     from ..nodes.common import ns_to_stamp
@@ -112,15 +113,41 @@ def _latency_run(
         for s in node_specs(cameras=cameras, calibration=str(calibration))
         if source == "images" or s.executable != "pose_node"
     ]
+    # The downstream template a stimulus node copies, on the predicted stream.
+    specs.append(NodeSpec("pose_follower", "pose_follower"))
     graph = LocalGraph(workdir / f"logs_{source}_{rate_hz:g}", env)
     graph.start_all(specs)
     latencies: list[float] = []
+    follower: dict[str, str] = {}  # the follower's newest diagnostics with its latency
+    predicted: list[int] = []  # receive times (monotonic) of the predicted stream
+
+    def age(msg: Any) -> float:
+        return (time.time_ns() - stamp_to_ns(msg.header.stamp)) * 1e-9
+
     try:
         with ros_probe(env, "latency_bench") as (node, executor):
             node.create_subscription(
                 AnimalPose3DArray,
                 "/muppet3d/poses",
-                lambda m: latencies.append((time.time_ns() - stamp_to_ns(m.header.stamp)) * 1e-9),
+                lambda m: latencies.append(age(m)),
+                QoSProfile(depth=100),
+            )
+
+            def on_diagnostics(msg: DiagnosticArray) -> None:
+                # A head pose from a prediction is stamped with the predicted instant: the
+                # follower itself measures from the source images' stamp.
+                for status in msg.status:
+                    values = {kv.key: kv.value for kv in status.values}
+                    if "image_to_head_pose_ms_median" in values:
+                        follower.update(values)
+
+            node.create_subscription(
+                DiagnosticArray, "/diagnostics", on_diagnostics, QoSProfile(depth=100)
+            )
+            node.create_subscription(
+                PredictedPose3DArray,
+                "/muppet3d/predicted",
+                lambda m: predicted.append(time.monotonic_ns()),
                 QoSProfile(depth=100),
             )
             if source == "images":
@@ -158,7 +185,17 @@ def _latency_run(
         **_percentiles(latencies[5:]),  # the first sets wait out discovery and start-up
         "frames_in": len(frames),
         "poses_out": len(latencies),
+        "head_pose_ms_median": float(follower.get("image_to_head_pose_ms_median", "nan")),
+        "head_pose_ms_p99": float(follower.get("image_to_head_pose_ms_p99", "nan")),
+        "predicted_hz": _rate_hz(predicted),
     }
+
+
+def _rate_hz(receive_ns: list[int]) -> float:
+    """Median rate of a stream from its receive times, while it flowed."""
+    if len(receive_ns) < 3:
+        return float("nan")
+    return float(1e9 / np.median(np.diff(receive_ns)))
 
 
 def run_bench(quick: bool) -> list[dict]:

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from .keypoints import Skeleton
 from .smoothing import FilterSnapshot, propagated_covariance, white_acceleration_noise
@@ -132,14 +133,20 @@ class RigidMotion:
         return self.centre + self.velocity * dt_s + rel, self.velocity + np.cross(self.omega, rel)
 
 
+def positions_at(motions: Sequence[RigidMotion], dt_s: np.ndarray) -> np.ndarray:
+    """``(M, K, 3)`` keypoints of each of ``M`` motions ``dt_s`` ``(M,)`` after its stamp:
+    :meth:`RigidMotion.at` of them all at once."""
+    x = np.stack([m.x for m in motions])
+    centre = np.stack([m.centre for m in motions])[:, None]
+    velocity = np.stack([m.velocity for m in motions])
+    turns = Rotation.from_rotvec(np.stack([m.omega for m in motions]) * dt_s[:, None])
+    rel = np.einsum("mkj,mij->mki", x - centre, turns.as_matrix())
+    return centre + (velocity * dt_s[:, None])[:, None] + rel
+
+
 def rotation(rotvec: np.ndarray) -> np.ndarray:
-    """``(3, 3)`` rotation of angle ``|rotvec|`` about ``rotvec`` (Rodrigues)."""
-    angle = float(np.linalg.norm(rotvec))
-    if angle < 1e-12:
-        return np.eye(3)
-    a = rotvec / angle
-    k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-    return np.eye(3) + np.sin(angle) * k + (1.0 - np.cos(angle)) * k @ k
+    """``(3, 3)`` rotation of angle ``|rotvec|`` about ``rotvec``."""
+    return Rotation.from_rotvec(rotvec).as_matrix()
 
 
 def keypoint_velocities(
@@ -201,12 +208,15 @@ class ErrorCalibration:
         for a in (self._n, self._h, self._r2, self._noise_n, self._noise):
             a *= keep
 
-    def add_residuals(self, horizon_s: float, r2: np.ndarray, ok: np.ndarray) -> None:
-        """Squared 3D residuals ``(K,)`` of a prediction ``horizon_s`` ahead, where ``ok``."""
-        b = min(int(horizon_s / self.horizon_s * self._n.shape[1]), self._n.shape[1] - 1)
-        self._n[ok, b] += 1.0
-        self._h[ok, b] += horizon_s
-        self._r2[ok, b] += r2[ok]
+    def add_residuals(self, horizon_s: np.ndarray, r2: np.ndarray, ok: np.ndarray) -> None:
+        """Squared 3D residuals ``(M, K)`` of ``M`` predictions ``horizon_s`` ``(M,)`` ahead,
+        where ``ok`` ``(M, K)``."""
+        bins = self._n.shape[1]
+        b = np.minimum((np.asarray(horizon_s) / self.horizon_s * bins).astype(np.intp), bins - 1)
+        m, k = np.nonzero(ok)
+        np.add.at(self._n, (k, b[m]), 1.0)
+        np.add.at(self._h, (k, b[m]), np.asarray(horizon_s)[m])
+        np.add.at(self._r2, (k, b[m]), r2[m, k])
 
     def add_noise(self, noise: np.ndarray) -> None:
         """Squared 3D errors ``(K,)`` of estimates (:func:`position_noise`; NaN: none)."""
@@ -384,11 +394,12 @@ class MotionPredictor:
     ) -> None:
         """What the earlier motions predicted for ``t`` against the keypoints measured at ``t``."""
         assert self.calibration is not None
-        for m in motions:
-            h = (t - m.stamp_ns) * 1e-9
-            if h > 0:
-                r2 = np.square(m.at(h)[0] - x).sum(axis=1)
-                self.calibration.add_residuals(h, r2, measured & np.isfinite(r2))
+        earlier = [m for m in motions if m.stamp_ns < t]
+        if not earlier:
+            return
+        h = (t - np.array([m.stamp_ns for m in earlier])) * 1e-9
+        r2 = np.square(positions_at(earlier, h) - x).sum(axis=2)
+        self.calibration.add_residuals(h, r2, measured & np.isfinite(r2))
 
     def expected_variance(self, horizon_s: np.ndarray) -> np.ndarray:
         """``(..., K)`` calibrated expected squared 3D error at ``horizon_s`` ``(...)`` (m^2).
