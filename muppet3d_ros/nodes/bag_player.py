@@ -18,7 +18,7 @@ of the bag (unless looping), 2 on a bad bag or parameter.
 ``paced`` (for offline evaluation, whatever the machine's speed): the player
 keeps at most ``max_in_flight`` frame sets (camera messages of one capture,
 grouped by header stamp) ahead of the graph's output, which it watches on
-``pace_topic`` (``/muppet3d/poses``; a pose message of stamp S, or a shed
+``pace_topic`` (``muppet3d/poses`` in its namespace; a pose message of stamp S, or a shed
 announcement on ``/muppet3d/frames_shed``, acknowledges every set up to S).
 Recorded timing still applies when the graph keeps up; when it does not, the
 player waits instead of the graph shedding load, at most ``pace_timeout``
@@ -71,7 +71,7 @@ PARAMETERS: tuple[tuple[str, Any, str], ...] = (
     ("wait_for_nodes", _LIST, "nodes whose diagnostics must show every played topic matched"),
     ("paced", False, "keep at most max_in_flight frame sets ahead of the graph's output"),
     ("max_in_flight", 2, "frame sets played ahead of the output while paced"),
-    ("pace_topic", "/muppet3d/poses", "the output that acknowledges frame sets while paced"),
+    ("pace_topic", "muppet3d/poses", "the output that acknowledges frame sets while paced"),
     ("pace_timeout", 5.0, "longest wait (s) for one frame set's acknowledgement"),
 )
 

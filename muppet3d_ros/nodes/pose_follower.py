@@ -131,15 +131,16 @@ class PoseFollower(Node):
         poses_qos = qos_from_params(self, "poses", "best_effort", depth=1)
         fix = "Set poses_reliability to match the fusion node."
         d = self.diagnostics
-        subscribe(self, AnimalPose3DArray, "/muppet3d/poses", self.on_poses, poses_qos, fix, d)
+        # Relative, as the fusion's outputs: a graph started in a namespace keeps its topics.
+        subscribe(self, AnimalPose3DArray, "muppet3d/poses", self.on_poses, poses_qos, fix, d)
         subscribe(
             self,
             PredictedPose3DArray,
-            "/muppet3d/predicted",
+            "muppet3d/predicted",
             self.on_predicted,
             QoSProfile(depth=1),
         )
-        subscribe(self, IdentityTable, "/muppet3d/identities", self.on_table, latched_qos())
+        subscribe(self, IdentityTable, "muppet3d/identities", self.on_table, latched_qos())
         subscribe(self, TFMessage, "/tf", self.on_tf, QoSProfile(depth=100))
         subscribe(self, TFMessage, "/tf_static", self.on_tf, latched_qos(depth=100))
         self.pub = self.create_publisher(PoseStamped, "~/head_pose", 10)
