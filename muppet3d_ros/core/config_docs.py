@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import inspect
 import re
+from collections.abc import Iterator
 from dataclasses import fields, is_dataclass
 from typing import Any
 
@@ -49,17 +50,28 @@ def attribute_docs(cls: Any, section: str = "Attributes") -> dict[str, str]:
     }
 
 
-def flat_docs(config: Any, prefix: str = "") -> dict[str, str]:
-    """Dotted name -> description of every field of a (nested) dataclass, as
-    :func:`~muppet3d_ros.core.fusion.flat_fields` names them ("" where undocumented)."""
-    docs = attribute_docs(type(config))
-    out: dict[str, str] = {}
+def _leaves(config: Any, prefix: str = "") -> Iterator[tuple[str, Any, str, Any]]:
+    """``(dotted name, owning dataclass, field name, value)`` of every non-dataclass field
+    of a (nested) dataclass, private ones (``_``) left out."""
     for f in fields(config):
         if f.name.startswith("_"):
             continue
         value = getattr(config, f.name)
         if is_dataclass(value):
-            out.update(flat_docs(value, f"{prefix}{f.name}."))
+            yield from _leaves(value, f"{prefix}{f.name}.")
         else:
-            out[f"{prefix}{f.name}"] = docs.get(f.name, "")
-    return out
+            yield f"{prefix}{f.name}", config, f.name, value
+
+
+def flat_fields(config: Any) -> dict[str, Any]:
+    """Dotted name -> value of every field of a (nested) dataclass, as ROS parameters name them."""
+    return {name: value for name, _, _, value in _leaves(config)}
+
+
+def flat_docs(config: Any) -> dict[str, str]:
+    """Dotted name -> description of every field of a (nested) dataclass, as
+    :func:`flat_fields` names them ("" where undocumented)."""
+    return {
+        name: attribute_docs(type(owner)).get(field, "")
+        for name, owner, field, _ in _leaves(config)
+    }

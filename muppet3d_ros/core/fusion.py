@@ -14,7 +14,7 @@ identities.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields, is_dataclass, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, ClassVar, Protocol
 
@@ -22,6 +22,7 @@ import numpy as np
 import yaml
 
 from .camera import Rig
+from .config_docs import flat_fields
 from .detections import Detections, box_size
 from .identity import Association, IdentityConfig, IdentityManager
 from .identity_events import IdentityEvent, IdentityEventKind
@@ -256,20 +257,6 @@ def _differs(a: Any, b: Any) -> bool:
     """``a != b``, where two NaNs (a parameter's "not given") are the same."""
     both_nan = isinstance(a, float) and isinstance(b, float) and a != a and b != b
     return not both_nan and a != b
-
-
-def flat_fields(config: Any, prefix: str = "") -> dict[str, Any]:
-    """Dotted name -> value of every field of a (nested) dataclass, as ROS parameters name them."""
-    out: dict[str, Any] = {}
-    for f in fields(config):
-        if f.name.startswith("_"):
-            continue
-        value = getattr(config, f.name)
-        if is_dataclass(value):
-            out.update(flat_fields(value, f"{prefix}{f.name}."))
-        else:
-            out[f"{prefix}{f.name}"] = value
-    return out
 
 
 class Fusion:

@@ -72,9 +72,9 @@ from ..core.calibration import (
 )
 from ..core.calibration_health import calibration_problems
 from ..core.camera import Rig
-from ..core.config_docs import flat_docs
+from ..core.config_docs import flat_docs, flat_fields
 from ..core.detections import Detections
-from ..core.fusion import Fusion, FusionConfig, FusionOutput, fixed_once_running, flat_fields
+from ..core.fusion import Fusion, FusionConfig, FusionOutput, fixed_once_running
 from ..core.input_clock import InputClock
 from ..core.predict import MotionConfig, MotionPredictor, body_keypoints
 from ..core.sync import SYNC_DEFAULTS, FrameSet, sync_docs, synchronizer

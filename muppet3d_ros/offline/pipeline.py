@@ -23,8 +23,9 @@ import yaml
 
 from ..core.calibration import load_calibration, rig_from_camera_infos
 from ..core.camera import Rig
+from ..core.config_docs import flat_fields
 from ..core.detections import Detections
-from ..core.fusion import Fusion, FusionConfig, FusionOutput, flat_fields
+from ..core.fusion import Fusion, FusionConfig, FusionOutput
 from ..core.images import ImageError, compressed_to_bgr, image_to_bgr
 from ..core.keypoints import PIGEON, Skeleton
 from ..core.paper import PaperFailure
