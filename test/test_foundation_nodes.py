@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import select
 import signal
 import sys
 import time
@@ -12,7 +14,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from ros_process import ROOT, spin_until, start, stop
 
-from muppet3d_ros.nodes.common import TEARDOWN_TIMEOUT_S
+from muppet3d_ros.nodes.lifecycle import TEARDOWN_TIMEOUT_S
 
 CONFIG = ROOT / "config"
 
@@ -81,14 +83,32 @@ def test_node_starts_from_config_and_stops_cleanly(
     assert "Traceback" not in out, out[-3000:]
 
 
-@pytest.mark.parametrize("delay_s", [0.2, 0.5])
+def catches_sigterm(pid: int) -> bool:
+    """Whether process ``pid`` has a SIGTERM handler (its SigCgt mask in /proc)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    mask = next(
+        int(line.split()[1], 16) for line in status.splitlines() if line.startswith("SigCgt")
+    )
+    return bool(mask & (1 << (signal.SIGTERM - 1)))
+
+
+@pytest.mark.parametrize("delay_s", [0.0, 0.3])
 @pytest.mark.parametrize("executable", ["tracker_node", "fusion_node", "pose_node"])
 def test_sigterm_while_still_importing_is_a_clean_stop(
     executable: str, delay_s: float, tmp_path: Path
 ) -> None:
     # A supervisor may stop a graph it has just started, before rclpy is even imported.
+    # Until the interpreter has run the entry point's first line no program can catch
+    # the signal, so the clock starts when the process does.
     _, args = node_cases(tmp_path)[executable]
     proc = start(executable, ["--ros-args", *args])
+    deadline = time.monotonic() + 60
+    while not catches_sigterm(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.005)
+    assert catches_sigterm(proc.pid), f"{executable} never installed its SIGTERM handler"
     time.sleep(delay_s)
     code, out = stop(proc, signal.SIGTERM)
     assert code == 0, f"{executable} exited {code} on SIGTERM after {delay_s} s:\n{out[-3000:]}"
@@ -124,14 +144,15 @@ def test_sigusr1_prints_the_stacks_and_the_node_keeps_running(tmp_path: Path) ->
 
 
 HANGING_TEARDOWN = """
+import sys
 import time
 from rclpy.node import Node
-from muppet3d_ros.nodes.common import run
+from muppet3d_ros.nodes.lifecycle import run
 
 
 class Stuck(Node):
     def __init__(self):
-        super().__init__("stuck_teardown")
+        super().__init__(sys.argv[1])
         self.get_logger().info("up")
 
     def destroy_node(self):
@@ -142,12 +163,32 @@ raise SystemExit(run(Stuck))
 """
 
 
+def read_until(proc, text: str, timeout: float) -> str:
+    """What ``proc`` prints up to and including the first line holding ``text``."""
+    seen: list[str] = []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([proc.stdout], [], [], 0.1)
+        line = proc.stdout.readline() if ready else ""
+        seen.append(line)
+        if text in line or (not line and proc.poll() is not None):
+            break
+    return "".join(seen)
+
+
 def test_a_hanging_middleware_teardown_still_ends_the_node_cleanly(tmp_path: Path) -> None:
     script = tmp_path / "stuck.py"
     script.write_text(HANGING_TEARDOWN)
-    proc = start(sys.executable, [str(script)])
+    # A name of this run only: a node of another run on this ROS domain, gone without
+    # leaving the graph, must not pass for it.
+    name = f"stuck_teardown_{os.getpid()}_{time.monotonic_ns()}"
+    proc = start(sys.executable, [str(script), name])
     try:
-        assert wait_for_node("/stuck_teardown")
+        # Up once its constructor has finished (it logs last), not when the graph
+        # first lists it: a signal in between is a stop during start-up.
+        before = read_until(proc, "]: up", timeout=60)
+        assert "]: up" in before, before[-3000:]
+        assert wait_for_node(f"/{name}")
     finally:
         began = time.monotonic()
         code, out = stop(proc, timeout=30.0)
@@ -163,7 +204,7 @@ import sys
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from muppet3d_ros.nodes.common import run
+from muppet3d_ros.nodes.lifecycle import run
 
 
 def spin(executor):

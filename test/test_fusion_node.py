@@ -23,7 +23,8 @@ from muppet3d_ros.msg import (
     Keypoint2D,
     RigCalibration,
 )
-from muppet3d_ros.nodes.common import latched_qos, ns_to_stamp
+from muppet3d_ros.nodes.qos import latched_qos
+from muppet3d_ros.nodes.topics import ns_to_stamp
 
 CALIBRATION = ROOT / "config" / "calibration_example.yaml"
 CAMS = ["cam0", "cam1", "cam2", "cam3"]

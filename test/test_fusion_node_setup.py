@@ -17,8 +17,8 @@ from tf2_msgs.msg import TFMessage
 from muppet3d_ros.core.calibration import load_calibration, save_calibration
 from muppet3d_ros.msg import Detection2DArray
 from muppet3d_ros.nodes import fusion_node
-from muppet3d_ros.nodes.common import latched_qos
 from muppet3d_ros.nodes.fusion_node import FusionNode
+from muppet3d_ros.nodes.qos import latched_qos
 
 EXAMPLE = "config/calibration_example.yaml"
 CAM12 = ("cam1", "cam2")

@@ -145,8 +145,8 @@ def test_the_imports_are_read() -> None:
     edges = {(i.source, i.target, i.module_level) for i in IMPORTS}
     assert (f"{PACKAGE}.nodes.tracker_node", f"{PACKAGE}.messages", True) in edges
     assert (f"{PACKAGE}.offline.pipeline", f"{PACKAGE}.bag.reader", False) in edges
-    assert (f"{PACKAGE}.nodes.common", f"{PACKAGE}.messages", True) in edges  # from .. import x
-    assert (f"{PACKAGE}.nodes.common", "rclpy", True) in edges
+    assert (f"{PACKAGE}.nodes.topics", f"{PACKAGE}.messages", True) in edges  # from .. import x
+    assert (f"{PACKAGE}.nodes.lifecycle", "rclpy", True) in edges
 
 
 def test_core_imports_only_core() -> None:

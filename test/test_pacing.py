@@ -7,7 +7,7 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import CompressedImage
 
 from muppet3d_ros.bag.pacing import Pacer, header_stamp_ns
-from muppet3d_ros.nodes.common import ns_to_stamp
+from muppet3d_ros.nodes.topics import ns_to_stamp
 
 MS = 1_000_000
 S = 1_000_000_000

@@ -21,8 +21,8 @@ from muppet3d_ros.msg import (
     IdentityTable,
     PredictedPose3DArray,
 )
-from muppet3d_ros.nodes.common import latched_qos
 from muppet3d_ros.nodes.pose_follower import PoseFollower
+from muppet3d_ros.nodes.qos import latched_qos
 
 K = PIGEON.num_keypoints
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from muppet3d_ros.nodes.common import SequenceGaps
+from muppet3d_ros.nodes.topics import SequenceGaps
 
 
 def test_gaps_are_counted_and_a_restarted_publisher_starts_afresh() -> None:

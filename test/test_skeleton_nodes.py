@@ -22,11 +22,12 @@ from visualization_msgs.msg import MarkerArray
 
 from muppet3d_ros.core.keypoints import PIGEON, load_skeleton
 from muppet3d_ros.msg import AnimalPose3D, AnimalPose3DArray, Detection2DArray
-from muppet3d_ros.nodes.common import EXIT_STARTUP_ERROR, ns_to_stamp
 from muppet3d_ros.nodes.convert import detections_to_msg
 from muppet3d_ros.nodes.fusion_node import FusionNode
 from muppet3d_ros.nodes.graph_node import GraphNode
+from muppet3d_ros.nodes.lifecycle import EXIT_STARTUP_ERROR
 from muppet3d_ros.nodes.pose_follower import PoseFollower
+from muppet3d_ros.nodes.topics import ns_to_stamp
 
 SKELETON = load_skeleton("mouse")
 CALIBRATION = MOUSE / "calibration.toml"

@@ -12,7 +12,7 @@ from tf2_msgs.msg import TFMessage
 
 from muppet3d_ros.bag.typestore import make_typestore
 from muppet3d_ros.bag.writer import BagWriter
-from muppet3d_ros.nodes.common import latched_qos
+from muppet3d_ros.nodes.qos import latched_qos
 
 TS = make_typestore()
 

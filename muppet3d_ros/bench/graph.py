@@ -98,8 +98,8 @@ def _latency_run(
     from muppet3d_ros.msg import AnimalPose3DArray, Detection2DArray, PredictedPose3DArray
 
     from ..messages import stamp_to_ns
-    from ..nodes.common import ns_to_stamp
     from ..nodes.convert import detections_to_msg
+    from ..nodes.topics import ns_to_stamp
 
     calibration = workdir / "rig.yaml"
     save_calibration(seq.rig, calibration)

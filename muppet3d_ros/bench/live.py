@@ -149,7 +149,7 @@ def _publish(executor, pubs, jpegs, rate_hz, seq) -> set[int]:
     from sensor_msgs.msg import CompressedImage
     from std_msgs.msg import Header
 
-    from ..nodes.common import ns_to_stamp
+    from ..nodes.topics import ns_to_stamp
 
     stamps: set[int] = set()
     period = 1.0 / rate_hz

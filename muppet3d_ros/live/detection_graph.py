@@ -130,7 +130,7 @@ class DetectionGraph:
 
         from muppet3d_ros.msg import AnimalPose3DArray, IdentityTable
 
-        from ..nodes.common import latched_qos
+        from ..nodes.qos import latched_qos
 
         self.graph.start_all(self.specs)
         self.context = rclpy.Context()

@@ -211,7 +211,7 @@ class LocalGraph:
         return path.read_text(errors="replace") if path.exists() else ""
 
     def teardown_hung(self, fqn: str) -> bool:
-        """Whether node ``fqn`` left through the teardown watchdog (see ``nodes.common.run``).
+        """Whether node ``fqn`` left through the teardown watchdog (see ``nodes.lifecycle.run``).
 
         Destroying DDS entities now and then blocks inside the middleware. The node
         has closed what it owns by then; it prints where the middleware was stuck

@@ -46,14 +46,10 @@ from muppet3d_ros.bag.qos import is_latched
 from muppet3d_ros.bag.rclpy_interop import message_class, playback_profile, string_list
 from muppet3d_ros.bag.reader import BagError, BagMessage, BagReader
 from muppet3d_ros.msg import AnimalPose3DArray
-from muppet3d_ros.nodes.common import (
-    FRAMES_SHED_TOPIC,
-    Diagnostics,
-    StartupError,
-    declare_fixed,
-    ns_to_stamp,
-    run,
-)
+from muppet3d_ros.nodes.diagnostics import Diagnostics
+from muppet3d_ros.nodes.lifecycle import StartupError, run
+from muppet3d_ros.nodes.params import declare_fixed
+from muppet3d_ros.nodes.topics import FRAMES_SHED_TOPIC, ns_to_stamp
 
 _LIST = Parameter.Type.STRING_ARRAY
 # (name, default, description) of the player's parameters (see the module docstring).

@@ -33,7 +33,9 @@ from muppet3d_ros.bag.rclpy_interop import (
 )
 from muppet3d_ros.bag.split_writer import SplitBagWriter
 from muppet3d_ros.bag.typestore import make_typestore
-from muppet3d_ros.nodes.common import Diagnostics, StartupError, declare_fixed, run
+from muppet3d_ros.nodes.diagnostics import Diagnostics
+from muppet3d_ros.nodes.lifecycle import StartupError, run
+from muppet3d_ros.nodes.params import declare_fixed
 
 # The graph's own plumbing; recorded only when listed in ``topics`` explicitly.
 _DEFAULT_EXCLUDE = ("/rosout", "/parameter_events")

@@ -5,7 +5,7 @@ second here; until ``rclpy.init`` installs its handlers, a SIGTERM (a launch
 file or supervisor stopping a graph that has just started) would kill the
 process with -15. This module imports nothing heavy: while the node imports,
 SIGTERM ends the process with exit 0 (a stop during start-up is a normal stop,
-as :func:`~muppet3d_ros.nodes.common.run` treats it). It exits at once rather
+as :func:`~muppet3d_ros.nodes.lifecycle.run` treats it). It exits at once rather
 than raising: an exception inside a native module's import (torch) aborts the
 process. Nothing is open yet, so there is nothing to close.
 

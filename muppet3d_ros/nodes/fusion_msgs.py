@@ -31,7 +31,7 @@ from muppet3d_ros.msg import (
 from ..core.keypoints import PIGEON, Skeleton
 from ..core.predict import Prediction, predict_to
 from ..messages import AnimalPoses, PoseTypes, animal_pose_msgs
-from .common import ns_to_stamp
+from .topics import ns_to_stamp
 
 TRACK_UNBOUND = -1
 # Marker sizes for a pigeon (m); other animals' scale with their body length.

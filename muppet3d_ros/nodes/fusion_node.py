@@ -79,21 +79,15 @@ from ..core.input_clock import InputClock
 from ..core.predict import MotionConfig, MotionPredictor, body_keypoints
 from ..core.sync import SYNC_DEFAULTS, FrameSet, sync_docs, synchronizer
 from ..messages import detections_from_msg, in_skeleton_order, stamp_to_ns
-from .common import (
-    FRAMES_SHED_TOPIC,
-    QOS_OVERRIDES,
-    Diagnostics,
-    StartupError,
-    latched_qos,
-    qos_from_params,
-    run,
-    skeleton_param,
-    subscribe,
-)
+from .diagnostics import Diagnostics
 from .fusion_msgs import identity_table_to_msg, markers_to_msg, poses_to_msg, predicted_to_msg
 from .keypoint_order import KeypointOrderCheck
+from .lifecycle import StartupError, run
 from .local_link import LocalLink
+from .params import skeleton_param
+from .qos import QOS_OVERRIDES, latched_qos, qos_from_params
 from .tf import rig_transforms
+from .topics import FRAMES_SHED_TOPIC, subscribe
 
 LOG_THROTTLE_S = 5.0
 # Period of the warning that no calibration has come yet (s).

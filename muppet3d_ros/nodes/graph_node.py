@@ -43,8 +43,8 @@ from rclpy.parameter import Parameter
 from ..live.graph import NodeSpec, load_graph_config, node_specs, player_spec
 from .bag_player import BagPlayer
 from .bag_recorder import BagRecorder
-from .common import StartupError, run
 from .fusion_node import FusionNode
+from .lifecycle import StartupError, run
 from .pose_follower import PoseFollower
 from .pose_node import PoseNode
 from .tracker_node import TrackerNode

@@ -16,7 +16,7 @@ from rclpy.node import Node
 
 from ..core.keypoints import Skeleton
 from ..messages import KEYPOINT_NAMES_MISMATCH, Rejection
-from .common import Diagnostics
+from .diagnostics import Diagnostics
 
 LOG_THROTTLE_S = 5.0
 

@@ -22,8 +22,8 @@ from rclpy.subscription import Subscription
 from std_msgs.msg import Header
 
 from ..core.detections import Detections
-from .common import Diagnostics
 from .convert import detections_to_msg
+from .diagnostics import Diagnostics
 
 # Items waiting for the receiver; beyond this the oldest is dropped and counted.
 MAX_QUEUED = 64

@@ -55,15 +55,11 @@ from ..core.follow import Candidate, FollowConfig, Follower, head_candidate
 from ..core.keypoints import SkeletonError
 from ..core.transforms import TransformBuffer
 from ..messages import KEYPOINT_NAMES_MISMATCH, stamp_to_ns
-from .common import (
-    Diagnostics,
-    StartupError,
-    latched_qos,
-    qos_from_params,
-    run,
-    skeleton_param,
-    subscribe,
-)
+from .diagnostics import Diagnostics
+from .lifecycle import StartupError, run
+from .params import skeleton_param
+from .qos import latched_qos, qos_from_params
+from .topics import subscribe
 
 LOG_THROTTLE_S = 5.0
 # Stamps further than this from the node's clock are not on it (a replay without sim time).

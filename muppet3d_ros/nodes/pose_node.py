@@ -48,19 +48,12 @@ from ..core.images import ImageError, compressed_to_bgr, image_to_bgr
 from ..messages import in_skeleton_order, stamp_to_ns
 from ..models.base import WeightsError
 from ..models.factory import KINDS, load_estimator
-from .common import (
-    FRAMES_SHED_TOPIC,
-    QOS_OVERRIDES,
-    Diagnostics,
-    StartupError,
-    declare_fixed,
-    qos_from_params,
-    run,
-    served_cameras,
-    skeleton_param,
-    subscribe,
-)
+from .diagnostics import Diagnostics
+from .lifecycle import StartupError, run
 from .local_link import deliver
+from .params import declare_fixed, served_cameras, skeleton_param
+from .qos import QOS_OVERRIDES, qos_from_params
+from .topics import FRAMES_SHED_TOPIC, subscribe
 
 LOG_THROTTLE_S = 5.0
 #: Where shed captures are announced: the fusion node's topic, whatever the pose node's namespace.

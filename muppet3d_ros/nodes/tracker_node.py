@@ -37,18 +37,13 @@ from ..core.config_docs import flat_docs
 from ..core.detections import Detections
 from ..core.sort import CameraTracker, SortConfig
 from ..messages import detections_from_msg, in_skeleton_order
-from .common import (
-    QOS_OVERRIDES,
-    Diagnostics,
-    StartupError,
-    qos_from_params,
-    run,
-    served_cameras,
-    skeleton_param,
-    subscribe,
-)
+from .diagnostics import Diagnostics
 from .keypoint_order import KeypointOrderCheck
+from .lifecycle import StartupError, run
 from .local_link import LocalLink, deliver
+from .params import served_cameras, skeleton_param
+from .qos import QOS_OVERRIDES, qos_from_params
+from .topics import subscribe
 
 LOG_THROTTLE_S = 5.0
 

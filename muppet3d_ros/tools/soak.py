@@ -70,8 +70,8 @@ def soak(
 
     from muppet3d_ros.msg import Detection2DArray
 
-    from ..nodes.common import ns_to_stamp
     from ..nodes.convert import detections_to_msg
+    from ..nodes.topics import ns_to_stamp
     from ..sim.noise import noisy_sequence
     from ..sim.scenario import Scenario
     from ..sim.sequence import generate
