@@ -35,6 +35,9 @@
       horizon_s: 0.0
       # The body's velocity and turn are fitted over this much recent history (s).
       window_s: 0.2
+      # Largest share of a core the stream may take (a prediction of 10 birds costs
+      # about 7 ms here): ticks beyond it are skipped, so the frame sets come first.
+      max_load: 0.5
     sync:
       # Largest difference between the capture times (stamp less the camera's learned
       # shutter phase) of the views of one frame set (s), until the frame period is

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from muppet3d_ros.core.keypoints import PIGEON
 from muppet3d_ros.core.predict import (
@@ -12,7 +13,6 @@ from muppet3d_ros.core.predict import (
     body_keypoints,
     predict_to,
     rigid_velocity,
-    rotation,
 )
 from muppet3d_ros.core.smoothing import PoseFilterBank
 
@@ -28,7 +28,7 @@ def body_at(t_s: float, speed: float = 0.25, yaw_rate: float = 1.2) -> np.ndarra
     yaw = yaw_rate * t_s
     radius = speed / yaw_rate
     centre = np.array([radius * np.sin(yaw), radius * (1 - np.cos(yaw)), 0.0])
-    return centre + SHAPE @ rotation(UP * yaw).T
+    return centre + SHAPE @ Rotation.from_rotvec(UP * yaw).as_matrix().T
 
 
 def run(seconds: float, noise_m: float, seed: int = 0):

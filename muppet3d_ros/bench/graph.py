@@ -4,7 +4,9 @@ Latency: a camera stand-in in this process publishes simulated frames stamped
 with the wall clock at the camera rate; the real graph (separate processes)
 processes them; a subscriber here receives ``/muppet3d/poses`` and takes
 ``receive time - header stamp``. Two entry points: detections (tracker +
-fusion + DDS only) and JPEG images (the pose model in front). Throughput: the
+fusion + DDS only) and JPEG images (the pose model in front), each without and
+with ``pose_follower`` on the predicted stream (its image-to-head-pose latency
+from its diagnostics, the stream's rate as received here). Throughput: the
 offline pipeline over the same frames, as fast as the machine allows.
 """
 
@@ -87,9 +89,12 @@ def _offline_fps(seq, frames) -> float:
 
 
 def _latency_run(
-    seq, frames, source: str, rate_hz: float, workdir: Path, jpegs=None
+    seq, frames, source: str, rate_hz: float, workdir: Path, jpegs=None, follower: bool = True
 ) -> dict[str, float]:
-    """Publish ``frames`` at ``rate_hz`` into a fresh graph; latency of what comes out."""
+    """Publish ``frames`` at ``rate_hz`` into a fresh graph; latency of what comes out.
+
+    With ``follower``, the pose follower runs on the predicted stream, as a closed-loop
+    experiment runs it (the fusion then learns motions and predicts at its rate)."""
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.qos import QoSProfile, qos_profile_sensor_data
     from sensor_msgs.msg import CompressedImage
@@ -113,9 +118,9 @@ def _latency_run(
         for s in node_specs(cameras=cameras, calibration=str(calibration))
         if source == "images" or s.executable != "pose_node"
     ]
-    # The downstream template a stimulus node copies, on the predicted stream.
-    specs.append(NodeSpec("pose_follower", "pose_follower"))
-    graph = LocalGraph(workdir / f"logs_{source}_{rate_hz:g}", env)
+    if follower:  # the downstream template a stimulus node copies
+        specs.append(NodeSpec("pose_follower", "pose_follower"))
+    graph = LocalGraph(workdir / f"logs_{source}_{rate_hz:g}_{follower}", env)
     graph.start_all(specs)
     latencies: list[float] = []
     follower: dict[str, str] = {}  # the follower's newest diagnostics with its latency
@@ -208,9 +213,10 @@ def run_bench(quick: bool) -> list[dict]:
         }
     ]
     with tempfile.TemporaryDirectory() as tmp:
-        for rate in (30.0,):
-            res = _latency_run(seq, frames, "detections", rate, Path(tmp))
-            rows.append({"what": f"DDS graph, detections at {rate:g} Hz -> 3D", **res})
+        for follower in (False, True):
+            res = _latency_run(seq, frames, "detections", 30.0, Path(tmp), follower=follower)
+            beside = ", pose_follower on the predicted stream" if follower else ""
+            rows.append({"what": f"DDS graph, detections at 30 Hz -> 3D{beside}", **res})
         from ..sim.render import Renderer
 
         renderer = Renderer(seq.rig, len(seq.ids), seed=0)
@@ -219,7 +225,8 @@ def run_bench(quick: bool) -> list[dict]:
             [cv2.imencode(".jpg", renderer.render(seq, t, c))[1].tobytes() for c in range(4)]
             for t in range(n)
         ]
-        for rate in (5.0, 30.0):
-            res = _latency_run(seq, frames[:n], "images", rate, Path(tmp), jpegs)
-            rows.append({"what": f"DDS graph, 4 JPEG cameras at {rate:g} Hz -> 3D", **res})
+        for rate, follower in ((5.0, False), (5.0, True), (30.0, True)):
+            res = _latency_run(seq, frames[:n], "images", rate, Path(tmp), jpegs, follower)
+            beside = ", pose_follower on the predicted stream" if follower else ""
+            rows.append({"what": f"DDS graph, 4 JPEG cameras at {rate:g} Hz -> 3D{beside}", **res})
     return rows

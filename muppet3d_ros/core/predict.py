@@ -129,24 +129,28 @@ class RigidMotion:
 
     def at(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Keypoints and their velocities ``dt_s`` after ``stamp_ns``: ``(K, 3)`` each."""
-        rel = (self.x - self.centre) @ rotation(self.omega * dt_s).T
-        return self.centre + self.velocity * dt_s + rel, self.velocity + np.cross(self.omega, rel)
+        x, v = motions_at([self], np.array([dt_s], dtype=np.float64))
+        return x[0], v[0]
 
 
-def positions_at(motions: Sequence[RigidMotion], dt_s: np.ndarray) -> np.ndarray:
-    """``(M, K, 3)`` keypoints of each of ``M`` motions ``dt_s`` ``(M,)`` after its stamp:
-    :meth:`RigidMotion.at` of them all at once."""
+def _moved(motions: Sequence[RigidMotion], dt_s: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Keypoints ``(M, K, 3)`` of ``M`` motions ``dt_s`` ``(M,)`` after their stamps, and
+    what their velocities are made of: the turned offsets from the centre, the turn
+    rates and the centres' velocities."""
     x = np.stack([m.x for m in motions])
     centre = np.stack([m.centre for m in motions])[:, None]
-    velocity = np.stack([m.velocity for m in motions])
-    turns = Rotation.from_rotvec(np.stack([m.omega for m in motions]) * dt_s[:, None])
-    rel = np.einsum("mkj,mij->mki", x - centre, turns.as_matrix())
-    return centre + (velocity * dt_s[:, None])[:, None] + rel
+    velocity = np.stack([m.velocity for m in motions])[:, None]
+    omega = np.stack([m.omega for m in motions])
+    turns = Rotation.from_rotvec(omega * dt_s[:, None]).as_matrix()
+    rel = np.einsum("mkj,mij->mki", x - centre, turns)
+    return centre + velocity * dt_s[:, None, None] + rel, rel, omega, velocity
 
 
-def rotation(rotvec: np.ndarray) -> np.ndarray:
-    """``(3, 3)`` rotation of angle ``|rotvec|`` about ``rotvec``."""
-    return Rotation.from_rotvec(rotvec).as_matrix()
+def motions_at(motions: Sequence[RigidMotion], dt_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Keypoints and velocities ``(M, K, 3)`` each of ``M`` motions ``dt_s`` ``(M,)`` after
+    their stamps, all at once."""
+    moved, rel, omega, velocity = _moved(motions, dt_s)
+    return moved, velocity + np.cross(omega[:, None], rel)
 
 
 def keypoint_velocities(
@@ -398,7 +402,7 @@ class MotionPredictor:
         if not earlier:
             return
         h = (t - np.array([m.stamp_ns for m in earlier])) * 1e-9
-        r2 = np.square(positions_at(earlier, h) - x).sum(axis=2)
+        r2 = np.square(_moved(earlier, h)[0] - x).sum(axis=2)
         self.calibration.add_residuals(h, r2, measured & np.isfinite(r2))
 
     def expected_variance(self, horizon_s: np.ndarray) -> np.ndarray:
@@ -425,12 +429,17 @@ class MotionPredictor:
         x, v = base.keypoints.copy(), base.velocity.copy()
         alive = np.isfinite(x).all(axis=2)
         dt = np.maximum(int(stamp_ns) - snap.stamp_ns, 0) * 1e-9
+        rows, current = [], []
         for row, ident in enumerate(snap.ids.tolist()):
             motions = self._motions.get(ident)
             if motions and motions[-1].stamp_ns == snap.stamp_ns[row]:
-                at, vel = motions[-1].at(float(dt[row]))
-                x[row] = np.where(alive[row, :, None], at, np.nan)
-                v[row] = np.where(alive[row, :, None], vel, np.nan)
+                rows.append(row)
+                current.append(motions[-1])
+        if rows:
+            at, vel = motions_at(current, dt[rows])
+            here = alive[rows, :, None]
+            x[rows] = np.where(here, at, np.nan)
+            v[rows] = np.where(here, vel, np.nan)
         var = self.expected_variance(dt)
         std = base.position_std
         if var.shape == std.shape:

@@ -513,6 +513,17 @@ class FusionNode(Node):
         )
         if not window_s > 0:
             raise StartupError(f"prediction.window_s={window_s} must be > 0 (seconds)")
+        self.prediction_max_load = float(
+            p(
+                "prediction.max_load",
+                0.5,
+                "largest share of a core the predicted stream may take; ticks beyond it are "
+                "skipped, so the cameras' frame sets come first (1: no limit)",
+            )
+        )
+        if not 0 < self.prediction_max_load <= 1:
+            raise StartupError(f"prediction.max_load={self.prediction_max_load} must be in (0, 1]")
+        self._next_prediction_s = 0.0
         self._newest_output: FusionOutput | None = None
         self.motion_predictor = MotionPredictor(
             body_keypoints(self.skeleton), MotionConfig(window_s=window_s)
@@ -530,6 +541,9 @@ class FusionNode(Node):
             self.diagnostics.count("predicted/deferred")
             return
         start = time.perf_counter()
+        if start < self._next_prediction_s:
+            self.diagnostics.count("predicted/skipped_for_load")
+            return
         stamp_ns = self._now_ns() + round(self.prediction_horizon_s * 1e9)
         at = self.motion_predictor.predict(stamp_ns)
         if at is None:
@@ -538,7 +552,11 @@ class FusionNode(Node):
             predicted_to_msg(out, at, self.prediction_horizon_s, self.world_frame, self.skeleton)
         )
         self.diagnostics.tick("predicted")
-        self.diagnostics.latency("prediction", time.perf_counter() - start)
+        cost = time.perf_counter() - start
+        self.diagnostics.latency("prediction", cost)
+        # A prediction of many animals costs milliseconds in Python (10 birds: about 7 ms
+        # on a 2-core machine): at 100 Hz it would take the core the frame sets need.
+        self._next_prediction_s = start + cost / self.prediction_max_load
 
     # ------------------------------------------------------------ runtime
 
