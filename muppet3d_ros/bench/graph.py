@@ -149,12 +149,13 @@ def _latency_run(
             node.create_subscription(
                 DiagnosticArray, "/diagnostics", on_diagnostics, QoSProfile(depth=100)
             )
-            node.create_subscription(
-                PredictedPose3DArray,
-                "/muppet3d/predicted",
-                lambda m: predicted.append(time.monotonic_ns()),
-                QoSProfile(depth=100),
-            )
+            if follower:  # a subscription here alone would start the predictions
+                node.create_subscription(
+                    PredictedPose3DArray,
+                    "/muppet3d/predicted",
+                    lambda m: predicted.append(time.monotonic_ns()),
+                    QoSProfile(depth=100),
+                )
             if source == "images":
                 pubs = {
                     c: node.create_publisher(
