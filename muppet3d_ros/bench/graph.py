@@ -123,7 +123,7 @@ def _latency_run(
     graph = LocalGraph(workdir / f"logs_{source}_{rate_hz:g}_{follower}", env)
     graph.start_all(specs)
     latencies: list[float] = []
-    follower: dict[str, str] = {}  # the follower's newest diagnostics with its latency
+    reported: dict[str, str] = {}  # the follower's newest diagnostics with its latency
     predicted: list[int] = []  # receive times (monotonic) of the predicted stream
 
     def age(msg: Any) -> float:
@@ -144,7 +144,7 @@ def _latency_run(
                 for status in msg.status:
                     values = {kv.key: kv.value for kv in status.values}
                     if "image_to_head_pose_ms_median" in values:
-                        follower.update(values)
+                        reported.update(values)
 
             node.create_subscription(
                 DiagnosticArray, "/diagnostics", on_diagnostics, QoSProfile(depth=100)
@@ -191,8 +191,8 @@ def _latency_run(
         **_percentiles(latencies[5:]),  # the first sets wait out discovery and start-up
         "frames_in": len(frames),
         "poses_out": len(latencies),
-        "head_pose_ms_median": float(follower.get("image_to_head_pose_ms_median", "nan")),
-        "head_pose_ms_p99": float(follower.get("image_to_head_pose_ms_p99", "nan")),
+        "head_pose_ms_median": float(reported.get("image_to_head_pose_ms_median", "nan")),
+        "head_pose_ms_p99": float(reported.get("image_to_head_pose_ms_p99", "nan")),
         "predicted_hz": _rate_hz(predicted),
     }
 
